@@ -1,0 +1,21 @@
+"""graspsrl: learn to grasp a chosen object in clutter from disentangled camera images.
+
+Importing the package registers the gymnasium environment ``graspsrl/ClutterGrasp-v0``
+(the entry point is imported lazily, so ``import graspsrl`` stays cheap).
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+ENV_ID = "graspsrl/ClutterGrasp-v0"
+
+
+def _register_env() -> None:
+    import gymnasium
+
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point="graspsrl.collect.env:ClutterGraspEnv")
+
+
+_register_env()

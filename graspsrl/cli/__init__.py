@@ -1,0 +1,1 @@
+"""The ``graspsrl`` command line: one thin command per stage."""

@@ -1,0 +1,53 @@
+"""Shared CLI rendering: progress bars, JSON output, images."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+
+console = Console(stderr=True)
+
+
+def progress(transient: bool = False) -> Progress:
+    """A rich progress bar (on stderr) with count, rate text, elapsed and ETA."""
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        transient=transient,
+    )
+
+
+def print_json(data: Any) -> None:
+    print(json.dumps(data, indent=2, sort_keys=False, default=float))
+
+
+def write_png(path: str | Path, image: np.ndarray) -> Path:
+    """Write an (H,W,3) RGB uint8 image as PNG; the parent directory must exist."""
+    import cv2
+
+    from graspsrl.errors import GraspSRLError
+
+    p = Path(path)
+    if p.suffix.lower() != ".png":
+        raise GraspSRLError(f"{p}: expected a .png path")
+    if not p.parent.exists():
+        raise GraspSRLError(f"directory does not exist: {p.parent}")
+    cv2.imwrite(str(p), np.ascontiguousarray(image[..., ::-1]))
+    return p

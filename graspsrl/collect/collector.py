@@ -1,0 +1,248 @@
+"""Parallel scripted collection into a sharded Zarr dataset: ``collect(config, out)``.
+
+K workers (processes, one pybullet client each) run :class:`ScriptedPolicy` in
+:class:`ClutterGraspEnv`; worker k writes shard group ``shards/w{k:03d}`` only.
+
+Seeding: episode e of shard k starts with ``env.reset(seed=episode_seed(S, k, e))`` — a
+fresh bin of objects — so every episode is a function of (config, S, k, e) alone. That makes
+a seeded dataset byte-identical across runs *and* across kill + ``--resume`` (the paper's
+"grasped object removed, bin refilled when empty" dynamics are exercised by the RL robots,
+which keep one bin across episodes).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from graspsrl.collect.config import WorldConfig, world_config
+from graspsrl.collect.pool import BACKENDS, Pool
+from graspsrl.config import from_dict, require, to_dict
+from graspsrl.datasets import schema
+from graspsrl.datasets.writer import EpisodeData, ShardWriter, create_dataset, is_dataset
+from graspsrl.errors import DatasetError
+from graspsrl.versions import package_versions
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """What ``graspsrl collect`` runs; saved in the dataset's root attrs."""
+
+    world: WorldConfig = field(default_factory=WorldConfig)
+    """The world (render size, objects, split, MDP) the scripted policy acts in."""
+    episodes: int = 100
+    """Episodes to commit in total (across all workers)."""
+    workers: int = 2
+    """Worker processes, each writing its own shard group."""
+    seed: int = 0
+    """Root seed; episode seeds derive from (seed, worker, episode)."""
+    clevel: int = 5
+    """zstd level of the lossless blosc compression of rgb and mask."""
+    backend: str = "process"
+    """How workers run: process (parallel) or inline (in this process, for debugging)."""
+
+    def __post_init__(self) -> None:
+        require(self.episodes >= 1, f"episodes must be >= 1, got {self.episodes}")
+        require(1 <= self.workers <= 64, f"workers must be in 1..64, got {self.workers}")
+        require(self.seed >= 0, f"seed must be >= 0, got {self.seed}")
+        require(1 <= self.clevel <= 9, f"clevel must be in 1..9, got {self.clevel}")
+        require(self.backend in BACKENDS, f"backend must be one of {', '.join(BACKENDS)}")
+
+
+_EPISODES = {"tiny": 8, "cpu": 1000, "paper": 10000}
+
+
+def collect_config(preset: str) -> CollectConfig:
+    """Preset collection: ``tiny`` (8 episodes, small world), ``cpu``, ``paper``."""
+    return CollectConfig(world=world_config(preset), episodes=_EPISODES[preset])
+
+
+def episode_seed(seed: int, worker: int, episode: int) -> int:
+    """A 32-bit seed for episode ``episode`` of worker ``worker`` (SeedSequence-derived)."""
+    return int(np.random.SeedSequence([seed, worker, episode]).generate_state(1)[0])
+
+
+def run_episode(env: Any, policy: Any, seed: int) -> EpisodeData:
+    """Roll one episode of ``policy`` from ``env.reset(seed=seed)``, keeping every frame."""
+    obs, info = env.reset(seed=seed)
+    frames = [obs]
+    infos = [info]
+    actions, rewards, dones = [], [], []
+    while True:
+        action = policy.act(obs, info)
+        obs, reward, terminated, truncated, info = env.step(action)
+        actions.append(np.asarray(action, np.float32))
+        rewards.append(float(reward))
+        dones.append(bool(terminated or truncated))
+        frames.append(obs)
+        infos.append(info)
+        if terminated or truncated:
+            break
+    first = infos[0]
+    return EpisodeData(
+        rgb=np.stack([f["rgb"] for f in frames]),
+        mask=np.stack([f["mask"] for f in frames]),
+        state=np.stack([f["state"] for f in frames]).astype(np.float32),
+        action=np.stack(actions),
+        reward=np.asarray(rewards, np.float32),
+        done=np.asarray(dones, bool),
+        target=int(first["target_id"]),
+        gripper_pose=np.stack([i["gripper_pose"] for i in infos]).astype(np.float32),
+        target_pose=np.stack([i["target_pose"] for i in infos]).astype(np.float32),
+        grasped=np.asarray([bool(i["grasped"]) for i in infos]),
+        success=bool(infos[-1]["success"]),
+        objects=tuple(int(o) for o in first.get("object_indices", ())),
+        seed=seed,
+    )
+
+
+def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> None:
+    """Collection worker: append scripted episodes to shard ``index`` until its quota."""
+    from graspsrl.collect.env import ClutterGraspEnv
+    from graspsrl.collect.scripted import ScriptedPolicy
+
+    cfg = from_dict(CollectConfig, payload["config"])
+    world = cfg.world
+    shard = int(payload["worker"])
+    writer = ShardWriter(
+        payload["path"],
+        worker=shard,
+        height=world.height,
+        width=world.width,
+        slot_frames=world.max_steps + 1,
+        max_objects=world.num_objects,
+        clevel=cfg.clevel,
+        seed=cfg.seed,
+    )
+    goal = writer.committed + int(payload["quota"])
+    env = ClutterGraspEnv(config=world)
+    try:
+        while writer.committed < goal:
+            t0 = time.perf_counter()
+            seed = episode_seed(cfg.seed, shard, writer.committed)
+            ep = run_episode(env, ScriptedPolicy(seed=seed), seed)
+            writer.append(ep)
+            outbox.put(
+                {
+                    "event": "episode",
+                    "worker": shard,
+                    "steps": ep.length,
+                    "success": ep.success,
+                    "seconds": time.perf_counter() - t0,
+                }
+            )
+    finally:
+        env.close()
+
+
+@dataclass
+class CollectResult:
+    path: str
+    episodes: int
+    committed_before: int
+    successes: int
+    steps: int
+    seconds: float
+
+
+def dataset_meta(cfg: CollectConfig) -> dict[str, Any]:
+    """Root attrs of a new dataset: config, seed, camera, split, renderer, robot, versions."""
+    from graspsrl.collect.env import ClutterGraspEnv
+
+    env = ClutterGraspEnv(config=cfg.world)
+    try:
+        _, info = env.reset(seed=cfg.seed)
+        meta = {
+            "schema_version": schema.SCHEMA_VERSION,
+            "kind": "dataset",
+            "config": to_dict(cfg),
+            "seed": cfg.seed,
+            "slot_frames": cfg.world.max_steps + 1,
+            "camera": env.camera,
+            "split": env.split,
+            "renderer": cfg.world.renderer,
+            "robot_ids": [int(i) for i in info["robot_ids"]],
+            "versions": package_versions(),
+            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        }
+    finally:
+        env.close()
+    return meta
+
+
+def _existing_committed(path: Path) -> tuple[dict[str, Any], dict[int, int]]:
+    from graspsrl.datasets.reader import open_dataset
+
+    ds = open_dataset(path)
+    counts = {int(name[1:]): ds.shard_info(name)["committed"] for name in ds.shards}
+    return ds.meta, counts
+
+
+def resume_config(path: str | Path, requested: CollectConfig) -> CollectConfig:
+    """The config to continue ``path`` with: the stored world/seed, the requested size."""
+    meta, _ = _existing_committed(Path(path))
+    stored = from_dict(CollectConfig, meta["config"])
+    if to_dict(stored.world) != to_dict(requested.world) or stored.seed != requested.seed:
+        raise DatasetError(
+            f"{path} was collected with another world or seed; resume takes the stored one "
+            "(drop --preset/--config/--split/--seed, or use --overwrite)"
+        )
+    return dataclasses.replace(
+        stored, episodes=requested.episodes, workers=requested.workers, backend=requested.backend
+    )
+
+
+def plan_quotas(total: int, workers: int, committed: dict[int, int]) -> list[int]:
+    """Episodes each worker still writes so that exactly ``total`` are committed."""
+    remaining = max(0, total - sum(committed.values()))
+    return [remaining // workers + (1 if k < remaining % workers else 0) for k in range(workers)]
+
+
+def collect(
+    cfg: CollectConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    overwrite: bool = False,
+    on_episode: Callable[[dict[str, Any]], None] | None = None,
+) -> CollectResult:
+    """Collect ``cfg.episodes`` committed episodes into ``out`` (created, or resumed)."""
+    path = Path(out)
+    if resume and path.exists():
+        if not is_dataset(path):
+            raise DatasetError(f"cannot resume {path}: it is not a graspsrl dataset")
+        cfg = resume_config(path, cfg)
+    else:
+        create_dataset(path, dataset_meta(cfg), overwrite=overwrite)
+    _, committed = _existing_committed(path)
+    before = sum(committed.values())
+    quotas = plan_quotas(cfg.episodes, cfg.workers, committed)
+    payloads = [
+        {"config": to_dict(cfg), "path": str(path), "worker": k, "quota": q}
+        for k, q in enumerate(quotas)
+        if q > 0
+    ]
+    t0 = time.perf_counter()
+    successes = steps = done = 0
+    if payloads:
+        with Pool(_worker, payloads, backend=cfg.backend) as pool:
+            for msg in pool.messages():
+                done += 1
+                successes += int(msg["success"])
+                steps += int(msg["steps"])
+                if on_episode is not None:
+                    on_episode(msg)
+    return CollectResult(
+        path=str(path),
+        episodes=before + done,
+        committed_before=before,
+        successes=successes,
+        steps=steps,
+        seconds=time.perf_counter() - t0,
+    )

@@ -1,0 +1,172 @@
+"""One way to run workers: a backend starts ``target(index, payload, outbox, inbox)`` per worker.
+
+Collection workers and RL robots are both written as such a function (DESIGN invariant 4).
+A worker reports through ``outbox.put(dict)``; it must finish with
+``{"event": "done"}``, and any exception it raises is sent as ``{"event": "error"}``.
+``inbox`` carries messages from the driver (e.g. fresh policy weights, "stop").
+
+Backends:
+- ``"process"`` (default): one ``multiprocessing`` *spawn* process per worker; a worker that
+  dies (SIGKILL, OOM) is detected and reported as :class:`WorkerError` naming it.
+- ``"inline"``: workers run one after another in the calling process (debugging, tests).
+
+A distributed engine (Ray) can run the same target: each worker's arguments are plain
+JSON-able payloads and queue messages.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import queue as queue_mod
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, Protocol
+
+from graspsrl.errors import GraspSRLError
+
+BACKENDS = ("process", "inline")
+
+
+class WorkerError(GraspSRLError):
+    """A worker died or raised; committed work is kept."""
+
+    exit_code = 1
+
+
+class Outbox(Protocol):
+    def put(self, item: Any) -> None: ...
+
+
+WorkerTarget = Callable[[int, Any, Any, Any], None]
+
+
+def _guarded(target: WorkerTarget, index: int, payload: Any, outbox: Any, inbox: Any) -> None:
+    try:
+        target(index, payload, outbox, inbox)
+    except GraspSRLError as exc:
+        outbox.put({"event": "error", "worker": index, "message": str(exc)})
+    except BaseException as exc:  # noqa: BLE001 - report everything to the driver
+        last = traceback.format_exception_only(type(exc), exc)[-1].strip()
+        outbox.put({"event": "error", "worker": index, "message": last})
+    else:
+        outbox.put({"event": "done", "worker": index})
+
+
+class _ListQueue:
+    def __init__(self) -> None:
+        self.items: list[Any] = []
+
+    def put(self, item: Any) -> None:
+        self.items.append(item)
+
+    def get_nowait(self) -> Any:
+        if not self.items:
+            raise queue_mod.Empty
+        return self.items.pop(0)
+
+
+class Pool:
+    """Runs workers and yields their messages; ``send(i, msg)`` writes to worker i's inbox.
+
+    Use as a context manager; leaving it terminates any worker still alive.
+    """
+
+    def __init__(self, target: WorkerTarget, payloads: Sequence[Any], *, backend: str = "process"):
+        if backend not in BACKENDS:
+            raise GraspSRLError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+        self.target = target
+        self.payloads = list(payloads)
+        self.backend = backend
+        self._procs: list[Any] = []
+        self._inboxes: list[Any] = []
+        self._outbox: Any = None
+
+    def __enter__(self) -> Pool:
+        n = len(self.payloads)
+        if self.backend == "process":
+            ctx = mp.get_context("spawn")
+            self._outbox = ctx.Queue()
+            self._inboxes = [ctx.Queue() for _ in range(n)]
+            for i, payload in enumerate(self.payloads):
+                proc = ctx.Process(
+                    target=_guarded,
+                    args=(self.target, i, payload, self._outbox, self._inboxes[i]),
+                    name=f"graspsrl-worker-{i}",
+                    daemon=True,
+                )
+                proc.start()
+                self._procs.append(proc)
+        else:
+            self._outbox = _ListQueue()
+            self._inboxes = [_ListQueue() for _ in range(n)]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for proc in self._procs:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in self._procs:
+            proc.join(timeout=5)
+        for q in [*self._inboxes, self._outbox]:
+            if hasattr(q, "cancel_join_thread"):
+                q.cancel_join_thread()
+                q.close()
+
+    def send(self, index: int, message: Any) -> None:
+        self._inboxes[index].put(message)
+
+    def broadcast(self, message: Any) -> None:
+        for i in range(len(self._inboxes)):
+            self.send(i, message)
+
+    def messages(self, poll_s: float = 0.2) -> Iterator[dict[str, Any]]:
+        """Yield worker messages until every worker is done; raise WorkerError on a failure."""
+        if self.backend == "inline":
+            yield from self._inline_messages()
+            return
+        running = set(range(len(self._procs)))
+        while running:
+            try:
+                msg = self._outbox.get(timeout=poll_s)
+            except queue_mod.Empty:
+                for i in sorted(running):
+                    proc = self._procs[i]
+                    if not proc.is_alive():
+                        # Drain what it sent before dying, then report it.
+                        yield from self._drain(running)
+                        if i in running:
+                            raise WorkerError(
+                                f"worker {i} died (exit code {proc.exitcode}); "
+                                "committed work is kept"
+                            )
+                continue
+            yield from self._handle(msg, running)
+
+    def _drain(self, running: set[int]) -> Iterator[dict[str, Any]]:
+        while True:
+            try:
+                msg = self._outbox.get_nowait()
+            except queue_mod.Empty:
+                return
+            yield from self._handle(msg, running)
+
+    @staticmethod
+    def _handle(msg: dict[str, Any], running: set[int]) -> Iterator[dict[str, Any]]:
+        event = msg.get("event")
+        if event == "error":
+            raise WorkerError(f"worker {msg['worker']} failed: {msg['message']}")
+        if event == "done":
+            running.discard(msg["worker"])
+            return
+        yield msg
+
+    def _inline_messages(self) -> Iterator[dict[str, Any]]:
+        running = set(range(len(self.payloads)))
+        for i, payload in enumerate(self.payloads):
+            _guarded(self.target, i, payload, self._outbox, self._inboxes[i])
+            while True:
+                try:
+                    msg = self._outbox.get_nowait()
+                except queue_mod.Empty:
+                    break
+                yield from self._handle(msg, running)

@@ -1,0 +1,142 @@
+"""Typed configs: presets as dataclasses, overridden by a YAML/JSON file, then by flags.
+
+One mechanism for every stage: ``resolve(cls, preset, file, overrides)`` builds the
+preset's dataclass, applies the file's keys, then the non-``None`` overrides, and
+validates (each config's ``__post_init__`` raises :class:`ConfigError`). ``to_dict`` gives
+the JSON-able form saved beside every artifact.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import types
+import typing
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+from graspsrl.errors import ConfigError
+
+T = TypeVar("T")
+
+PRESETS = ("tiny", "cpu", "paper")
+
+
+def check_preset(preset: str) -> str:
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; known: {', '.join(PRESETS)}")
+    return preset
+
+
+def load_file(path: str | Path) -> dict[str, Any]:
+    """Read a YAML or JSON mapping; a missing or malformed file is a ConfigError."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file not found: {p}")
+    text = p.read_text()
+    try:
+        if p.suffix.lower() == ".json":
+            data = json.loads(text)
+        else:
+            import yaml
+
+            data = yaml.safe_load(text)
+    except Exception as exc:  # noqa: BLE001 - any parse error becomes one line
+        raise ConfigError(f"cannot parse config file {p}: {str(exc).splitlines()[0]}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {p} must hold a mapping, got {type(data).__name__}")
+    return data
+
+
+def _coerce(name: str, tp: Any, value: Any) -> Any:
+    """Coerce a JSON/YAML value to the field's annotated type (nested dataclasses included)."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _coerce(name, args[0], value)
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{name} must be a mapping")
+        return replace(tp(), value, prefix=f"{name}.")
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{name} must be a list, got {value!r}")
+        args = typing.get_args(tp)
+        inner = args[0] if args else Any
+        return tuple(_coerce(name, inner, v) for v in value)
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(f"{name} must be true or false, got {value!r}")
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int | float) or int(value) != value:
+            raise ConfigError(f"{name} must be an integer, got {value!r}")
+        return int(value)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{name} must be a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} must be a string, got {value!r}")
+        return value
+    return value
+
+
+def replace(cfg: T, values: Mapping[str, Any], *, prefix: str = "") -> T:
+    """Return ``cfg`` with ``values`` applied; unknown keys and bad types are ConfigErrors."""
+    assert dataclasses.is_dataclass(cfg)
+    hints = typing.get_type_hints(type(cfg))
+    fields = {f.name for f in dataclasses.fields(cfg)}
+    changes: dict[str, Any] = {}
+    for key, value in values.items():
+        if key not in fields:
+            raise ConfigError(
+                f"unknown config key {prefix}{key!r}; known: {', '.join(sorted(fields))}"
+            )
+        changes[key] = _coerce(f"{prefix}{key}", hints[key], value)
+    try:
+        return dataclasses.replace(cfg, **changes)  # type: ignore[type-var]
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def resolve(
+    factory: Callable[[str], T],
+    preset: str,
+    file: str | Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> T:
+    """Preset → file → flags (``None`` flags are ignored). Validation runs at each step."""
+    cfg = factory(check_preset(preset))
+    if file is not None:
+        cfg = replace(cfg, load_file(file))
+    if overrides:
+        cfg = replace(cfg, {k: v for k, v in overrides.items() if v is not None})
+    return cfg
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """JSON-able dict of a (nested) dataclass config; tuples become lists."""
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def from_dict(cls: type[T], data: Mapping[str, Any]) -> T:
+    """Rebuild a config saved by :func:`to_dict` (validated like any other)."""
+    hints = typing.get_type_hints(cls)
+    kwargs = {k: _coerce(k, hints[k], v) for k, v in data.items() if k in hints}
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def require(cond: bool, message: str) -> None:
+    """Raise :class:`ConfigError` with ``message`` unless ``cond``."""
+    if not cond:
+        raise ConfigError(message)

@@ -1,0 +1,253 @@
+"""``preprocess(config, data)``: materialize L0–L3 level tensors beside the raw arrays.
+
+For every shard group and level, ``levels/Lk`` is an array ``(N, C, size, size) uint8`` on
+the same episode slots as the raw frames (chunk = one frame, Zarr shard = one slot), made
+with :func:`graspsrl.datasets.disentangle_many` — the exact function the RL robots run
+online. Its attrs ``graspsrl_level`` record the level, ``size``, ``margin``, how many
+episodes of the shard are done (``episodes``) and the source commit they were made from
+(``source_committed`` and the checksums of the last episode).
+
+Work is split into blocks of episodes spread over worker processes; only the driver
+writes attrs, advancing ``episodes`` over the contiguous prefix of finished blocks. So a
+killed run loses at most unfinished blocks, a rerun continues after ``episodes``
+(idempotent), and when the dataset has grown only the new episodes are processed.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zarr
+from zarr.codecs import BloscCodec
+
+from graspsrl.collect.pool import Pool
+from graspsrl.config import require
+from graspsrl.datasets import schema
+from graspsrl.datasets.disentangle import LEVEL_CHANNELS, LEVELS, disentangle_many
+from graspsrl.errors import DatasetError
+
+BLOCK_EPISODES = 8
+
+
+@dataclass(frozen=True)
+class PreprocessConfig:
+    """What ``graspsrl preprocess`` materializes."""
+
+    levels: tuple[str, ...] = LEVELS
+    """Levels to write (any of L0, L1, L2, L3)."""
+    size: int = 128
+    """Output side [px] (the paper: 128)."""
+    margin: int = 15
+    """Focused-region margin around the target's bounding box [source px] (the paper: 15)."""
+    workers: int = 2
+    """Worker processes; 1 runs in this process."""
+    clevel: int = 3
+    """zstd level of the level arrays' blosc compression."""
+    overwrite: bool = False
+    """Rebuild levels made with other parameters instead of refusing."""
+
+    def __post_init__(self) -> None:
+        require(len(self.levels) > 0, "levels must name at least one level")
+        for lv in self.levels:
+            require(lv in LEVELS, f"unknown level {lv!r}; known: {', '.join(LEVELS)}")
+        require(len(set(self.levels)) == len(self.levels), "levels must not repeat")
+        require(16 <= self.size <= 512, f"size must be in 16..512, got {self.size}")
+        require(0 <= self.margin <= 200, f"margin must be in 0..200 px, got {self.margin}")
+        require(1 <= self.workers <= 64, f"workers must be in 1..64, got {self.workers}")
+        require(1 <= self.clevel <= 9, f"clevel must be in 1..9, got {self.clevel}")
+
+
+def parse_levels(text: str) -> tuple[str, ...]:
+    """``"L0,L3"`` -> ``("L0", "L3")`` (validated by PreprocessConfig)."""
+    return tuple(t.strip().upper() for t in text.split(",") if t.strip())
+
+
+def _level_params(cfg: PreprocessConfig, level: str) -> dict[str, Any]:
+    return {"level": level, "size": cfg.size, "margin": cfg.margin}
+
+
+def _prepare_arrays(
+    root: zarr.Group, cfg: PreprocessConfig
+) -> list[tuple[str, int, int]]:  # (shard, done, committed) per shard, done over all levels
+    """Create/resize ``levels/Lk`` per shard; return the episode range still to do."""
+    shards = root[schema.SHARDS]
+    assert isinstance(shards, zarr.Group)
+    todo = []
+    for name in sorted(k for k, _ in shards.groups()):
+        g = shards[name]
+        assert isinstance(g, zarr.Group)
+        info = dict(g.attrs[schema.SHARD_KEY])  # type: ignore[arg-type]
+        committed, slot = int(info["committed"]), int(info["slot_frames"])
+        rows = g["rgb"].shape[0]
+        levels = g.require_group("levels")
+        done = committed
+        for lv in cfg.levels:
+            c = LEVEL_CHANNELS[lv]
+            params = _level_params(cfg, lv)
+            if lv in levels:
+                arr = levels[lv]
+                assert isinstance(arr, zarr.Array)
+                old = dict(arr.attrs.get(schema.LEVEL_KEY, {}))  # type: ignore[arg-type]
+                same = all(old.get(k) == v for k, v in params.items())
+                if not same and not cfg.overwrite:
+                    raise DatasetError(
+                        f"{name}/levels/{lv} was made with size={old.get('size')} "
+                        f"margin={old.get('margin')}; pass --overwrite to rebuild it"
+                    )
+                if not same:
+                    del levels[lv]
+            if lv not in levels:
+                arr = levels.create_array(
+                    lv,
+                    shape=(rows, c, cfg.size, cfg.size),
+                    dtype="uint8",
+                    chunks=(1, c, cfg.size, cfg.size),
+                    shards=(slot, c, cfg.size, cfg.size),
+                    compressors=BloscCodec(cname="zstd", clevel=cfg.clevel, shuffle="noshuffle"),
+                    fill_value=0,
+                    dimension_names=("frame", "channel", "y", "x"),
+                )
+                arr.attrs[schema.LEVEL_KEY] = {**params, "episodes": 0, "source_committed": 0}
+            arr = levels[lv]
+            assert isinstance(arr, zarr.Array)
+            if arr.shape[0] < rows:
+                arr.resize((rows, *arr.shape[1:]))
+            n = int(dict(arr.attrs[schema.LEVEL_KEY])["episodes"])  # type: ignore[arg-type]
+            done = min(done, n)
+        todo.append((name, done, committed))
+    return todo
+
+
+def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> None:
+    """Compute the levels of the payload's blocks and write them as whole shards."""
+    from graspsrl.datasets.reader import open_dataset
+
+    ds = open_dataset(payload["path"])
+    root = zarr.open_group(zarr.storage.LocalStore(payload["path"]), mode="r+")
+    levels = tuple(payload["levels"])
+    size, margin = int(payload["size"]), int(payload["margin"])
+    robot_ids = ds.robot_ids
+    slot = ds.slot_frames
+    by_shard = {(e.shard, e.slot): e for e in ds.episodes}
+    for shard, lo, hi in payload["blocks"]:
+        g = root[f"{schema.SHARDS}/{shard}"]
+        assert isinstance(g, zarr.Group)
+        for e in range(lo, hi):
+            ep = by_shard[(shard, e)]
+            raw = ds.episode_arrays(ep.index, ("rgb", "mask", "target"))
+            n = ep.length + 1
+            bufs = {
+                lv: np.zeros((slot, LEVEL_CHANNELS[lv], size, size), np.uint8) for lv in levels
+            }
+            for t in range(n):
+                out = disentangle_many(
+                    raw["rgb"][t],
+                    raw["mask"][t],
+                    robot_ids=robot_ids,
+                    target_id=int(raw["target"][t]),
+                    levels=levels,
+                    size=size,
+                    margin=margin,
+                )
+                for lv in levels:
+                    bufs[lv][t] = out[lv]
+            for lv in levels:
+                g[f"levels/{lv}"][e * slot : (e + 1) * slot] = bufs[lv]
+        outbox.put({"event": "block", "shard": shard, "lo": lo, "hi": hi, "frames": 0})
+
+
+@dataclass
+class PreprocessResult:
+    episodes: int
+    frames: int
+    seconds: float
+    levels: tuple[str, ...]
+
+
+def preprocess(
+    cfg: PreprocessConfig,
+    data: str | Path,
+    *,
+    on_block: Callable[[int, int], None] | None = None,
+) -> PreprocessResult:
+    """Materialize ``cfg.levels`` for every committed episode of local dataset ``data``.
+
+    ``on_block(episodes_done, episodes_total)`` is called as blocks finish.
+    """
+    from graspsrl.datasets.reader import open_dataset
+
+    if "://" in str(data):
+        raise DatasetError("preprocess writes into the dataset: give a local path, not a URL")
+    ds = open_dataset(data)  # validates it is a dataset
+    root = zarr.open_group(zarr.storage.LocalStore(str(data)), mode="r+")
+    todo = _prepare_arrays(root, cfg)
+    lengths = {(e.shard, e.slot): e.length for e in ds.episodes}
+    blocks = [
+        (shard, lo, min(lo + BLOCK_EPISODES, hi))
+        for shard, done, hi in todo
+        for lo in range(done, hi, BLOCK_EPISODES)
+    ]
+    total = sum(hi - lo for _, lo, hi in blocks)
+    t0 = time.perf_counter()
+    if on_block is not None:
+        on_block(0, total)
+    workers = min(cfg.workers, max(1, len(blocks)))
+    payloads = [
+        {
+            "path": str(data),
+            "levels": list(cfg.levels),
+            "size": cfg.size,
+            "margin": cfg.margin,
+            "blocks": blocks[k::workers],
+        }
+        for k in range(workers)
+    ]
+    finished: dict[str, set[tuple[int, int]]] = {s: set() for s, _, _ in todo}
+    prefix = {s: done for s, done, _ in todo}
+    committed = {s: hi for s, _, hi in todo}
+    done_eps = frames = 0
+    if blocks:
+        backend = "inline" if workers == 1 else "process"
+        with Pool(_worker, payloads, backend=backend) as pool:
+            for msg in pool.messages():
+                shard, lo, hi = msg["shard"], int(msg["lo"]), int(msg["hi"])
+                finished[shard].add((lo, hi))
+                _advance(root, shard, cfg, finished[shard], prefix, committed[shard])
+                done_eps += hi - lo
+                frames += sum(lengths[(shard, e)] + 1 for e in range(lo, hi))
+                if on_block is not None:
+                    on_block(done_eps, total)
+    return PreprocessResult(done_eps, frames, time.perf_counter() - t0, cfg.levels)
+
+
+def _advance(
+    root: zarr.Group,
+    shard: str,
+    cfg: PreprocessConfig,
+    finished: set[tuple[int, int]],
+    prefix: dict[str, int],
+    committed: int,
+) -> None:
+    """Move the shard's recorded ``episodes`` over the contiguous run of finished blocks."""
+    moved = False
+    while True:
+        nxt = next((b for b in finished if b[0] == prefix[shard]), None)
+        if nxt is None:
+            break
+        finished.discard(nxt)
+        prefix[shard] = nxt[1]
+        moved = True
+    if not moved:
+        return
+    for lv in cfg.levels:
+        arr = root[f"{schema.SHARDS}/{shard}/levels/{lv}"]
+        info = dict(arr.attrs[schema.LEVEL_KEY])  # type: ignore[arg-type]
+        info.update(_level_params(cfg, lv))
+        info["episodes"] = max(int(info["episodes"]), prefix[shard])
+        info["source_committed"] = committed
+        arr.attrs[schema.LEVEL_KEY] = info

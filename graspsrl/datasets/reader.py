@@ -1,0 +1,252 @@
+"""Reading a graspsrl dataset from a local path or any fsspec URL.
+
+>>> ds = open_dataset("data/train")          # or "file:///abs/data/train", "memory://d"
+>>> ds.episodes[0]                           # EpisodeRecord(index=0, shard='w000', start=0, ...)
+>>> ds.frame(0)["rgb"].shape                 # (360, 360, 3)
+>>> next(ds.transitions(level="L3")).obs.shape   # (12, 128, 128)
+
+Only committed episodes are visible (see :mod:`graspsrl.datasets.schema`). Global frame
+indices are compact: episode k's frames are ``start .. start + length`` in commit order,
+shard by shard.
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections.abc import Iterator, Sequence
+from functools import cached_property
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import zarr
+
+from graspsrl.datasets import schema
+from graspsrl.errors import DatasetError
+
+
+class EpisodeRecord(NamedTuple):
+    """One committed episode. ``start`` is the global index of its first frame."""
+
+    index: int
+    shard: str
+    start: int
+    length: int
+    success: bool
+    target: int
+    objects: tuple[int, ...]
+    seed: int
+    slot: int  # episode index within its shard (its frames live in slot·S ..)
+    checksum: int
+
+
+class Transition(NamedTuple):
+    """(x_t, s_t, a_t, r_t, x_{t+1}, s_{t+1}, done_t) of one step of one episode."""
+
+    obs: np.ndarray  # (H,W,3) rgb, or (C,128,128) level tensor
+    state: np.ndarray  # (2,)
+    action: np.ndarray  # (6,)
+    reward: float
+    next_obs: np.ndarray
+    next_state: np.ndarray
+    done: bool
+    episode: int
+
+
+def _open_root(url: str | Path) -> zarr.Group:
+    text = str(url)
+    if "://" not in text:
+        p = Path(text)
+        if not p.exists():
+            raise DatasetError(f"dataset not found: {p}")
+        if not (p / "zarr.json").is_file():
+            raise DatasetError(f"{p} is not a graspsrl dataset (no zarr.json)")
+        store: Any = zarr.storage.LocalStore(str(p), read_only=True)
+    else:
+        try:
+            store = zarr.storage.FsspecStore.from_url(text, read_only=True)
+        except Exception as exc:  # noqa: BLE001 - any fsspec failure is one line
+            raise DatasetError(f"cannot open {text}: {exc}") from None
+    try:
+        root = zarr.open_group(store, mode="r", zarr_format=3)
+    except Exception:  # noqa: BLE001
+        raise DatasetError(f"{text} is not a graspsrl dataset (no Zarr v3 group)") from None
+    return root
+
+
+class GraspDataset:
+    """A read-only view of the committed part of a dataset."""
+
+    def __init__(self, url: str | Path):
+        self.url = str(url)
+        self.root = _open_root(url)
+        meta = self.root.attrs.get(schema.META_KEY)
+        if not isinstance(meta, dict):
+            raise DatasetError(f"{self.url} is not a graspsrl dataset (no graspsrl attrs)")
+        if meta.get("schema_version") != schema.SCHEMA_VERSION:
+            raise DatasetError(
+                f"{self.url} has schema version {meta.get('schema_version')!r}; "
+                f"this graspsrl reads {schema.SCHEMA_VERSION}"
+            )
+        self.meta: dict[str, Any] = meta
+        try:
+            shards_group = self.root[schema.SHARDS]
+        except KeyError:
+            raise DatasetError(f"{self.url} has no shards group") from None
+        assert isinstance(shards_group, zarr.Group)
+        self._shards: dict[str, zarr.Group] = {}
+        for name in sorted(k for k, _ in shards_group.groups()):
+            g = shards_group[name]
+            assert isinstance(g, zarr.Group)
+            self._shards[name] = g
+        self.episodes: list[EpisodeRecord] = self._load_episodes()
+        self._starts = [e.start for e in self.episodes]
+        self.num_frames = sum(e.length + 1 for e in self.episodes)
+
+    # -- metadata ---------------------------------------------------------------------
+    @property
+    def shards(self) -> tuple[str, ...]:
+        return tuple(self._shards)
+
+    @property
+    def robot_ids(self) -> tuple[int, ...]:
+        return tuple(int(i) for i in self.meta.get("robot_ids", ()))
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return dict(self.meta.get("config", {}))
+
+    @property
+    def slot_frames(self) -> int:
+        return int(self.meta["slot_frames"])
+
+    def shard_info(self, shard: str) -> dict[str, Any]:
+        return dict(self._shards[shard].attrs[schema.SHARD_KEY])  # type: ignore[arg-type]
+
+    def _load_episodes(self) -> list[EpisodeRecord]:
+        records: list[EpisodeRecord] = []
+        start = 0
+        for name, g in self._shards.items():
+            try:
+                info = dict(g.attrs[schema.SHARD_KEY])  # type: ignore[arg-type]
+                n = int(info["committed"])
+                cols = {k: np.asarray(g[f"episodes/{k}"][:n]) for k in schema.EPISODE_FIELDS}
+                objects = np.asarray(g["episodes/objects"][:n])
+            except Exception as exc:  # noqa: BLE001 - damaged table: one line
+                raise DatasetError(f"episode table of shard {name} is unreadable: {exc}") from None
+            for e in range(n):
+                length = int(cols["length"][e])
+                records.append(
+                    EpisodeRecord(
+                        index=len(records),
+                        shard=name,
+                        start=start,
+                        length=length,
+                        success=bool(cols["success"][e]),
+                        target=int(cols["target"][e]),
+                        objects=tuple(int(o) for o in objects[e] if o >= 0),
+                        seed=int(cols["seed"][e]),
+                        slot=e,
+                        checksum=int(cols["checksum"][e]),
+                    )
+                )
+                start += length + 1
+        return records
+
+    @cached_property
+    def levels(self) -> tuple[str, ...]:
+        """Levels materialized for every committed episode of every shard."""
+        names: set[str] | None = None
+        for name, g in self._shards.items():
+            have: set[str] = set()
+            n = self.shard_info(name)["committed"]
+            if "levels" in g:
+                lv = g["levels"]
+                assert isinstance(lv, zarr.Group)
+                for k, arr in lv.arrays():
+                    info = arr.attrs.get(schema.LEVEL_KEY, {})
+                    if isinstance(info, dict) and int(info.get("episodes", 0)) >= n:
+                        have.add(k)
+            names = have if names is None else names & have
+        return tuple(sorted(names or ()))
+
+    # -- addressing -------------------------------------------------------------------
+    def locate(self, i: int) -> tuple[EpisodeRecord, int]:
+        """Global frame index -> (episode, step within it)."""
+        if not 0 <= i < self.num_frames:
+            raise DatasetError(f"frame {i} out of range (dataset has {self.num_frames} frames)")
+        k = bisect.bisect_right(self._starts, i) - 1
+        ep = self.episodes[k]
+        return ep, i - ep.start
+
+    def _row(self, ep: EpisodeRecord, t: int) -> int:
+        return ep.slot * self.slot_frames + t
+
+    def _read(self, shard: str, name: str, sel: Any) -> np.ndarray:
+        try:
+            return np.asarray(self._shards[shard][name][sel])
+        except KeyError:
+            raise DatasetError(f"shard {shard} has no array {name!r}") from None
+        except Exception as exc:  # noqa: BLE001 - decode failure of a damaged chunk
+            raise DatasetError(
+                f"corrupt data in {shard}/{name}: {type(exc).__name__}; run `graspsrl validate`"
+            ) from None
+
+    def frame(self, i: int) -> dict[str, np.ndarray]:
+        """All raw arrays of global frame ``i`` (truth arrays under ``truth/…``)."""
+        ep, t = self.locate(i)
+        row = self._row(ep, t)
+        return {name: self._read(ep.shard, name, row) for name in schema.ALL_FRAME_ARRAYS}
+
+    def episode_arrays(self, k: int, names: Sequence[str] = schema.ALL_FRAME_ARRAYS) -> dict[str, np.ndarray]:
+        """Arrays of episode ``k`` with length+1 rows each (one read per array)."""
+        ep = self.episodes[k]
+        lo = self._row(ep, 0)
+        return {n: self._read(ep.shard, n, slice(lo, lo + ep.length + 1)) for n in names}
+
+    def level(self, name: str, i: int) -> np.ndarray:
+        """Level tensor (C,128,128) uint8 of global frame ``i``."""
+        self._require_level(name)
+        ep, t = self.locate(i)
+        return self._read(ep.shard, f"levels/{name}", self._row(ep, t))
+
+    def _require_level(self, name: str) -> None:
+        if name not in self.levels:
+            have = ", ".join(self.levels) or "none"
+            raise DatasetError(
+                f"level {name} is not materialized in {self.url} (have: {have}); "
+                f"run `graspsrl preprocess {self.url} --levels {name}`"
+            )
+
+    def transitions(self, level: str | None = None) -> Iterator[Transition]:
+        """Every step of every committed episode, the last step of each included."""
+        if level is not None:
+            self._require_level(level)
+        key = "rgb" if level is None else f"levels/{level}"
+        for ep in self.episodes:
+            arrs = self.episode_arrays(ep.index, (key, "state", "action", "reward", "done"))
+            x = arrs[key]
+            for t in range(ep.length):
+                yield Transition(
+                    obs=x[t],
+                    state=arrs["state"][t],
+                    action=arrs["action"][t],
+                    reward=float(arrs["reward"][t]),
+                    next_obs=x[t + 1],
+                    next_state=arrs["state"][t + 1],
+                    done=bool(arrs["done"][t]),
+                    episode=ep.index,
+                )
+
+    def torch_dataset(
+        self, level: str = "L3", kind: str = "frames", episodes: Sequence[int] | None = None
+    ) -> Any:
+        """A map-style ``torch.utils.data.Dataset`` of frames or transitions (see torchdata)."""
+        from graspsrl.datasets.torchdata import LevelDataset
+
+        return LevelDataset(self, level=level, kind=kind, episodes=episodes)
+
+
+def open_dataset(url: str | Path) -> GraspDataset:
+    """Open a dataset (local path or fsspec URL); only committed episodes are visible."""
+    return GraspDataset(url)

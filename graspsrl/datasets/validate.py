@@ -1,0 +1,105 @@
+"""``validate(url)``: read every committed chunk and check schema, shapes, dtypes, table.
+
+Returns a list of problems (empty = valid). Each problem is one line naming the shard,
+array and episode. Decoding failures (truncated or zeroed chunks), missing arrays, bad
+attrs, and silent corruption (a chunk that decodes to other bytes, caught by the episode
+checksum) are all reported; nothing raises.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import zarr
+
+from graspsrl.datasets import schema
+from graspsrl.datasets.writer import episode_checksum
+from graspsrl.errors import DatasetError
+
+
+def _check_shard(ds: Any, name: str, problems: list[str]) -> int:
+    g: zarr.Group = ds._shards[name]
+    try:
+        info = dict(g.attrs[schema.SHARD_KEY])
+        committed = int(info["committed"])
+        slot = int(info["slot_frames"])
+    except Exception:  # noqa: BLE001
+        problems.append(f"{name}: missing or bad shard attrs")
+        return 0
+    cfg = ds.meta.get("config", {}).get("world", {})
+    layout = schema.frame_layout(int(cfg.get("height", 0)), int(cfg.get("width", 0)))
+    arrays: dict[str, Any] = {}
+    for key, (dtype, shape, _dims) in layout.items():
+        try:
+            arr = g[key]
+        except KeyError:
+            problems.append(f"{name}/{key}: array missing")
+            continue
+        if str(arr.dtype) != dtype or tuple(arr.shape[1:]) != shape:
+            problems.append(
+                f"{name}/{key}: expected {dtype}{shape}, found {arr.dtype}{tuple(arr.shape[1:])}"
+            )
+            continue
+        if arr.shape[0] < committed * slot:
+            problems.append(f"{name}/{key}: {arr.shape[0]} rows < {committed} committed slots")
+            continue
+        arrays[key] = arr
+    table: dict[str, np.ndarray] = {}
+    for key in (*schema.EPISODE_FIELDS, "objects"):
+        try:
+            table[key] = np.asarray(g[f"episodes/{key}"][:committed])
+        except KeyError:
+            problems.append(f"{name}/episodes/{key}: array missing")
+        except Exception as exc:  # noqa: BLE001
+            problems.append(f"{name}/episodes/{key}: unreadable ({type(exc).__name__})")
+    if "length" not in table:
+        return committed
+    for e in range(committed):
+        length = int(table["length"][e])
+        if not 1 <= length < slot:
+            problems.append(f"{name} episode {e}: length {length} outside 1..{slot - 1}")
+            continue
+        lo = e * slot
+        frames: dict[str, np.ndarray] = {}
+        for key, arr in arrays.items():
+            try:
+                frames[key] = np.asarray(arr[lo : lo + length + 1])
+            except Exception as exc:  # noqa: BLE001 - corrupt chunk
+                problems.append(f"{name}/{key} episode {e}: corrupt chunk ({type(exc).__name__})")
+        if all(k in frames for k in ("rgb", "mask", "action", "reward")) and "checksum" in table:
+            if episode_checksum(frames, length + 1) != int(table["checksum"][e]):
+                problems.append(f"{name} episode {e}: frames do not match their checksum")
+        if "done" in frames and not bool(frames["done"][length - 1]):
+            problems.append(f"{name} episode {e}: last step is not marked done")
+    return committed
+
+
+def validate(url: str) -> dict[str, Any]:
+    """Check a dataset; returns ``{"ok", "episodes", "frames", "problems"}``.
+
+    Opening failures (not a dataset, wrong schema) raise :class:`DatasetError`.
+    """
+    from graspsrl.datasets.reader import GraspDataset
+
+    problems: list[str] = []
+    try:
+        ds = GraspDataset(url)
+    except DatasetError as exc:
+        if "episode table" not in str(exc):
+            raise
+        problems.append(str(exc))
+        return {"ok": False, "episodes": 0, "frames": 0, "problems": problems}
+    for key in ("config", "camera", "split", "versions", "slot_frames"):
+        if key not in ds.meta:
+            problems.append(f"root attrs: missing {key!r}")
+    if not ds.shards:
+        problems.append("no shards")
+    for name in ds.shards:
+        _check_shard(ds, name, problems)
+    return {
+        "ok": not problems,
+        "episodes": len(ds.episodes),
+        "frames": ds.num_frames,
+        "problems": problems,
+    }

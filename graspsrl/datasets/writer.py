@@ -1,0 +1,243 @@
+"""Crash-safe writing of a graspsrl dataset: one :class:`ShardWriter` per worker.
+
+The layout and the commit protocol are drawn in :mod:`graspsrl.datasets.schema`. A writer
+owns one shard group; it appends whole episodes (:class:`EpisodeData`) and makes each one
+visible with a single atomic attrs write after its frames and table row are on disk.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zarr
+from zarr.codecs import BloscCodec
+
+from graspsrl.datasets import schema
+from graspsrl.errors import DatasetError
+
+_GROW_SLOTS = 64  # capacity grows by this many episode slots (one metadata write each time)
+
+
+@dataclass
+class EpisodeData:
+    """One finished episode of L steps, as the collector hands it to a writer.
+
+    Frame arrays have L+1 rows (x_0..x_L); step arrays have L rows.
+    """
+
+    rgb: np.ndarray  # (L+1, H, W, 3) uint8
+    mask: np.ndarray  # (L+1, H, W) int16
+    state: np.ndarray  # (L+1, 2) float32
+    action: np.ndarray  # (L, 6) float32
+    reward: np.ndarray  # (L,) float32
+    done: np.ndarray  # (L,) bool
+    target: int
+    gripper_pose: np.ndarray  # (L+1, 4) float32
+    target_pose: np.ndarray  # (L+1, 7) float32
+    grasped: np.ndarray  # (L+1,) bool
+    success: bool
+    objects: tuple[int, ...]
+    seed: int
+
+    @property
+    def length(self) -> int:
+        return int(self.action.shape[0])
+
+    def frames(self, slot_frames: int) -> dict[str, np.ndarray]:
+        """Per-array buffers of exactly ``slot_frames`` rows (zero padded past frame L)."""
+        n = self.length + 1
+        if n > slot_frames:
+            raise DatasetError(f"episode of {self.length} steps exceeds the slot of {slot_frames}")
+        step_pad = np.zeros((1, 6), np.float32)
+        rows = {
+            "rgb": self.rgb,
+            "mask": self.mask,
+            "state": self.state,
+            "action": np.concatenate([self.action, step_pad]),
+            "reward": np.concatenate([self.reward, np.zeros(1, np.float32)]),
+            "done": np.concatenate([self.done, np.ones(1, bool)]),
+            "target": np.full(n, self.target, np.int32),
+            "truth/gripper_pose": self.gripper_pose,
+            "truth/target_pose": self.target_pose,
+            "truth/grasped": self.grasped,
+        }
+        out = {}
+        for name, arr in rows.items():
+            buf = np.zeros((slot_frames, *arr.shape[1:]), dtype=arr.dtype)
+            buf[:n] = arr
+            out[name] = buf
+        return out
+
+
+def episode_checksum(frames: dict[str, np.ndarray], n: int) -> int:
+    """CRC32 over the first ``n`` rows of rgb, mask, action and reward (detects silent loss)."""
+    crc = 0
+    for name in ("rgb", "mask", "action", "reward"):
+        crc = zlib.crc32(np.ascontiguousarray(frames[name][:n]).tobytes(), crc)
+    return crc
+
+
+def compressor(name: str, clevel: int) -> BloscCodec:
+    """Lossless blosc for frame arrays; byte shuffle helps the int16 mask, not uint8 rgb."""
+    shuffle = "noshuffle" if name == "rgb" else "shuffle"
+    return BloscCodec(cname="zstd", clevel=clevel, shuffle=shuffle)
+
+
+def is_dataset(path: Path) -> bool:
+    meta = path / "zarr.json"
+    if not meta.is_file():
+        return False
+    try:
+        return schema.META_KEY in json.loads(meta.read_text()).get("attributes", {})
+    except (OSError, ValueError):
+        return False
+
+
+def create_dataset(path: str | Path, meta: dict[str, Any], *, overwrite: bool = False) -> None:
+    """Create the root group with ``attrs["graspsrl"] = meta``.
+
+    An existing path is refused unless ``overwrite`` (and even then only an existing
+    graspsrl dataset or an empty directory is removed).
+    """
+    p = Path(path)
+    if p.exists():
+        if not overwrite:
+            raise DatasetError(f"{p} already exists; pass --resume to continue it or --overwrite")
+        if p.is_dir() and (is_dataset(p) or not any(p.iterdir())):
+            shutil.rmtree(p)
+        else:
+            raise DatasetError(f"refusing to overwrite {p}: it is not a graspsrl dataset")
+    root = zarr.open_group(zarr.storage.LocalStore(str(p)), mode="w-", zarr_format=3)
+    root.attrs[schema.META_KEY] = meta
+    root.create_group(schema.SHARDS)
+
+
+class ShardWriter:
+    """Appends committed episodes to ``shards/wKKK`` of a local dataset.
+
+    ``ShardWriter(path, worker=k, ...)`` creates the group (first use) or reopens it and
+    continues after its last committed episode; rows past it (a killed run) are overwritten.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        worker: int,
+        height: int,
+        width: int,
+        slot_frames: int,
+        max_objects: int,
+        clevel: int = 5,
+        seed: int = 0,
+    ) -> None:
+        self.slot_frames = slot_frames
+        self.max_objects = max_objects
+        root = zarr.open_group(zarr.storage.LocalStore(str(path)), mode="r+")
+        shards = root[schema.SHARDS]
+        assert isinstance(shards, zarr.Group)
+        name = schema.shard_name(worker)
+        if name in shards:
+            group = shards[name]
+            assert isinstance(group, zarr.Group)
+            self.group = group
+            info = dict(group.attrs[schema.SHARD_KEY])  # type: ignore[arg-type]
+            if info["slot_frames"] != slot_frames:
+                raise DatasetError(f"shard {name} was written with another slot size")
+            self.committed = int(info["committed"])
+        else:
+            self.group = shards.create_group(name)
+            self._create_arrays(height, width, clevel)
+            self.committed = 0
+            self.group.attrs[schema.SHARD_KEY] = {
+                "worker": worker,
+                "seed": seed,
+                "committed": 0,
+                "slot_frames": slot_frames,
+            }
+        self.name = name
+        self._arrays = {k: self.group[k] for k in schema.ALL_FRAME_ARRAYS}
+        self._table = {k: self.group[f"episodes/{k}"] for k in (*schema.EPISODE_FIELDS, "objects")}
+
+    def _create_arrays(self, height: int, width: int, clevel: int) -> None:
+        s = self.slot_frames
+        cap = _GROW_SLOTS
+        for name, (dtype, shape, dims) in schema.frame_layout(height, width).items():
+            big = len(shape) >= 2
+            self.group.create_array(
+                name,
+                shape=(cap * s, *shape),
+                dtype=dtype,
+                chunks=(1, *shape) if big else (s, *shape),
+                shards=(s, *shape) if big else None,
+                compressors=compressor(name, clevel) if big else BloscCodec(cname="zstd", clevel=3),
+                fill_value=0,
+                dimension_names=dims,
+            )
+        table = {
+            "length": "int32",
+            "success": "bool",
+            "target": "int32",
+            "seed": "uint32",
+            "checksum": "uint32",
+        }
+        for name, dtype in table.items():
+            self.group.create_array(
+                f"episodes/{name}",
+                shape=(cap,),
+                dtype=dtype,
+                chunks=(256,),
+                fill_value=0,
+                dimension_names=("episode",),
+            )
+        self.group.create_array(
+            "episodes/objects",
+            shape=(cap, self.max_objects),
+            dtype="int16",
+            chunks=(256, self.max_objects),
+            fill_value=-1,
+            dimension_names=("episode", "object"),
+        )
+
+    def _ensure_capacity(self, slots: int) -> None:
+        arr = self._arrays["rgb"]
+        if arr.shape[0] >= slots * self.slot_frames:
+            return
+        new_slots = (slots // _GROW_SLOTS + 1) * _GROW_SLOTS
+        for a in self._arrays.values():
+            a.resize((new_slots * self.slot_frames, *a.shape[1:]))
+        for t in self._table.values():
+            t.resize((new_slots, *t.shape[1:]))
+
+    def append(self, episode: EpisodeData) -> int:
+        """Write ``episode`` and commit it; returns its index within this shard."""
+        e = self.committed
+        self._ensure_capacity(e + 1)
+        frames = episode.frames(self.slot_frames)
+        lo, hi = e * self.slot_frames, (e + 1) * self.slot_frames
+        for name, buf in frames.items():  # whole shards / whole chunks: no read-modify-write
+            self._arrays[name][lo:hi] = buf
+        objects = np.full(self.max_objects, -1, np.int16)
+        objs = np.asarray(episode.objects[: self.max_objects], np.int16)
+        objects[: objs.size] = objs
+        row = {
+            "length": episode.length,
+            "success": bool(episode.success),
+            "target": int(episode.target),
+            "seed": int(episode.seed) & 0xFFFFFFFF,
+            "checksum": episode_checksum(frames, episode.length + 1),
+        }
+        for name, value in row.items():
+            self._table[name][e] = value
+        self._table["objects"][e] = objects
+        self.committed = e + 1
+        info = dict(self.group.attrs[schema.SHARD_KEY])  # type: ignore[arg-type]
+        info["committed"] = self.committed
+        self.group.attrs[schema.SHARD_KEY] = info  # the commit record: one atomic file write
+        return e
