@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import typer
@@ -60,14 +61,13 @@ def collect_cmd(
         if resume and out.exists():
             from graspsrl.datasets.reader import open_dataset
 
-            try:
+            with contextlib.suppress(Exception):  # collect() reports a bad dataset itself
                 bar.update(task, completed=len(open_dataset(out).episodes))
-            except Exception:  # noqa: BLE001 - collect() reports a bad dataset itself
-                pass
         result = collect(cfg, out, resume=resume, overwrite=overwrite, on_episode=on_episode)
     info = summary(str(out))
+    new = result.episodes - result.committed_before
     console.print(
-        f"[green]committed {info['episodes']} episodes[/] ({result.episodes - result.committed_before} new) "
+        f"[green]committed {info['episodes']} episodes[/] ({new} new) "
         f"in {result.seconds:.1f} s → {out}"
     )
     _print_summary(info)

@@ -219,6 +219,8 @@ def collect(
             raise DatasetError(f"cannot resume {path}: it is not a graspsrl dataset")
         cfg = resume_config(path, cfg)
     else:
+        if path.exists() and not overwrite:
+            create_dataset(path, {}, overwrite=False)  # raises the one-line "exists" error
         create_dataset(path, dataset_meta(cfg), overwrite=overwrite)
     _, committed = _existing_committed(path)
     before = sum(committed.values())

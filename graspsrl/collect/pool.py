@@ -108,9 +108,9 @@ class Pool:
         for proc in self._procs:
             proc.join(timeout=5)
         for q in [*self._inboxes, self._outbox]:
-            if hasattr(q, "cancel_join_thread"):
-                q.cancel_join_thread()
+            if hasattr(q, "close"):
                 q.close()
+                q.join_thread()
 
     def send(self, index: int, message: Any) -> None:
         self._inboxes[index].put(message)
@@ -129,18 +129,18 @@ class Pool:
             try:
                 msg = self._outbox.get(timeout=poll_s)
             except queue_mod.Empty:
-                for i in sorted(running):
-                    proc = self._procs[i]
-                    if not proc.is_alive():
-                        # Drain what it sent before dying, then report it.
-                        yield from self._drain(running)
-                        if i in running:
-                            raise WorkerError(
-                                f"worker {i} died (exit code {proc.exitcode}); "
-                                "committed work is kept"
-                            )
+                msg = None
+            if msg is not None:
+                yield from self._handle(msg, running)
                 continue
-            yield from self._handle(msg, running)
+            for i in sorted(running):
+                proc = self._procs[i]
+                if not proc.is_alive():
+                    yield from self._drain(running)  # what it sent before dying
+                    if i in running:
+                        raise WorkerError(
+                            f"worker {i} died (exit code {proc.exitcode}); committed work is kept"
+                        )
 
     def _drain(self, running: set[int]) -> Iterator[dict[str, Any]]:
         while True:

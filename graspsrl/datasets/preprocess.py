@@ -81,9 +81,9 @@ def _prepare_arrays(
     for name in sorted(k for k, _ in shards.groups()):
         g = shards[name]
         assert isinstance(g, zarr.Group)
-        info = dict(g.attrs[schema.SHARD_KEY])  # type: ignore[arg-type]
+        info = schema.attrs(g, schema.SHARD_KEY)
         committed, slot = int(info["committed"]), int(info["slot_frames"])
-        rows = g["rgb"].shape[0]
+        rows = schema.array(g, "rgb").shape[0]
         levels = g.require_group("levels")
         done = committed
         for lv in cfg.levels:
@@ -141,9 +141,7 @@ def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> Non
             ep = by_shard[(shard, e)]
             raw = ds.episode_arrays(ep.index, ("rgb", "mask", "target"))
             n = ep.length + 1
-            bufs = {
-                lv: np.zeros((slot, LEVEL_CHANNELS[lv], size, size), np.uint8) for lv in levels
-            }
+            bufs = {lv: np.zeros((slot, LEVEL_CHANNELS[lv], size, size), np.uint8) for lv in levels}
             for t in range(n):
                 out = disentangle_many(
                     raw["rgb"][t],
@@ -157,7 +155,7 @@ def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> Non
                 for lv in levels:
                     bufs[lv][t] = out[lv]
             for lv in levels:
-                g[f"levels/{lv}"][e * slot : (e + 1) * slot] = bufs[lv]
+                schema.array(g, f"levels/{lv}")[e * slot : (e + 1) * slot] = bufs[lv]
         outbox.put({"event": "block", "shard": shard, "lo": lo, "hi": hi, "frames": 0})
 
 
@@ -245,8 +243,8 @@ def _advance(
     if not moved:
         return
     for lv in cfg.levels:
-        arr = root[f"{schema.SHARDS}/{shard}/levels/{lv}"]
-        info = dict(arr.attrs[schema.LEVEL_KEY])  # type: ignore[arg-type]
+        arr = schema.array(root, f"{schema.SHARDS}/{shard}/levels/{lv}")
+        info = schema.attrs(arr, schema.LEVEL_KEY)
         info.update(_level_params(cfg, lv))
         info["episodes"] = max(int(info["episodes"]), prefix[shard])
         info["source_committed"] = committed

@@ -28,7 +28,7 @@ from graspsrl.errors import DatasetError
 class EpisodeRecord(NamedTuple):
     """One committed episode. ``start`` is the global index of its first frame."""
 
-    index: int
+    index: int  # type: ignore[assignment]  # a field named like tuple.index, as in the schema
     shard: str
     start: int
     length: int
@@ -128,10 +128,12 @@ class GraspDataset:
         start = 0
         for name, g in self._shards.items():
             try:
-                info = dict(g.attrs[schema.SHARD_KEY])  # type: ignore[arg-type]
-                n = int(info["committed"])
-                cols = {k: np.asarray(g[f"episodes/{k}"][:n]) for k in schema.EPISODE_FIELDS}
-                objects = np.asarray(g["episodes/objects"][:n])
+                n = int(schema.attrs(g, schema.SHARD_KEY)["committed"])
+                cols = {
+                    k: np.asarray(schema.array(g, f"episodes/{k}")[:n])
+                    for k in schema.EPISODE_FIELDS
+                }
+                objects = np.asarray(schema.array(g, "episodes/objects")[:n])
             except Exception as exc:  # noqa: BLE001 - damaged table: one line
                 raise DatasetError(f"episode table of shard {name} is unreadable: {exc}") from None
             for e in range(n):
@@ -198,7 +200,9 @@ class GraspDataset:
         row = self._row(ep, t)
         return {name: self._read(ep.shard, name, row) for name in schema.ALL_FRAME_ARRAYS}
 
-    def episode_arrays(self, k: int, names: Sequence[str] = schema.ALL_FRAME_ARRAYS) -> dict[str, np.ndarray]:
+    def episode_arrays(
+        self, k: int, names: Sequence[str] = schema.ALL_FRAME_ARRAYS
+    ) -> dict[str, np.ndarray]:
         """Arrays of episode ``k`` with length+1 rows each (one read per array)."""
         ep = self.episodes[k]
         lo = self._row(ep, 0)

@@ -34,6 +34,8 @@ replaces each file atomically, so a kill at any moment leaves either the old or 
 
 from __future__ import annotations
 
+from typing import Any
+
 SCHEMA_VERSION = 1
 META_KEY = "graspsrl"
 SHARD_KEY = "graspsrl_shard"
@@ -47,7 +49,9 @@ EPISODE_FIELDS = ("length", "success", "target", "seed", "checksum")
 ALL_FRAME_ARRAYS = FRAME_ARRAYS + TRUTH_ARRAYS
 
 
-def frame_layout(height: int, width: int) -> dict[str, tuple[str, tuple[int, ...], tuple[str, ...]]]:
+def frame_layout(
+    height: int, width: int
+) -> dict[str, tuple[str, tuple[int, ...], tuple[str, ...]]]:
     """Array name -> (dtype, per-frame shape, dimension names) for one shard group."""
     return {
         "rgb": ("uint8", (height, width, 3), ("frame", "y", "x", "channel")),
@@ -65,3 +69,25 @@ def frame_layout(height: int, width: int) -> dict[str, tuple[str, tuple[int, ...
 
 def shard_name(worker: int) -> str:
     return f"w{worker:03d}"
+
+
+def array(group: Any, key: str) -> Any:
+    """``group[key]`` as a ``zarr.Array`` (KeyError when missing, DatasetError when a group)."""
+    import zarr
+
+    from graspsrl.errors import DatasetError
+
+    node = group[key]
+    if not isinstance(node, zarr.Array):
+        raise DatasetError(f"{key} is a group, expected an array")
+    return node
+
+
+def attrs(node: Any, key: str) -> dict[str, Any]:
+    """The JSON object stored under ``node.attrs[key]`` as a plain dict."""
+    value = node.attrs[key]
+    if not isinstance(value, dict):
+        from graspsrl.errors import DatasetError
+
+        raise DatasetError(f"attrs {key!r} is not a JSON object")
+    return dict(value)

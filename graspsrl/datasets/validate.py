@@ -18,60 +18,78 @@ from graspsrl.datasets.writer import episode_checksum
 from graspsrl.errors import DatasetError
 
 
-def _check_shard(ds: Any, name: str, problems: list[str]) -> int:
-    g: zarr.Group = ds._shards[name]
-    try:
-        info = dict(g.attrs[schema.SHARD_KEY])
-        committed = int(info["committed"])
-        slot = int(info["slot_frames"])
-    except Exception:  # noqa: BLE001
-        problems.append(f"{name}: missing or bad shard attrs")
-        return 0
+def _shard_arrays(ds: Any, g: zarr.Group, name: str, rows: int, problems: list[str]) -> dict:
+    """The shard's frame arrays whose dtype and shape match the schema."""
     cfg = ds.meta.get("config", {}).get("world", {})
     layout = schema.frame_layout(int(cfg.get("height", 0)), int(cfg.get("width", 0)))
     arrays: dict[str, Any] = {}
     for key, (dtype, shape, _dims) in layout.items():
         try:
-            arr = g[key]
+            arr = schema.array(g, key)
         except KeyError:
             problems.append(f"{name}/{key}: array missing")
             continue
+        found = f"{arr.dtype}{tuple(arr.shape[1:])}"
         if str(arr.dtype) != dtype or tuple(arr.shape[1:]) != shape:
-            problems.append(
-                f"{name}/{key}: expected {dtype}{shape}, found {arr.dtype}{tuple(arr.shape[1:])}"
-            )
-            continue
-        if arr.shape[0] < committed * slot:
-            problems.append(f"{name}/{key}: {arr.shape[0]} rows < {committed} committed slots")
-            continue
-        arrays[key] = arr
+            problems.append(f"{name}/{key}: expected {dtype}{shape}, found {found}")
+        elif arr.shape[0] < rows:
+            problems.append(f"{name}/{key}: {arr.shape[0]} rows < {rows} committed rows")
+        else:
+            arrays[key] = arr
+    return arrays
+
+
+def _shard_table(g: zarr.Group, name: str, committed: int, problems: list[str]) -> dict:
     table: dict[str, np.ndarray] = {}
     for key in (*schema.EPISODE_FIELDS, "objects"):
         try:
-            table[key] = np.asarray(g[f"episodes/{key}"][:committed])
+            table[key] = np.asarray(schema.array(g, f"episodes/{key}")[:committed])
         except KeyError:
             problems.append(f"{name}/episodes/{key}: array missing")
         except Exception as exc:  # noqa: BLE001
             problems.append(f"{name}/episodes/{key}: unreadable ({type(exc).__name__})")
-    if "length" not in table:
-        return committed
-    for e in range(committed):
-        length = int(table["length"][e])
-        if not 1 <= length < slot:
-            problems.append(f"{name} episode {e}: length {length} outside 1..{slot - 1}")
-            continue
-        lo = e * slot
-        frames: dict[str, np.ndarray] = {}
-        for key, arr in arrays.items():
-            try:
-                frames[key] = np.asarray(arr[lo : lo + length + 1])
-            except Exception as exc:  # noqa: BLE001 - corrupt chunk
-                problems.append(f"{name}/{key} episode {e}: corrupt chunk ({type(exc).__name__})")
-        if all(k in frames for k in ("rgb", "mask", "action", "reward")) and "checksum" in table:
-            if episode_checksum(frames, length + 1) != int(table["checksum"][e]):
-                problems.append(f"{name} episode {e}: frames do not match their checksum")
-        if "done" in frames and not bool(frames["done"][length - 1]):
-            problems.append(f"{name} episode {e}: last step is not marked done")
+    return table
+
+
+def _check_episode(
+    name: str, e: int, slot: int, arrays: dict, table: dict, problems: list[str]
+) -> None:
+    length = int(table["length"][e])
+    if not 1 <= length < slot:
+        problems.append(f"{name} episode {e}: length {length} outside 1..{slot - 1}")
+        return
+    lo = e * slot
+    frames: dict[str, np.ndarray] = {}
+    for key, arr in arrays.items():
+        try:
+            frames[key] = np.asarray(arr[lo : lo + length + 1])
+        except Exception as exc:  # noqa: BLE001 - corrupt chunk
+            problems.append(f"{name}/{key} episode {e}: corrupt chunk ({type(exc).__name__})")
+    checked = all(k in frames for k in ("rgb", "mask", "action", "reward"))
+    if (
+        checked
+        and "checksum" in table
+        and episode_checksum(frames, length + 1) != int(table["checksum"][e])
+    ):
+        problems.append(f"{name} episode {e}: frames do not match their checksum")
+    if "done" in frames and not bool(frames["done"][length - 1]):
+        problems.append(f"{name} episode {e}: last step is not marked done")
+
+
+def _check_shard(ds: Any, name: str, problems: list[str]) -> int:
+    g: zarr.Group = ds._shards[name]
+    try:
+        info = schema.attrs(g, schema.SHARD_KEY)
+        committed = int(info["committed"])
+        slot = int(info["slot_frames"])
+    except Exception:  # noqa: BLE001
+        problems.append(f"{name}: missing or bad shard attrs")
+        return 0
+    arrays = _shard_arrays(ds, g, name, committed * slot, problems)
+    table = _shard_table(g, name, committed, problems)
+    if "length" in table:
+        for e in range(committed):
+            _check_episode(name, e, slot, arrays, table, problems)
     return committed
 
 
@@ -93,8 +111,6 @@ def validate(url: str) -> dict[str, Any]:
     for key in ("config", "camera", "split", "versions", "slot_frames"):
         if key not in ds.meta:
             problems.append(f"root attrs: missing {key!r}")
-    if not ds.shards:
-        problems.append("no shards")
     for name in ds.shards:
         _check_shard(ds, name, problems)
     return {

@@ -8,6 +8,7 @@ visible with a single atomic attrs write after its frames and table row are on d
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import zlib
 from dataclasses import dataclass
@@ -85,8 +86,9 @@ def episode_checksum(frames: dict[str, np.ndarray], n: int) -> int:
 
 def compressor(name: str, clevel: int) -> BloscCodec:
     """Lossless blosc for frame arrays; byte shuffle helps the int16 mask, not uint8 rgb."""
-    shuffle = "noshuffle" if name == "rgb" else "shuffle"
-    return BloscCodec(cname="zstd", clevel=clevel, shuffle=shuffle)
+    if name == "rgb":
+        return BloscCodec(cname="zstd", clevel=clevel, shuffle="noshuffle")
+    return BloscCodec(cname="zstd", clevel=clevel, shuffle="shuffle")
 
 
 def is_dataset(path: Path) -> bool:
@@ -113,9 +115,14 @@ def create_dataset(path: str | Path, meta: dict[str, Any], *, overwrite: bool = 
             shutil.rmtree(p)
         else:
             raise DatasetError(f"refusing to overwrite {p}: it is not a graspsrl dataset")
-    root = zarr.open_group(zarr.storage.LocalStore(str(p)), mode="w-", zarr_format=3)
-    root.attrs[schema.META_KEY] = meta
+    # Build the root beside its final place and rename it in: a kill leaves no half root.
+    tmp = p.with_name(f".{p.name}.creating-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    root = zarr.open_group(zarr.storage.LocalStore(str(tmp)), mode="w-", zarr_format=3)
     root.create_group(schema.SHARDS)
+    root.attrs[schema.META_KEY] = meta
+    os.replace(tmp, p)
 
 
 class ShardWriter:
@@ -147,7 +154,7 @@ class ShardWriter:
             group = shards[name]
             assert isinstance(group, zarr.Group)
             self.group = group
-            info = dict(group.attrs[schema.SHARD_KEY])  # type: ignore[arg-type]
+            info = schema.attrs(group, schema.SHARD_KEY)
             if info["slot_frames"] != slot_frames:
                 raise DatasetError(f"shard {name} was written with another slot size")
             self.committed = int(info["committed"])
@@ -162,8 +169,11 @@ class ShardWriter:
                 "slot_frames": slot_frames,
             }
         self.name = name
-        self._arrays = {k: self.group[k] for k in schema.ALL_FRAME_ARRAYS}
-        self._table = {k: self.group[f"episodes/{k}"] for k in (*schema.EPISODE_FIELDS, "objects")}
+        self._arrays = {k: schema.array(self.group, k) for k in schema.ALL_FRAME_ARRAYS}
+        self._table = {
+            k: schema.array(self.group, f"episodes/{k}")
+            for k in (*schema.EPISODE_FIELDS, "objects")
+        }
 
     def _create_arrays(self, height: int, width: int, clevel: int) -> None:
         s = self.slot_frames
@@ -237,7 +247,7 @@ class ShardWriter:
             self._table[name][e] = value
         self._table["objects"][e] = objects
         self.committed = e + 1
-        info = dict(self.group.attrs[schema.SHARD_KEY])  # type: ignore[arg-type]
+        info = schema.attrs(self.group, schema.SHARD_KEY)
         info["committed"] = self.committed
         self.group.attrs[schema.SHARD_KEY] = info  # the commit record: one atomic file write
         return e

@@ -13,7 +13,7 @@ from graspsrl.datasets.validate import validate
 from graspsrl.datasets.writer import ShardWriter
 from graspsrl.errors import DatasetError
 
-from .synthetic import H, SLOT, W, make_episode, write_dataset
+from .synthetic import SLOT, H, W, make_episode, write_dataset
 
 
 def test_round_trip_frames_and_table(tmp_path):
