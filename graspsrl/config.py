@@ -66,8 +66,8 @@ def _coerce(name: str, tp: Any, value: Any) -> Any:
     if origin is tuple:
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{name} must be a list, got {value!r}")
-        args = typing.get_args(tp)
-        inner = args[0] if args else Any
+        targs = typing.get_args(tp)
+        inner = targs[0] if targs else Any
         return tuple(_coerce(name, inner, v) for v in value)
     scalar = _SCALARS.get(tp)
     return scalar(name, value) if scalar is not None else value

@@ -1,0 +1,114 @@
+"""``graspsrl export lerobot|hdf5`` and ``graspsrl view``: share and look at episodes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from graspsrl.cli.common import console, progress
+
+export_app = typer.Typer(
+    help="Write episodes in formats other tools read: LeRobot, robomimic HDF5.",
+    no_args_is_help=True,
+)
+
+
+def _levels(text: str | None) -> tuple[str, ...]:
+    """``"l2, L3"`` -> ``("L2", "L3")`` (validated by the configs)."""
+    if not text:
+        return ()
+    return tuple(t.strip().upper() for t in text.split(",") if t.strip())
+
+
+@export_app.command("lerobot")
+def lerobot_cmd(
+    src: str = typer.Argument(..., help="Dataset path/URL, or an RL run directory."),
+    out: Path = typer.Option(..., "--out", "-o", help="LeRobot dataset directory to create."),
+    video: bool = typer.Option(
+        False, "--video/--images", help="Lossy videos, or lossless PNG images (default)."
+    ),
+    levels: str = typer.Option(None, "--levels", help="Levels to add as views, e.g. L2,L3."),
+    fps: int = typer.Option(None, "--fps", help="Frames per second (default: control rate)."),
+    repo_id: str = typer.Option(None, "--repo-id", help="owner/name (default: graspsrl/<out>)."),
+    vcodec: str = typer.Option("libsvtav1", "--vcodec", help="With --video: libsvtav1 or h264."),
+    terminal_frame: bool = typer.Option(
+        False, "--terminal-frame", help="Also emit each episode's final observation x_T."
+    ),
+) -> None:
+    """Export a dataset (or an RL run's episodes) as a LeRobot dataset, written by lerobot."""
+    from graspsrl.datasets.export_lerobot import LeRobotExportConfig, export_lerobot
+
+    cfg = LeRobotExportConfig(
+        video=video,
+        levels=_levels(levels),
+        fps=fps,
+        repo_id=repo_id,
+        vcodec=vcodec,
+        terminal_frame=terminal_frame,
+    )
+    with progress(transient=True) as bar:
+        task = bar.add_task("export lerobot", total=None, info="images" if not video else "video")
+
+        def on_episode(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        r = export_lerobot(cfg, src, out, on_episode=on_episode)
+    rate = r.frames / r.seconds if r.seconds > 0 else 0.0
+    console.print(
+        f"[green]exported[/] {r.episodes} episodes, {r.frames} frames ({rate:.1f} frames/s) "
+        f"→ {r.out}  repo id {r.repo_id}, {r.fps} fps"
+    )
+    console.print(f"open: LeRobotDataset({r.repo_id!r}, root={str(r.out)!r})")
+
+
+@export_app.command("hdf5")
+def hdf5_cmd(
+    data: str = typer.Argument(..., help="Dataset path/URL, or an RL run directory."),
+    out: Path = typer.Option(..., "--out", "-o", help="HDF5 file to create."),
+    levels: str = typer.Option(None, "--levels", help="Levels to include (default: all made)."),
+    compression: str = typer.Option("gzip", "--compression", help="gzip, lzf or none."),
+    valid_fraction: float = typer.Option(0.1, "--valid-fraction", help="Share in mask/valid."),
+) -> None:
+    """Export a dataset in robomimic's HDF5 layout (data/demo_i, mask/train|valid)."""
+    from graspsrl.datasets.export_hdf5 import HDF5ExportConfig, export_hdf5
+
+    cfg = HDF5ExportConfig(
+        levels=_levels(levels) or None,
+        compression=compression,
+        valid_fraction=valid_fraction,
+    )
+    with progress(transient=True) as bar:
+        task = bar.add_task("export hdf5", total=None, info=cfg.compression)
+
+        def on_episode(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        r = export_hdf5(cfg, data, out, on_episode=on_episode)
+    rate = r.samples / r.seconds if r.seconds > 0 else 0.0
+    console.print(
+        f"[green]exported[/] {r.demos} demos, {r.samples} samples ({rate:.1f} samples/s), "
+        f"{r.bytes / 2**20:.1f} MiB → {r.out}"
+    )
+    console.print(f"obs keys: {', '.join(r.keys)}; train {len(r.train)}, valid {len(r.valid)}")
+
+
+def view_cmd(
+    data: str = typer.Argument(..., help="Dataset path/URL, or an RL run directory."),
+    episode: int = typer.Option(0, "--episode", "-e", help="Episode index."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output .mp4, .gif or .png (contact sheet)."),
+    levels: str = typer.Option(None, "--levels", help="Levels drawn beside the scene, e.g. L3."),
+    fps: int = typer.Option(2, "--fps", help="Video frames per second."),
+) -> None:
+    """Draw one episode: mask overlaid, target outlined, action and reward per step."""
+    from graspsrl.datasets.view import ViewConfig, write_view
+
+    r = write_view(ViewConfig(episode=episode, levels=_levels(levels), fps=fps), data, out)
+    console.print(
+        f"[green]episode {r.episode}[/]: {r.panels} frames, {r.width}×{r.height} → {r.out}"
+    )
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(export_app, name="export")
+    app.command("view")(view_cmd)
