@@ -1,0 +1,188 @@
+"""RL throughput: learner updates/s at batch 256, and a robot step split into its parts.
+
+**Learner**: fills a replay with random latent transitions (256-d latents, the task's
+dims), runs a few warm-up updates, then times ``updates`` updates per algorithm — batch
+sampling included, since the learner pays for it too.
+
+**Robot** (``--robot-steps N``, 0 to skip): one :class:`~graspsrl.rl.robot.RLRobot` in the
+world of ``--world-preset`` plays scripted episodes (learner step 0: every episode is
+scripted) and its wall time per step (resets included) is split into physics (substeps),
+render, ``disentangle``, ``encode``, acting and the rest. ``encode`` runs the frozen encoder
+of ``--encoder RUN``, or a freshly initialised one of ``--srl-preset`` (the same cost).
+Prints JSON::
+
+    {"preset", "batch_size", "threads", "device", "actor_hidden", "critic_hidden",
+     "num_atoms", "learner": {"d4pg": {"updates_per_s", "ms_per_update"}, "ddpg": {...}},
+     "robot": {"world_preset", "srl_preset", "level", "steps", "step_ms", "physics_ms",
+               "render_ms", "disentangle_ms", "encode_ms", "act_ms", "other_ms",
+               "disentangle_encode_fraction"}}
+
+Usage: ``python bench/rl.py [--preset cpu] [--updates 200] [--batch 256] [--threads 1]
+[--robot-steps 60 --world-preset cpu --srl-preset cpu --level L3 [--encoder RUN]]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+
+import numpy as np
+import torch
+
+from graspsrl.collect import ClutterGraspEnv, world_config
+from graspsrl.rl import ALGOS, Replay, make_learner, rl_config
+from graspsrl.rl.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
+from graspsrl.rl.robot import RLRobot
+
+
+def random_replay(n: int, seed: int) -> Replay:
+    """``n`` transitions with latents ~ N(0, 1), actions ~ U(-1, 1), 10 % terminal."""
+    rng = np.random.default_rng(seed)
+    replay = Replay(n, seed=seed)
+    replay.add(
+        rng.normal(size=(n, LATENT_DIM)),
+        rng.uniform(0, 1, (n, STATE_DIM)),
+        rng.uniform(-1, 1, (n, ACTION_DIM)),
+        rng.choice([-0.05, 1.0], size=n, p=[0.9, 0.1]),
+        (rng.random(n) > 0.1).astype(np.float32),
+        rng.normal(size=(n, LATENT_DIM)),
+        rng.uniform(0, 1, (n, STATE_DIM)),
+    )
+    return replay
+
+
+def learner_throughput(
+    algo: str, preset: str, *, updates: int, batch_size: int, device: str
+) -> dict[str, float]:
+    cfg = dataclasses.replace(rl_config(preset), algo=algo, batch_size=batch_size)
+    replay = random_replay(max(4 * batch_size, 10_000), seed=0)
+    learner = make_learner(cfg, device=device)
+    for _ in range(10):
+        learner.sgd_step(replay.sample(batch_size))
+    start = time.perf_counter()
+    for _ in range(updates):
+        learner.sgd_step(replay.sample(batch_size))
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+    seconds = time.perf_counter() - start
+    return {
+        "updates_per_s": round(updates / seconds, 1),
+        "ms_per_update": round(1e3 * seconds / updates, 2),
+    }
+
+
+class _TimedEnv(ClutterGraspEnv):
+    """The env with stopwatches around its substep loop and its render [s, accumulated]."""
+
+    physics_s = 0.0
+    render_s = 0.0
+
+    def _substeps(self, n: int) -> None:
+        t = time.perf_counter()
+        super()._substeps(n)
+        self.physics_s += time.perf_counter() - t
+
+    def _render(self) -> tuple[np.ndarray, np.ndarray]:
+        t = time.perf_counter()
+        out = super()._render()
+        self.render_s += time.perf_counter() - t
+        return out
+
+
+def robot_split(
+    steps: int, *, world_preset: str, srl_preset: str, level: str, encoder_run: str | None
+) -> dict[str, object]:
+    from graspsrl.datasets import LEVEL_CHANNELS
+    from graspsrl.srl import LatentEncoder, load_encoder, make_encoder
+
+    channels = LEVEL_CHANNELS[level]
+    if encoder_run is not None:
+        encoder = load_encoder(encoder_run)
+    else:
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(0)
+            encoder = LatentEncoder(make_encoder(srl_preset, channels).eval(), channels)
+    cfg = dataclasses.replace(rl_config("cpu"), level=level, eval_trials=0)
+    robot = RLRobot(cfg, world_config(world_preset), encoder, robot_id=0)
+    robot.env.close()
+    env = _TimedEnv(config=robot.world)
+    robot.env = env
+    robot.run_episode()  # the first reset builds the scene: not timed
+    t = robot.timings
+    t.env = t.disentangle = t.encode = t.act = 0.0
+    t.steps = 0
+    env.physics_s = env.render_s = 0.0
+    start = time.perf_counter()
+    while t.steps < steps:
+        robot.run_episode()
+    total = time.perf_counter() - start  # resets included: they are part of a robot's work
+    robot.close()
+    n = t.steps
+    ms = {
+        "step_ms": 1e3 * total / n,
+        "physics_ms": 1e3 * env.physics_s / n,
+        "render_ms": 1e3 * env.render_s / n,
+        "disentangle_ms": 1e3 * t.disentangle / n,
+        "encode_ms": 1e3 * t.encode / n,
+        "act_ms": 1e3 * t.act / n,
+    }
+    # Everything else: IK, contact queries, resets' bookkeeping, the robot's own Python.
+    ms["other_ms"] = ms["step_ms"] - sum(v for k, v in ms.items() if k != "step_ms")
+    return {
+        "world_preset": world_preset,
+        "srl_preset": srl_preset if encoder_run is None else f"run {encoder_run}",
+        "level": level,
+        "steps": n,
+        **{k: round(v, 2) for k, v in ms.items()},
+        "disentangle_encode_fraction": round(
+            (ms["disentangle_ms"] + ms["encode_ms"]) / ms["step_ms"], 3
+        ),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="cpu", choices=("tiny", "cpu", "paper"))
+    parser.add_argument("--updates", type=int, default=200)
+    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: as is)")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--robot-steps", type=int, default=0, help="0: skip the robot split")
+    parser.add_argument("--world-preset", default="cpu", choices=("tiny", "cpu", "paper"))
+    parser.add_argument("--srl-preset", default="cpu", choices=("tiny", "cpu", "paper"))
+    parser.add_argument("--level", default="L3", choices=("L0", "L1", "L2", "L3"))
+    parser.add_argument("--encoder", default=None, help="SRL run (default: a fresh encoder)")
+    args = parser.parse_args()
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    cfg = rl_config(args.preset)
+    result = {
+        "preset": args.preset,
+        "batch_size": args.batch,
+        "threads": torch.get_num_threads(),
+        "device": args.device,
+        "actor_hidden": list(cfg.actor_hidden),
+        "critic_hidden": list(cfg.critic_hidden),
+        "num_atoms": cfg.num_atoms,
+        "learner": {
+            algo: learner_throughput(
+                algo, args.preset, updates=args.updates, batch_size=args.batch, device=args.device
+            )
+            for algo in ALGOS
+        },
+    }
+    if args.robot_steps > 0:
+        result["robot"] = robot_split(
+            args.robot_steps,
+            world_preset=args.world_preset,
+            srl_preset=args.srl_preset,
+            level=args.level,
+            encoder_run=args.encoder,
+        )
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()

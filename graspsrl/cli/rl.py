@@ -1,0 +1,128 @@
+"""``graspsrl rl train``, ``graspsrl rl eval`` and ``graspsrl rl plot``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from graspsrl.cli.common import console, print_json, progress
+
+rl_app = typer.Typer(
+    help="Online RL on a frozen SRL encoder: D4PG/DDPG with parallel robots.",
+    no_args_is_help=True,
+)
+
+
+@rl_app.command("train")
+def train_cmd(
+    encoder: Path = typer.Option(..., "--encoder", "-e", help="SRL run directory (frozen)."),
+    level: str = typer.Option(None, "--level", "-l", help="Level L0..L3 (the encoder's)."),
+    algo: str = typer.Option(None, "--algo", help="d4pg or ddpg."),
+    out: Path = typer.Option(..., "--out", "-o", help="RL run directory to create (or resume)."),
+    robots: int = typer.Option(None, "--robots", help="Robot processes (paper: 5)."),
+    steps: int = typer.Option(None, "--steps", help="Learner updates of the run."),
+    variant: str = typer.Option(None, "--variant", help="frozen, interleaved or pure."),
+    preset: str = typer.Option("tiny", "--preset", help="tiny, cpu or paper (RL and world)."),
+    seed: int = typer.Option(None, "--seed", help="Seed of networks, replay and robots."),
+    device: str = typer.Option(None, "--device", help="Learner device: auto, cpu, cuda[:N]."),
+    config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
+    backend: str = typer.Option("process", "--backend", help="process or serial."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out."),
+) -> None:
+    """Train D4PG/DDPG from the encoder's latents; evaluations go to RUN/metrics.jsonl."""
+    from graspsrl.collect import world_config
+    from graspsrl.config import resolve
+    from graspsrl.rl import rl_config
+    from graspsrl.rl.train import TrainProgress, train
+
+    cfg = resolve(
+        rl_config,
+        preset,
+        config,
+        {
+            "level": level,
+            "algo": algo,
+            "robots": robots,
+            "steps": steps,
+            "variant": variant,
+            "seed": seed,
+            "device": device,
+        },
+    )
+    with progress() as bar:
+        task = bar.add_task(f"rl {cfg.algo} {cfg.level}", total=cfg.steps, info="")
+
+        def on_progress(p: TrainProgress) -> None:
+            ev = "–" if p.mean_success_rate is None else f"{p.mean_success_rate:.0%}"
+            info = f"{p.transitions} transitions, {p.episodes} episodes, eval {ev}"
+            bar.update(task, completed=p.step, total=p.total, info=info)
+
+        result = train(
+            cfg,
+            encoder,
+            out,
+            world=world_config(preset),
+            resume=resume,
+            backend=backend,
+            callback=on_progress,
+        )
+    ev = "none yet" if result.mean_success_rate is None else f"{result.mean_success_rate:.1%}"
+    console.print(
+        f"[green]step {result.steps}[/]: {result.episodes} episodes, {result.transitions} "
+        f"transitions, last eval {ev}, {result.elapsed_s:.0f} s → {result.run_dir}",
+        highlight=False,
+    )
+
+
+@rl_app.command("eval")
+def eval_cmd(
+    run: Path = typer.Argument(..., help="RL run directory written by `graspsrl rl train`."),
+    episodes: int = typer.Option(100, "--episodes", "-n", help="Test episodes."),
+    policy: str = typer.Option("actor", "--policy", help="actor (the run's) or scripted."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the test scenes."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+) -> None:
+    """Success rate (Wilson 95 % interval) of the run's actor on test objects."""
+    from graspsrl.rl.evaluate import evaluate
+    from graspsrl.rl.train import read_run_config
+
+    read_run_config(run)  # a wrong path fails before the progress bar shows
+    with progress(transient=as_json) as bar:
+        task = bar.add_task(f"eval {policy}", total=episodes, info="")
+        wins = {"n": 0}
+
+        def on_episode(index: int, success: bool) -> None:
+            wins["n"] += int(success)
+            bar.update(task, advance=1, info=f"success {wins['n']}/{index + 1}")
+
+        result = evaluate(run, episodes=episodes, policy=policy, seed=seed, on_episode=on_episode)
+    if as_json:
+        print_json(result.to_json())
+        return
+    s = result.stats
+    lo, hi = s.ci95
+    console.print(
+        f"[bold]{policy}[/] (step {result.learner_step}) on test objects: success "
+        f"{s.success_rate:.1%} [{lo:.1%}, {hi:.1%}] 95% CI over {s.episodes} episodes; "
+        f"mean length {s.mean_length:.2f}",
+        highlight=False,
+    )
+
+
+@rl_app.command("plot")
+def plot_cmd(
+    runs: list[Path] = typer.Argument(..., help="One or more RL run directories."),
+    out: Path = typer.Option(..., "--out", "-o", help="PNG file to write."),
+    baseline: float = typer.Option(None, "--baseline", help="Scripted success to draw, 0..1."),
+    window: int = typer.Option(None, "--window", help="Points in the moving average."),
+) -> None:
+    """Raw and smoothed success curves of several runs, overlaid (like the paper's figure)."""
+    from graspsrl.rl.plot import plot_runs
+
+    path = plot_runs(runs, out, baseline=baseline, window=window)
+    console.print(f"[green]wrote[/] {path}")
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(rl_app, name="rl")

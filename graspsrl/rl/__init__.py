@@ -1,0 +1,75 @@
+"""Online RL on frozen SRL latents: D4PG and DDPG learners, latent replay, acting.
+
+Each part stands alone (and is tested alone): :mod:`~graspsrl.rl.networks` (actor and
+critics), :mod:`~graspsrl.rl.distributional` (the categorical projection),
+:mod:`~graspsrl.rl.learning` (one SGD step, targets, checkpoints),
+:mod:`~graspsrl.rl.replay` (a ring buffer of latent transitions) and
+:mod:`~graspsrl.rl.acting` (actor policy, noise, scripted-policy schedule). The loop wires
+them: :mod:`~graspsrl.rl.robot` (one robot's worker function), :func:`train` (K robots, one
+replay, one learner, the paper's evaluation protocol), :func:`evaluate` (test objects) and
+:func:`plot_runs` (success curves). Those three import the pybullet world, so they load
+lazily: ``import graspsrl.rl`` stays light.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from graspsrl.rl.acting import ActorPolicy, perturb, scripted_probability, use_scripted
+from graspsrl.rl.config import ALGOS, VARIANTS, RLConfig, return_bounds, rl_config
+from graspsrl.rl.distributional import project_distribution
+from graspsrl.rl.learning import (
+    LEARNERS,
+    ActorCriticLearner,
+    D4PGLearner,
+    DDPGLearner,
+    load_learner,
+    make_learner,
+)
+from graspsrl.rl.networks import Actor, Critic, DistributionalCritic
+from graspsrl.rl.replay import Batch, Replay
+
+__all__ = [
+    "ALGOS",
+    "EvalResult",
+    "TrainResult",
+    "LEARNERS",
+    "VARIANTS",
+    "Actor",
+    "ActorCriticLearner",
+    "ActorPolicy",
+    "Batch",
+    "Critic",
+    "D4PGLearner",
+    "DDPGLearner",
+    "DistributionalCritic",
+    "RLConfig",
+    "Replay",
+    "load_learner",
+    "evaluate",
+    "make_learner",
+    "perturb",
+    "plot_runs",
+    "project_distribution",
+    "return_bounds",
+    "rl_config",
+    "scripted_probability",
+    "train",
+    "use_scripted",
+]
+
+_LAZY = {
+    "train": "graspsrl.rl.train",
+    "TrainResult": "graspsrl.rl.train",
+    "evaluate": "graspsrl.rl.evaluate",
+    "EvalResult": "graspsrl.rl.evaluate",
+    "plot_runs": "graspsrl.rl.plot",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'graspsrl.rl' has no attribute {name!r}")

@@ -1,0 +1,230 @@
+"""The RL stage's typed config: one frozen dataclass, three presets.
+
+Paper values (Kim et al., "Parameters" and "Data collection"): Adam at 1e-4 (actor) and
+1e-3 (critic), γ = 0.99, soft target updates τ = 0.01, five robots sharing one replay,
+Gaussian exploration noise σ = 0.05 on both the scripted policy and the actor, the scripted
+policy chosen with a probability decaying linearly from 1 to 0.05, an evaluation of 10
+trials per robot after every 50 grasp attempts, a 51-atom categorical critic for D4PG.
+
+Choices where the paper is silent (each also in the field's docstring):
+
+- **Support of the categorical critic.** A step costs −0.05 and a successful grasp ends
+  the episode with +1; an episode lasts at most T = 15 steps and its last step is
+  terminal. The discounted return therefore lies in
+  ``[−0.05·(1−γ^15)/(1−γ), 1] = [−0.6997, 1.0]`` (see :func:`return_bounds`). We pad
+  it to ``[v_min, v_max] = [−0.8, 1.2]``: 51 atoms 0.04 apart, room for a reward variant
+  without re-tuning, and nothing a real return can fall outside of.
+- **Network sizes.** ``paper``: 400-300 for actor and critic, the DDPG paper's sizes
+  (Lillicrap et al. 2016), which this paper cites for its actor/critic figure. ``cpu``:
+  256-256 (the common SAC/TD3 size; FACTS measures ~70–85 D4PG updates/s at batch 256
+  on 2 cores). ``tiny``: 64-64.
+- **Schedule unit.** The scripted-policy probability decays over ``scripted_horizon``
+  *learner updates* (the step number robots receive with each weight refresh): the
+  paper's x-axis is training steps, and tying exploration to learning means the actor
+  takes over only once it has been trained. Before warm-up ends the learner is at step 0
+  and every episode is scripted.
+- **Robots.** 5 (the paper) for ``paper``; 2 for ``cpu`` and ``tiny``, which target a
+  2-core machine that also runs the learner.
+- **Replay ratio.** The learner may take ``updates_per_transition`` updates per transition
+  inserted after warm-up, and waits when ahead. ``paper``: 0.25 (its ~300k updates for
+  ~200k grasps of ≤ 7 scripted steps ≈ 0.2; 64 samples per insert at batch 256, Acme's
+  D4PG uses 32); ``cpu``/``tiny``: 1.0, since an hour of 2-core robots yields few
+  transitions and each should be replayed more.
+- **Schedule horizon.** ``paper``: the scripted probability reaches 0.05 after 100k of
+  the 300k updates (a third of the run); ``cpu``: 10k of 20k.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from graspsrl.config import check_preset, require
+
+ALGOS = ("d4pg", "ddpg")
+VARIANTS = ("frozen", "interleaved", "pure")
+LEVELS = ("L0", "L1", "L2", "L3")
+
+#: The task's reward and horizon (the paper's MDP paragraph).
+STEP_REWARD = -0.05
+SUCCESS_REWARD = 1.0
+MAX_STEPS = 15
+
+
+def return_bounds(
+    *,
+    step_reward: float = STEP_REWARD,
+    success_reward: float = SUCCESS_REWARD,
+    max_steps: int = MAX_STEPS,
+    gamma: float = 0.99,
+) -> tuple[float, float]:
+    """Exact ``(min, max)`` discounted return of an episode of this task.
+
+    The worst episode pays ``step_reward`` on each of ``max_steps`` steps and never
+    succeeds: ``step_reward · Σ_{k<T} γ^k``. The best succeeds on its first step:
+    ``success_reward`` (with the step penalty counted on that step or not, the maximum is
+    at most ``success_reward``). Units: reward units.
+    """
+    low = step_reward * sum(gamma**k for k in range(max_steps))
+    high = max(success_reward, 0.0)
+    return min(low, 0.0), high
+
+
+@dataclass(frozen=True)
+class RLConfig:
+    """Online RL on frozen SRL latents: D4PG or DDPG, K robots, one learner, one replay."""
+
+    algo: str = "d4pg"
+    """Learner: ``d4pg`` (51-atom categorical critic) or ``ddpg`` (scalar critic, MSE)."""
+    variant: str = "frozen"
+    """``frozen`` encoder (main), ``interleaved`` (conv trained with RL + SRL losses), ``pure``."""
+    level: str = "L3"
+    """Disentanglement level of the robots' images (must match the encoder's)."""
+    robots: int = 5
+    """Robot processes acting in parallel, each with its own env and seed."""
+    steps: int = 300_000
+    """Learner updates (SGD steps) of the whole run."""
+    batch_size: int = 256
+    """Transitions per learner update."""
+    replay_capacity: int = 1_000_000
+    """Transitions the replay holds; the oldest are overwritten first."""
+    warmup: int = 10_000
+    """Transitions in the replay before the learner's first update."""
+    updates_per_transition: float = 0.25
+    """Learner updates allowed per transition inserted after warm-up; the learner waits when
+    ahead, robots never wait (the paper's ~300k updates for ~200k grasps ≈ 1.4M steps ≈ 0.2)."""
+    lr_actor: float = 1e-4
+    """Adam learning rate of the actor."""
+    lr_critic: float = 1e-3
+    """Adam learning rate of the critic."""
+    gamma: float = 0.99
+    """Discount factor γ."""
+    tau: float = 0.01
+    """Soft target update: θ' ← (1 − τ) θ' + τ θ after every learner update."""
+    num_atoms: int = 51
+    """Atoms of the D4PG categorical critic (unused by DDPG)."""
+    v_min: float = -0.8
+    """Lowest atom (return units); the exact lowest return is −0.6997 (see module doc)."""
+    v_max: float = 1.2
+    """Highest atom (return units); the exact highest return is 1.0 (see module doc)."""
+    actor_hidden: tuple[int, ...] = (400, 300)
+    """Widths of the actor's hidden FC layers (each FC → BatchNorm → ReLU)."""
+    critic_hidden: tuple[int, ...] = (400, 300)
+    """Widths of the critic's hidden FC layers (each FC → BatchNorm → ReLU)."""
+    batch_norm: bool = True
+    """BatchNorm on every FC layer but the last, as the paper states; False drops it."""
+    noise_sigma: float = 0.05
+    """Std of the Gaussian noise added to every action (scripted and actor), in action units."""
+    scripted_start: float = 1.0
+    """Probability of choosing the scripted policy for an episode at learner step 0."""
+    scripted_end: float = 0.05
+    """Probability of the scripted policy once ``scripted_horizon`` is reached, and after."""
+    scripted_horizon: int = 100_000
+    """Learner updates over which the scripted probability decays linearly."""
+    policy_refresh_steps: int = 100
+    """Env steps a robot takes between fetches of the learner's newest actor weights."""
+    eval_every_attempts: int = 50
+    """Grasp attempts (episodes) per robot between two evaluations."""
+    eval_trials: int = 10
+    """Evaluation episodes per robot on test objects, actor only and noise-free."""
+    checkpoint_every: int = 10_000
+    """Learner updates between two checkpoints (learner, replay and run state)."""
+    log_every: int = 500
+    """Learner updates between two ``learner`` rows of ``metrics.jsonl``."""
+    seed: int = 0
+    """Seeds the networks' initialisation, the replay's sampling and every robot."""
+    device: str = "cpu"
+    """Learner's torch device: cpu, cuda, cuda:N or auto (robots always act on the CPU)."""
+
+    def __post_init__(self) -> None:
+        require(self.algo in ALGOS, f"unknown algo {self.algo!r}; known: {', '.join(ALGOS)}")
+        require(
+            self.variant in VARIANTS,
+            f"unknown variant {self.variant!r}; known: {', '.join(VARIANTS)}",
+        )
+        require(self.level in LEVELS, f"unknown level {self.level!r}; known: {', '.join(LEVELS)}")
+        for name in (
+            "robots",
+            "steps",
+            "batch_size",
+            "replay_capacity",
+            "scripted_horizon",
+            "policy_refresh_steps",
+            "eval_every_attempts",
+            "checkpoint_every",
+            "log_every",
+        ):
+            require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        require(self.num_atoms >= 2, f"num_atoms must be >= 2, got {self.num_atoms}")
+        require(self.warmup >= 0, f"warmup must be >= 0, got {self.warmup}")
+        require(self.eval_trials >= 0, f"eval_trials must be >= 0, got {self.eval_trials}")
+        require(
+            self.warmup <= self.replay_capacity,
+            f"warmup ({self.warmup}) must not exceed replay_capacity ({self.replay_capacity})",
+        )
+        require(
+            self.batch_size <= self.replay_capacity,
+            f"batch_size ({self.batch_size}) must not exceed replay_capacity "
+            f"({self.replay_capacity})",
+        )
+        for name in ("lr_actor", "lr_critic"):
+            require(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
+        require(0.0 <= self.gamma <= 1.0, f"gamma must be in [0, 1], got {self.gamma}")
+        require(0.0 < self.tau <= 1.0, f"tau must be in (0, 1], got {self.tau}")
+        require(
+            self.v_min < self.v_max,
+            f"v_min ({self.v_min}) must be below v_max ({self.v_max})",
+        )
+        for name in ("actor_hidden", "critic_hidden"):
+            widths = getattr(self, name)
+            require(
+                len(widths) >= 1 and all(w >= 1 for w in widths),
+                f"{name} must list one or more positive widths, got {list(widths)}",
+            )
+        require(
+            self.updates_per_transition > 0,
+            f"updates_per_transition must be > 0, got {self.updates_per_transition}",
+        )
+        require(
+            self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:"),
+            f"device must be auto, cpu, cuda or cuda:N, got {self.device!r}",
+        )
+        require(self.noise_sigma >= 0, f"noise_sigma must be >= 0, got {self.noise_sigma}")
+        for name in ("scripted_start", "scripted_end"):
+            value = getattr(self, name)
+            require(0.0 <= value <= 1.0, f"{name} must be a probability, got {value}")
+
+
+def rl_config(preset: str) -> RLConfig:
+    """The ``tiny`` | ``cpu`` | ``paper`` preset of the RL stage."""
+    check_preset(preset)
+    if preset == "paper":
+        return RLConfig()
+    if preset == "cpu":
+        return RLConfig(
+            robots=2,
+            steps=20_000,
+            replay_capacity=200_000,
+            warmup=2_000,
+            actor_hidden=(256, 256),
+            critic_hidden=(256, 256),
+            updates_per_transition=1.0,
+            scripted_horizon=10_000,
+            checkpoint_every=2_000,
+            log_every=100,
+        )
+    return RLConfig(
+        robots=2,
+        steps=200,
+        batch_size=32,
+        replay_capacity=5_000,
+        warmup=64,
+        updates_per_transition=1.0,
+        actor_hidden=(64, 64),
+        critic_hidden=(64, 64),
+        scripted_horizon=150,
+        policy_refresh_steps=20,
+        eval_every_attempts=5,
+        eval_trials=2,
+        checkpoint_every=100,
+        log_every=20,
+    )

@@ -1,0 +1,115 @@
+"""``evaluate(run)``: the trained actor (or the scripted policy) on test objects.
+
+One test world (the run's world with ``split="test"``) is seeded once with ``seed`` and
+persists across episodes as in training: a grasped object leaves the bin, the bin is
+refilled when empty or after a collision. The actor acts without noise. The same ``seed``
+gives the same first bin to every policy, so ``policy="scripted"`` is the baseline on the
+same test objects. The result carries the Wilson 95 % interval of the success rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from graspsrl.collect import (
+    ClutterGraspEnv,
+    RolloutStats,
+    ScriptedPolicy,
+    WorldConfig,
+    wilson_interval,
+)
+from graspsrl.config import from_dict, require
+from graspsrl.rl.acting import ActorPolicy
+from graspsrl.rl.learning import load_learner
+from graspsrl.rl.robot import Observer, Timings, play_episode
+from graspsrl.rl.train import CHECKPOINT_DIR, read_run_config
+
+POLICIES = ("actor", "scripted")
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """Success of one policy on test objects."""
+
+    policy: str
+    """``actor`` (the run's learner, noise-free) or ``scripted``."""
+    learner_step: int
+    """Learner step of the evaluated actor (0 for the scripted policy)."""
+    stats: RolloutStats
+    """Episodes, successes, ``success_rate`` with its Wilson 95 % ``ci95``, lengths, speed."""
+
+    def to_json(self) -> dict[str, Any]:
+        return {"policy": self.policy, "learner_step": self.learner_step, **self.stats.to_json()}
+
+
+def evaluate(
+    run: str | Path,
+    *,
+    episodes: int = 100,
+    policy: str = "actor",
+    seed: int = 0,
+    on_episode: Callable[[int, bool], None] | None = None,
+) -> EvalResult:
+    """Play ``episodes`` test episodes of ``policy`` in the world of RL run ``run``."""
+    require(episodes >= 1, f"episodes must be >= 1, got {episodes}")
+    require(policy in POLICIES, f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
+    meta = read_run_config(run)
+    world = dataclasses.replace(from_dict(WorldConfig, meta["world"]), split="test")
+    timings = Timings()
+    learner_step = 0
+    if policy == "actor":
+        from graspsrl.srl import load_encoder
+
+        learner = load_learner(Path(run) / CHECKPOINT_DIR)
+        actor = ActorPolicy(learner.config)
+        actor.update(learner.get_actor_weights(), learner.steps)
+        learner_step = learner.steps
+        observe = Observer(load_encoder(meta["encoder"]["run"]), learner.config.level, timings)
+
+        def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
+            return actor.act(latent, state, noise=False)
+
+    else:
+        scripted = ScriptedPolicy(seed=seed + 1)
+
+        def observe(o: Any, i: Any) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[misc]
+            return np.zeros(0, np.float32), np.asarray(o["state"], np.float32)
+
+        def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
+            return scripted.act(o, i)
+
+    env = ClutterGraspEnv(config=world)
+    successes = steps = collisions = respawns = 0
+    start = time.perf_counter()
+    try:
+        for index in range(episodes):
+            obs, info = env.reset(seed=seed) if index == 0 else env.reset()
+            respawns += int(info["respawned"])
+            before = timings.steps
+            _, info = play_episode(env, obs, info, act, observe, timings, record=False)
+            steps += timings.steps - before
+            successes += int(info["success"])
+            collisions += int(info["collision"])
+            if on_episode is not None:
+                on_episode(index, bool(info["success"]))
+    finally:
+        env.close()
+    elapsed = time.perf_counter() - start
+    stats = RolloutStats(
+        episodes=episodes,
+        successes=successes,
+        success_rate=successes / episodes,
+        ci95=wilson_interval(successes, episodes),
+        mean_length=steps / episodes,
+        steps_per_s=steps / elapsed if elapsed > 0 else float("inf"),
+        collisions=collisions,
+        respawns=respawns,
+    )
+    return EvalResult(policy, learner_step, stats)

@@ -1,0 +1,387 @@
+"""D4PG and DDPG learners: one SGD step on a replay batch, target networks, checkpoints.
+
+Both learners share the update's skeleton (:meth:`ActorCriticLearner.sgd_step`):
+
+1. **critic** — minimise the algorithm's TD loss on replay ``(s, a, r, d, s')``;
+2. **actor** — ascend the critic's value of the actor's own action,
+   ``J(θ) = E_s[Q_ω(s, π_θ(s))]`` (the paper's Eq. 1; D4PG's ``Q = E[Z]``, Eq. 6);
+3. **targets** — ``θ' ← (1 − τ) θ' + τ θ`` and ``ω' ← (1 − τ) ω' + τ ω``.
+
+and differ in the critic: DDPG's is a scalar fitted by MSE to
+``r + γ d Q_ω'(s', π_θ'(s'))`` (Eq. 3); D4PG's is a 51-atom categorical distribution fitted by
+cross-entropy (KL up to a constant) to the projection of ``r + γ d Z_ω'(s', π_θ'(s'))``
+onto its atoms (Eq. 5, :func:`~graspsrl.rl.distributional.project_distribution`). As in the
+paper, our D4PG is DDPG plus the distributional critic: no N-step returns, no prioritised
+replay. ``d`` is the replay's environment discount (0 on the terminal step).
+
+BatchNorm modes are documented in :mod:`graspsrl.rl.networks`. Initialisation is seeded
+by ``config.seed`` under a forked torch RNG, so building a learner leaves the global RNG
+untouched. Checkpoints are one safetensors file (all four networks and both Adam states)
+plus one JSON file (algorithm, step, dims, config, Adam hyper-parameters, versions).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, ClassVar
+
+import torch
+import torch.nn.functional as F
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+from graspsrl.config import from_dict, to_dict
+from graspsrl.errors import ArtifactError, ConfigError
+from graspsrl.rl.config import RLConfig
+from graspsrl.rl.distributional import project_distribution
+from graspsrl.rl.networks import (
+    ACTION_DIM,
+    LATENT_DIM,
+    STATE_DIM,
+    Actor,
+    Critic,
+    DistributionalCritic,
+)
+from graspsrl.rl.replay import Batch
+from graspsrl.versions import package_versions
+
+WEIGHTS_FILE = "learner.safetensors"
+META_FILE = "learner.json"
+_FORMAT = "graspsrl.learner/1"
+_NETWORKS = ("actor", "critic", "target_actor", "target_critic")
+_OPTIMIZERS = ("actor_opt", "critic_opt")
+
+
+@torch.no_grad()
+def soft_update(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """``target ← (1 − τ) target + τ online`` on weights and float buffers (BN statistics).
+
+    Integer buffers (BatchNorm's ``num_batches_tracked``) are copied.
+    """
+    online_state = online.state_dict()
+    for name, t in target.state_dict().items():
+        o = online_state[name]
+        if t.is_floating_point():
+            t.lerp_(o, tau)
+        else:
+            t.copy_(o)
+
+
+@contextlib.contextmanager
+def _frozen(module: nn.Module) -> Iterator[None]:
+    """Let gradients flow through ``module`` to its inputs without touching its parameters."""
+    params = [p for p in module.parameters() if p.requires_grad]
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in params:
+            p.requires_grad_(True)
+
+
+class ActorCriticLearner:
+    """Shared machinery of :class:`D4PGLearner` and :class:`DDPGLearner`.
+
+    Subclasses define the critic (:meth:`make_critic`), its TD loss (:meth:`critic_loss`)
+    and its value of an action (:meth:`q_value`).
+    """
+
+    algo: ClassVar[str]
+
+    def __init__(
+        self,
+        config: RLConfig,
+        *,
+        latent_dim: int = LATENT_DIM,
+        state_dim: int = STATE_DIM,
+        action_dim: int = ACTION_DIM,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        if config.algo != self.algo:
+            raise ConfigError(
+                f"{type(self).__name__} needs algo {self.algo!r}, got {config.algo!r}"
+            )
+        self.config = config
+        self.dims = {"latent_dim": latent_dim, "state_dim": state_dim, "action_dim": action_dim}
+        self.device = torch.device(device)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(config.seed)
+            self.actor = Actor(config.actor_hidden, batch_norm=config.batch_norm, **self.dims)
+            self.critic = self.make_critic()
+        self.actor.to(self.device)
+        self.critic.to(self.device)
+        self.target_actor = copy.deepcopy(self.actor).eval().requires_grad_(False)
+        self.target_critic = copy.deepcopy(self.critic).eval().requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr_actor)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr_critic)
+        self.steps = 0
+        """SGD steps taken so far."""
+
+    # -- the algorithm -------------------------------------------------------------------
+
+    def make_critic(self) -> nn.Module:
+        raise NotImplementedError
+
+    def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """The critic's TD loss on ``batch`` (scalar) and detached metrics."""
+        raise NotImplementedError
+
+    def q_value(
+        self, critic: nn.Module, latent: torch.Tensor, state: torch.Tensor, action: torch.Tensor
+    ) -> torch.Tensor:
+        """``critic``'s expected return of ``action``: ``(B, L), (B, S), (B, A) -> (B,)``."""
+        raise NotImplementedError
+
+    def sgd_step(self, batch: Batch) -> dict[str, float]:
+        """One update of critic, actor and targets on ``batch``; returns scalar metrics."""
+        batch = Batch(*(x.to(self.device, non_blocking=True) for x in batch))
+        # Critic: minimise the TD loss (Eq. 3 DDPG / Eq. 5 D4PG), online critic in train mode.
+        self.critic.train()
+        critic_loss, metrics = self.critic_loss(batch)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+
+        # Actor: ascend J(θ) = E[Q_ω(s, π_θ(s))] through a fixed (eval-mode, frozen) critic.
+        self.actor.train()
+        self.critic.eval()
+        with _frozen(self.critic):
+            action = self.actor(batch.latent, batch.state)  # (B, A)
+            q = self.q_value(self.critic, batch.latent, batch.state, action)  # (B,)
+            actor_loss = -q.mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+        self.actor_opt.step()
+
+        # Targets: θ' ← (1 − τ) θ' + τ θ, ω' ← (1 − τ) ω' + τ ω.
+        soft_update(self.target_actor, self.actor, self.config.tau)
+        soft_update(self.target_critic, self.critic, self.config.tau)
+        self.steps += 1
+        metrics = {
+            "critic_loss": critic_loss.detach(),
+            "actor_loss": actor_loss.detach(),
+            **metrics,
+        }
+        return {k: float(v) for k, v in metrics.items()}
+
+    # -- acting and inspection -----------------------------------------------------------
+
+    def get_actor_weights(self) -> dict[str, torch.Tensor]:
+        """A CPU copy of the online actor's ``state_dict`` (weights and BN statistics)."""
+        return {k: v.detach().to("cpu", copy=True) for k, v in self.actor.state_dict().items()}
+
+    @torch.no_grad()
+    def value(
+        self, latent: torch.Tensor, state: torch.Tensor, action: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Eval-mode ``Q(s, a)`` (``a = π(s)`` if None): ``(B, L), (B, S)[, (B, A)] -> (B,)``."""
+        self.actor.eval()
+        self.critic.eval()
+        latent, state = latent.to(self.device), state.to(self.device)
+        a = self.actor(latent, state) if action is None else action.to(self.device)
+        return self.q_value(self.critic, latent, state, a)
+
+    @torch.no_grad()
+    def act(self, latent: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """Eval-mode noise-free ``π(s)``: ``(B, L), (B, S) -> (B, A)``."""
+        self.actor.eval()
+        return self.actor(latent.to(self.device), state.to(self.device))
+
+    # -- persistence ---------------------------------------------------------------------
+
+    def state_dict(self) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """``(tensors, metadata)``: every tensor to restore the learner, and JSON-able rest."""
+        tensors: dict[str, torch.Tensor] = {}
+        meta: dict[str, Any] = {
+            "format": _FORMAT,
+            "algo": self.algo,
+            "steps": self.steps,
+            "dims": self.dims,
+            "config": to_dict(self.config),
+            "versions": package_versions(),
+        }
+        for name in _NETWORKS:
+            for k, v in getattr(self, name).state_dict().items():
+                tensors[f"{name}.{k}"] = v.detach().to("cpu").contiguous().clone()
+        for name in _OPTIMIZERS:
+            state = getattr(self, name).state_dict()
+            extra: dict[str, dict[str, Any]] = {}
+            for idx, slots in state["state"].items():
+                for slot, value in slots.items():
+                    if torch.is_tensor(value):
+                        tensors[f"{name}.{idx}.{slot}"] = value.detach().to("cpu").contiguous()
+                    else:
+                        extra.setdefault(str(idx), {})[slot] = value
+            meta[name] = {"param_groups": state["param_groups"], "extra": extra}
+        return tensors, meta
+
+    def load_state_dict(self, tensors: dict[str, torch.Tensor], meta: dict[str, Any]) -> None:
+        """Inverse of :meth:`state_dict`; a foreign or mismatched checkpoint is an ArtifactError."""
+        if meta.get("format") != _FORMAT:
+            raise ArtifactError("not a graspsrl learner checkpoint")
+        if meta.get("algo") != self.algo:
+            raise ArtifactError(f"checkpoint is for {meta.get('algo')!r}, not {self.algo!r}")
+        if meta.get("dims") != self.dims:
+            raise ArtifactError(f"checkpoint dims {meta.get('dims')} differ from {self.dims}")
+        try:
+            for name in _NETWORKS:
+                prefix = f"{name}."
+                sub = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
+                getattr(self, name).load_state_dict(sub, strict=True)
+            for name in _OPTIMIZERS:
+                state: dict[int, dict[str, Any]] = {}
+                for key, value in tensors.items():
+                    owner, _, rest = key.partition(".")
+                    if owner == name:
+                        idx, slot = rest.split(".", 1)
+                        state.setdefault(int(idx), {})[slot] = value
+                for idx, slots in meta[name]["extra"].items():
+                    state.setdefault(int(idx), {}).update(slots)
+                opt_state = {"state": state, "param_groups": meta[name]["param_groups"]}
+                getattr(self, name).load_state_dict(opt_state)
+        except (RuntimeError, KeyError, ValueError) as exc:
+            first = str(exc).strip().splitlines()[0]
+            raise ArtifactError(f"checkpoint does not fit this learner: {first}") from None
+        self.steps = int(meta["steps"])
+
+    def save(self, directory: str | Path) -> Path:
+        """Write ``learner.safetensors`` + ``learner.json`` under ``directory`` (atomically)."""
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        tensors, meta = self.state_dict()
+        for name, write in (
+            (WEIGHTS_FILE, lambda p: save_file(tensors, str(p))),
+            (META_FILE, lambda p: p.write_text(json.dumps(meta, indent=2))),
+        ):
+            tmp = out / f"{name}.tmp"
+            write(tmp)
+            tmp.replace(out / name)
+        return out
+
+    def restore(self, directory: str | Path) -> None:
+        """Load a checkpoint written by :meth:`save` into this learner."""
+        tensors, meta = _read_checkpoint(Path(directory))
+        self.load_state_dict(tensors, meta)
+
+
+def _read_checkpoint(directory: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    weights, meta_path = directory / WEIGHTS_FILE, directory / META_FILE
+    for p in (weights, meta_path):
+        if not p.is_file():
+            raise ArtifactError(f"learner checkpoint file not found: {p}")
+    try:
+        meta = json.loads(meta_path.read_text())
+        tensors = load_file(str(weights))
+    except Exception as exc:  # noqa: BLE001 - any read error becomes one line
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ArtifactError(f"cannot read learner checkpoint in {directory}: {first}") from None
+    if not isinstance(meta, dict):
+        raise ArtifactError(f"{meta_path} is not a graspsrl learner checkpoint")
+    return tensors, meta
+
+
+class DDPGLearner(ActorCriticLearner):
+    """DDPG (Lillicrap et al. 2016): scalar critic, MSE TD loss."""
+
+    algo = "ddpg"
+
+    def make_critic(self) -> nn.Module:
+        cfg = self.config
+        return Critic(cfg.critic_hidden, batch_norm=cfg.batch_norm, **self.dims)
+
+    def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        # L(ω) = E[(r + γ d Q_ω'(s', π_θ'(s')) − Q_ω(s, a))²]          (Eq. 3)
+        with torch.no_grad():
+            next_action = self.target_actor(batch.next_latent, batch.next_state)  # (B, A)
+            next_q = self.target_critic(batch.next_latent, batch.next_state, next_action)  # (B,)
+            target = batch.reward + self.config.gamma * batch.discount * next_q  # (B,)
+        q = self.critic(batch.latent, batch.state, batch.action)  # (B,)
+        loss = F.mse_loss(q, target)
+        return loss, {"q": q.detach().mean(), "target_q": target.mean()}
+
+    def q_value(
+        self, critic: nn.Module, latent: torch.Tensor, state: torch.Tensor, action: torch.Tensor
+    ) -> torch.Tensor:
+        return critic(latent, state, action)  # (B,)
+
+
+class D4PGLearner(ActorCriticLearner):
+    """D4PG as in the paper: DDPG with a categorical critic of ``num_atoms`` atoms."""
+
+    algo = "d4pg"
+    critic: DistributionalCritic
+    target_critic: DistributionalCritic
+
+    def make_critic(self) -> nn.Module:
+        cfg = self.config
+        return DistributionalCritic(
+            cfg.critic_hidden,
+            num_atoms=cfg.num_atoms,
+            v_min=cfg.v_min,
+            v_max=cfg.v_max,
+            batch_norm=cfg.batch_norm,
+            **self.dims,
+        )
+
+    def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        # L(ω) = E[CE(Φ(r + γ d Z_ω'(s', π_θ'(s'))), Z_ω(s, a))]        (Eq. 5, d = KL)
+        atoms = self.critic.atoms  # (K,)
+        with torch.no_grad():
+            next_action = self.target_actor(batch.next_latent, batch.next_state)  # (B, A)
+            next_logits = self.target_critic(batch.next_latent, batch.next_state, next_action)
+            next_probs = torch.softmax(next_logits, dim=-1)  # (B, K)
+            discounts = self.config.gamma * batch.discount  # (B,)
+            target = project_distribution(next_probs, batch.reward, discounts, atoms)  # (B, K)
+        logits = self.critic(batch.latent, batch.state, batch.action)  # (B, K)
+        loss = -(target * torch.log_softmax(logits, dim=-1)).sum(dim=-1).mean()
+        q = self.critic.expected(logits.detach())  # (B,)
+        return loss, {"q": q.mean(), "target_q": (target * atoms).sum(dim=-1).mean()}
+
+    def q_value(
+        self, critic: nn.Module, latent: torch.Tensor, state: torch.Tensor, action: torch.Tensor
+    ) -> torch.Tensor:
+        assert isinstance(critic, DistributionalCritic)
+        return critic.expected(critic(latent, state, action))  # (B,) = Σ_k p_k z_k
+
+
+LEARNERS: dict[str, type[ActorCriticLearner]] = {"d4pg": D4PGLearner, "ddpg": DDPGLearner}
+"""The learner of each algo in :data:`graspsrl.rl.config.ALGOS`."""
+
+
+def make_learner(
+    config: RLConfig,
+    *,
+    latent_dim: int = LATENT_DIM,
+    state_dim: int = STATE_DIM,
+    action_dim: int = ACTION_DIM,
+    device: str | torch.device = "cpu",
+) -> ActorCriticLearner:
+    """The learner of ``config.algo``."""
+    if config.algo not in LEARNERS:
+        raise ConfigError(f"unknown algo {config.algo!r}; known: {', '.join(LEARNERS)}")
+    return LEARNERS[config.algo](
+        config, latent_dim=latent_dim, state_dim=state_dim, action_dim=action_dim, device=device
+    )
+
+
+def load_learner(
+    directory: str | Path, *, device: str | torch.device = "cpu"
+) -> ActorCriticLearner:
+    """Rebuild the learner saved in ``directory`` (its config and dims come from the JSON)."""
+    path = Path(directory)
+    tensors, meta = _read_checkpoint(path)
+    try:
+        config = from_dict(RLConfig, meta["config"])
+        dims = {k: int(v) for k, v in meta["dims"].items()}
+    except (KeyError, TypeError, AttributeError, ConfigError) as exc:
+        raise ArtifactError(
+            f"{path / META_FILE} is not a graspsrl learner checkpoint: {exc}"
+        ) from None
+    learner = make_learner(config, device=device, **dims)
+    learner.load_state_dict(tensors, meta)
+    return learner

@@ -1,0 +1,131 @@
+"""The latent replay: ring wrap, sampling, warm-up, persistence."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from graspsrl.errors import ArtifactError, ConfigError
+from graspsrl.rl import Batch, Replay
+
+
+def transitions(start: int, n: int, latent_dim: int = 4) -> dict[str, np.ndarray]:
+    """N transitions whose every field encodes its insertion index i = start .. start+n-1."""
+    i = np.arange(start, start + n, dtype=np.float32)
+    return {
+        "latent": np.repeat(i[:, None], latent_dim, axis=1),
+        "state": np.stack([i, -i], axis=1),
+        "action": np.repeat((i / 1000)[:, None], 6, axis=1),
+        "reward": i,
+        "discount": (i % 2 == 0).astype(np.float32),
+        "next_latent": np.repeat(i[:, None] + 0.5, latent_dim, axis=1),
+        "next_state": np.stack([i + 0.5, -i], axis=1),
+    }
+
+
+def small(capacity: int = 5, **kwargs: int) -> Replay:
+    return Replay(capacity, latent_dim=4, **kwargs)
+
+
+def test_ring_wraps_and_keeps_the_newest() -> None:
+    replay = small(5)
+    replay.add(**transitions(0, 3))
+    assert len(replay) == 3
+    replay.add(**transitions(3, 4))  # 7 inserted into 5 rows: 0 and 1 are overwritten
+    assert len(replay) == 5 and replay.inserted == 7
+    rewards = sorted(set(replay.sample(500).reward.tolist()))
+    assert rewards == [2.0, 3.0, 4.0, 5.0, 6.0]
+    replay.add(**transitions(7, 12))  # more than the capacity in one call
+    assert sorted(set(replay.sample(500).reward.tolist())) == [14.0, 15.0, 16.0, 17.0, 18.0]
+
+
+def test_single_transitions_and_rows_stay_aligned() -> None:
+    replay = small(8)
+    for i in range(8):
+        one = {k: v[0] for k, v in transitions(i, 1).items()}
+        replay.add(**one)
+    batch = replay.sample(64)
+    i = batch.reward  # (64,)
+    torch.testing.assert_close(batch.latent, i[:, None].expand(-1, 4))
+    torch.testing.assert_close(batch.state, torch.stack([i, -i], dim=1))
+    torch.testing.assert_close(batch.next_latent, (i + 0.5)[:, None].expand(-1, 4))
+    torch.testing.assert_close(batch.discount, (i % 2 == 0).float())
+
+
+def test_sample_shapes_and_dtypes() -> None:
+    replay = Replay(100, warmup=10, seed=0)
+    assert not replay.ready
+    replay.add(**transitions(0, 10, latent_dim=256))
+    assert replay.ready
+    batch = replay.sample(256)
+    assert isinstance(batch, Batch)
+    shapes = {k: tuple(v.shape) for k, v in batch._asdict().items()}
+    assert shapes == {
+        "latent": (256, 256),
+        "state": (256, 2),
+        "action": (256, 6),
+        "reward": (256,),
+        "discount": (256,),
+        "next_latent": (256, 256),
+        "next_state": (256, 2),
+    }
+    assert all(v.dtype == torch.float32 for v in batch)
+
+
+def test_sampling_is_uniform_and_seeded() -> None:
+    replay = small(10, seed=3)
+    replay.add(**transitions(0, 10))
+    counts = np.bincount(replay.sample(20_000).reward.numpy().astype(int), minlength=10)
+    assert counts.min() > 1800 and counts.max() < 2200  # 2000 ± ~4.5σ
+    a, b = small(10, seed=3), small(10, seed=3)
+    for r in (a, b):
+        r.add(**transitions(0, 10))
+    assert torch.equal(a.sample(32).reward, b.sample(32).reward)
+
+
+def test_save_load_round_trip_continues_the_same_samples(tmp_path: Path) -> None:
+    replay = small(6, warmup=2, seed=1)
+    replay.add(**transitions(0, 9))  # wrapped: cursor at 3
+    replay.sample(7)
+    replay.save(tmp_path / "replay.safetensors")
+    loaded = Replay.load(tmp_path / "replay.safetensors")
+    assert (len(loaded), loaded.capacity, loaded.warmup, loaded.inserted) == (6, 6, 2, 9)
+    for x, y in zip(replay.sample(16), loaded.sample(16), strict=True):
+        assert torch.equal(x, y)
+    replay.add(**transitions(9, 2))
+    loaded.add(**transitions(9, 2))  # the cursor came back: the same rows are overwritten
+    for x, y in zip(replay.sample(64), loaded.sample(64), strict=True):
+        assert torch.equal(x, y)
+
+
+def test_bad_input_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="capacity"):
+        Replay(0)
+    with pytest.raises(ConfigError, match="warmup"):
+        Replay(10, warmup=11)
+    replay = small(5)
+    with pytest.raises(ValueError, match="empty"):
+        replay.sample(1)
+    bad = transitions(0, 3)
+    bad["action"] = bad["action"][:, :5]
+    with pytest.raises(ValueError, match="action must have shape"):
+        replay.add(**bad)
+    with pytest.raises(ArtifactError, match="not found"):
+        Replay.load(tmp_path / "missing.safetensors")
+    junk = tmp_path / "junk.safetensors"
+    junk.write_bytes(b"\x00" * 64)
+    with pytest.raises(ArtifactError, match="cannot read"):
+        Replay.load(junk)
+
+
+def test_arrays_are_the_filled_rows_read_only() -> None:
+    replay = small(4)
+    replay.add(**transitions(0, 6))  # rows hold 4, 5, 2, 3
+    arrays = replay.arrays()
+    assert arrays["reward"].tolist() == [4.0, 5.0, 2.0, 3.0]
+    assert arrays["latent"].shape == (4, 4)
+    with pytest.raises(ValueError, match="read-only"):
+        arrays["reward"][0] = 0.0
