@@ -25,6 +25,7 @@ from graspsrl.collect.config import WorldConfig, world_config
 from graspsrl.collect.pool import BACKENDS, Pool
 from graspsrl.config import from_dict, require, to_dict
 from graspsrl.datasets import schema
+from graspsrl.datasets.recorder import EpisodeRecorder
 from graspsrl.datasets.writer import EpisodeData, ShardWriter, create_dataset, is_dataset
 from graspsrl.errors import DatasetError
 from graspsrl.versions import package_versions
@@ -70,36 +71,13 @@ def episode_seed(seed: int, worker: int, episode: int) -> int:
 
 def run_episode(env: Any, policy: Any, seed: int) -> EpisodeData:
     """Roll one episode of ``policy`` from ``env.reset(seed=seed)``, keeping every frame."""
-    obs, info = env.reset(seed=seed)
-    frames = [obs]
-    infos = [info]
-    actions, rewards, dones = [], [], []
-    while True:
-        action = policy.act(obs, info)
-        obs, reward, terminated, truncated, info = env.step(action)
-        actions.append(np.asarray(action, np.float32))
-        rewards.append(float(reward))
-        dones.append(bool(terminated or truncated))
-        frames.append(obs)
-        infos.append(info)
-        if terminated or truncated:
-            break
-    first = infos[0]
-    return EpisodeData(
-        rgb=np.stack([f["rgb"] for f in frames]),
-        mask=np.stack([f["mask"] for f in frames]),
-        state=np.stack([f["state"] for f in frames]).astype(np.float32),
-        action=np.stack(actions),
-        reward=np.asarray(rewards, np.float32),
-        done=np.asarray(dones, bool),
-        target=int(first["target_id"]),
-        gripper_pose=np.stack([i["gripper_pose"] for i in infos]).astype(np.float32),
-        target_pose=np.stack([i["target_pose"] for i in infos]).astype(np.float32),
-        grasped=np.asarray([bool(i["grasped"]) for i in infos]),
-        success=bool(infos[-1]["success"]),
-        objects=tuple(int(o) for o in first.get("object_indices", ())),
-        seed=seed,
-    )
+    rec = env if isinstance(env, EpisodeRecorder) else EpisodeRecorder(env)
+    obs, info = rec.reset(seed=seed)
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = rec.step(policy.act(obs, info))
+        done = bool(terminated or truncated)
+    return rec.episode()
 
 
 def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> None:
@@ -121,7 +99,7 @@ def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> Non
         seed=cfg.seed,
     )
     goal = writer.committed + int(payload["quota"])
-    env = ClutterGraspEnv(config=world)
+    env = EpisodeRecorder(ClutterGraspEnv(config=world))
     try:
         while writer.committed < goal:
             t0 = time.perf_counter()
@@ -157,23 +135,27 @@ def dataset_meta(cfg: CollectConfig) -> dict[str, Any]:
 
     env = ClutterGraspEnv(config=cfg.world)
     try:
-        _, info = env.reset(seed=cfg.seed)
-        meta = {
-            "schema_version": schema.SCHEMA_VERSION,
-            "kind": "dataset",
-            "config": to_dict(cfg),
-            "seed": cfg.seed,
-            "slot_frames": cfg.world.max_steps + 1,
-            "camera": env.camera,
-            "split": env.split,
-            "renderer": cfg.world.renderer,
-            "robot_ids": [int(i) for i in info["robot_ids"]],
-            "versions": package_versions(),
-            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        }
+        return world_meta(env, cfg.world, to_dict(cfg), cfg.seed)
     finally:
         env.close()
-    return meta
+
+
+def world_meta(env: Any, world: WorldConfig, config: dict[str, Any], seed: int) -> dict[str, Any]:
+    """Root attrs of a dataset recorded in ``env`` (``config["world"]`` must be ``world``)."""
+    _, info = env.reset(seed=seed)
+    return {
+        "schema_version": schema.SCHEMA_VERSION,
+        "kind": "dataset",
+        "config": {**config, "world": to_dict(world)},
+        "seed": seed,
+        "slot_frames": world.max_steps + 1,
+        "camera": env.unwrapped.camera,
+        "split": env.unwrapped.split,
+        "renderer": world.renderer,
+        "robot_ids": [int(i) for i in info["robot_ids"]],
+        "versions": package_versions(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
 
 
 def _existing_committed(path: Path) -> tuple[dict[str, Any], dict[int, int]]:

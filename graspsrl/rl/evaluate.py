@@ -26,6 +26,8 @@ from graspsrl.collect import (
     wilson_interval,
 )
 from graspsrl.config import from_dict, require
+from graspsrl.datasets.recorder import EpisodeRecorder
+from graspsrl.datasets.writer import ShardWriter, create_dataset
 from graspsrl.rl.acting import ActorPolicy
 from graspsrl.rl.learning import load_learner
 from graspsrl.rl.robot import Observer, Timings, play_episode
@@ -49,15 +51,44 @@ class EvalResult:
         return {"policy": self.policy, "learner_step": self.learner_step, **self.stats.to_json()}
 
 
+RECORDING_DIR = "episodes"
+
+
+def _recording(
+    run: Path, env: Any, world: WorldConfig, policy: str, seed: int, learner_step: int
+) -> ShardWriter:
+    """A fresh dataset at ``RUN/episodes`` for this evaluation's episodes (one shard)."""
+    from graspsrl.collect.collector import world_meta
+
+    config = {"source": "rl eval", "run": str(run), "policy": policy, "learner_step": learner_step}
+    path = run / RECORDING_DIR
+    create_dataset(path, world_meta(env, world, config, seed), overwrite=True)
+    return ShardWriter(
+        path,
+        worker=0,
+        height=world.height,
+        width=world.width,
+        slot_frames=world.max_steps + 1,
+        max_objects=world.num_objects,
+        seed=seed,
+    )
+
+
 def evaluate(
     run: str | Path,
     *,
     episodes: int = 100,
     policy: str = "actor",
     seed: int = 0,
+    record: bool = True,
     on_episode: Callable[[int, bool], None] | None = None,
 ) -> EvalResult:
-    """Play ``episodes`` test episodes of ``policy`` in the world of RL run ``run``."""
+    """Play ``episodes`` test episodes of ``policy`` in the world of RL run ``run``.
+
+    With ``record`` the episodes (frames, masks, actions, rewards, truth) are written as a
+    graspsrl dataset at ``RUN/episodes`` (replacing an earlier recording), which
+    ``graspsrl export lerobot RUN`` and ``graspsrl view`` read.
+    """
     require(episodes >= 1, f"episodes must be >= 1, got {episodes}")
     require(policy in POLICIES, f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
     meta = read_run_config(run)
@@ -85,7 +116,8 @@ def evaluate(
         def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
             return scripted.act(o, i)
 
-    env = ClutterGraspEnv(config=world)
+    env = EpisodeRecorder(ClutterGraspEnv(config=world))
+    writer = _recording(Path(run), env, world, policy, seed, learner_step) if record else None
     successes = steps = collisions = respawns = 0
     start = time.perf_counter()
     try:
@@ -93,7 +125,9 @@ def evaluate(
             obs, info = env.reset(seed=seed) if index == 0 else env.reset()
             respawns += int(info["respawned"])
             before = timings.steps
-            _, info = play_episode(env, obs, info, act, observe, timings, record=False)
+            _, info = play_episode(env, obs, info, act, observe, timings, record=False)  # type: ignore[arg-type]
+            if writer is not None:
+                writer.append(env.episode())
             steps += timings.steps - before
             successes += int(info["success"])
             collisions += int(info["collision"])

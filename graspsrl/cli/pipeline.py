@@ -1,0 +1,74 @@
+"""``graspsrl pipeline``: collect → preprocess → srl train → rl train → rl eval → export."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from graspsrl.cli.common import console, print_json, progress
+
+
+def pipeline_cmd(
+    out: Path = typer.Option(..., "--out", help="Directory for every artifact."),
+    preset: str = typer.Option("tiny", "--preset", help="tiny, cpu or paper."),
+    model: str = typer.Option("fm_ae", "--model", help="SRL model."),
+    level: str = typer.Option("L3", "--level", help="Level of disentanglement."),
+    algo: str = typer.Option("d4pg", "--algo", help="d4pg or ddpg."),
+    episodes: int = typer.Option(None, "--episodes", help="Collected episodes."),
+    srl_steps: int = typer.Option(None, "--srl-steps", help="SRL optimizer steps."),
+    rl_steps: int = typer.Option(None, "--rl-steps", help="RL learner updates."),
+    eval_episodes: int = typer.Option(10, "--eval-episodes", help="Final test episodes."),
+    workers: int = typer.Option(2, "--workers", help="Collection worker processes."),
+    seed: int = typer.Option(0, "--seed", help="Seed of every stage."),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted pipeline."),
+    json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """Every stage end to end, small: the README's main job."""
+    from graspsrl.pipeline import STAGES, PipelineConfig, run_pipeline
+
+    cfg = PipelineConfig(
+        preset=preset,
+        model=model,
+        level=level,
+        algo=algo,
+        episodes=episodes,
+        srl_steps=srl_steps,
+        rl_steps=rl_steps,
+        eval_episodes=eval_episodes,
+        workers=workers,
+        seed=seed,
+    )
+    with progress() as bar:
+        tasks = {s: bar.add_task(s, total=100, info="", start=False) for s in STAGES}
+
+        def on_stage(stage: str, event: str, fraction: float | None) -> None:
+            task = tasks[stage]
+            if event == "start":
+                bar.start_task(task)
+            if fraction is not None:
+                bar.update(task, completed=round(100 * min(max(fraction, 0.0), 1.0)))
+            if event == "done":
+                bar.update(task, completed=100, info="[green]done")
+
+        summary = run_pipeline(cfg, out, resume=resume, on_stage=on_stage)
+    if json_out:
+        print_json(summary)
+        return
+    ev = summary["eval"]
+    a, s = ev["actor"], ev["scripted"]
+    console.print(
+        f"[bold]pipeline done[/] → {out}\n"
+        f"  dataset   {summary['collect']['episodes']} episodes, "
+        f"scripted success {summary['collect']['success_rate']:.2f}\n"
+        f"  srl       {summary['srl']['model']} on {level}, {summary['srl']['steps']} steps\n"
+        f"  rl        {summary['rl']['algo']}, {summary['rl']['steps']} updates, "
+        f"{summary['rl']['episodes']} episodes\n"
+        f"  test      actor {a['success_rate']:.2f} [{a['ci95'][0]:.2f}, {a['ci95'][1]:.2f}]"
+        f"  vs scripted {s['success_rate']:.2f} on {a['episodes']} episodes\n"
+        f"  lerobot   {summary['export']['frames']} frames → {out / 'lerobot'}"
+    )
+
+
+def register(app: typer.Typer) -> None:
+    app.command("pipeline")(pipeline_cmd)

@@ -1,0 +1,208 @@
+"""``run_pipeline``: every stage end to end, each artifact under one directory.
+
+```
+DIR/
+├── data/        the collected dataset (train objects), levels materialized
+├── srl/         the SRL run (frozen encoder)
+├── rl/          the RL run; rl/episodes = its recorded evaluation episodes (test objects)
+├── lerobot/     rl/episodes exported with lerobot
+└── summary.json each stage's figures, the resolved configs, versions
+```
+
+Every stage goes through its public library function (``collect``, ``preprocess``,
+``srl.train``, ``rl.train``, ``rl.evaluate``, ``export_lerobot``) with the preset's configs.
+``resume=True`` continues an interrupted pipeline: each stage resumes or is skipped when its
+artifact is complete.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from graspsrl.config import check_preset, require, to_dict
+from graspsrl.errors import ConfigError
+from graspsrl.versions import package_versions
+
+STAGES = ("collect", "preprocess", "srl", "rl", "eval", "export")
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """What ``graspsrl pipeline`` runs; each stage's own config comes from ``preset``."""
+
+    preset: str = "tiny"
+    """Preset of every stage (tiny, cpu, paper)."""
+    model: str = "fm_ae"
+    """SRL model (the paper's best: fm_ae)."""
+    level: str = "L3"
+    """Level of disentanglement the SRL model and the RL robots read."""
+    algo: str = "d4pg"
+    """RL algorithm: d4pg or ddpg."""
+    episodes: int | None = None
+    """Collected episodes (None: the preset's)."""
+    srl_steps: int | None = None
+    """SRL optimizer steps (None: the preset's)."""
+    rl_steps: int | None = None
+    """RL learner updates (None: the preset's)."""
+    eval_episodes: int = 10
+    """Test episodes of the final evaluation (recorded and exported)."""
+    workers: int = 2
+    """Collection/preprocessing worker processes."""
+    seed: int = 0
+    """Seed of every stage."""
+
+    def __post_init__(self) -> None:
+        check_preset(self.preset)
+        require(self.level in ("L0", "L1", "L2", "L3"), f"unknown level {self.level!r}")
+        require(self.algo in ("d4pg", "ddpg"), f"algo must be d4pg or ddpg, got {self.algo!r}")
+        require(self.eval_episodes >= 1, "eval_episodes must be >= 1")
+        require(self.workers >= 1, "workers must be >= 1")
+        for name in ("episodes", "srl_steps", "rl_steps"):
+            v = getattr(self, name)
+            require(v is None or v >= 1, f"{name} must be >= 1, got {v}")
+
+
+StageCallback = Callable[[str, str, float | None], None]
+"""``on_stage(stage, event, fraction)``: event is "start", "progress" or "done"."""
+
+
+def run_pipeline(
+    cfg: PipelineConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    on_stage: StageCallback | None = None,
+) -> dict[str, Any]:
+    """Run collect → preprocess → srl train → rl train → rl eval → export lerobot into ``out``."""
+    from graspsrl.collect.collector import collect, collect_config
+    from graspsrl.datasets.export_lerobot import LeRobotExportConfig, export_lerobot
+    from graspsrl.datasets.preprocess import PreprocessConfig, preprocess
+    from graspsrl.rl.config import rl_config
+    from graspsrl.rl.evaluate import evaluate as rl_evaluate
+    from graspsrl.rl.train import train as rl_train
+    from graspsrl.srl.config import srl_config
+    from graspsrl.srl.train import train as srl_train
+
+    root = Path(out)
+    if root.exists() and any(root.iterdir()) and not resume:
+        raise ConfigError(f"{root} already exists; pass --resume to continue it")
+    root.mkdir(parents=True, exist_ok=True)
+    say: StageCallback = on_stage or (lambda stage, event, fraction: None)
+    summary: dict[str, Any] = {"config": to_dict(cfg), "versions": package_versions()}
+    times: dict[str, float] = {}
+
+    def stage(name: str) -> Callable[[float | None], None]:
+        say(name, "start", 0.0)
+        times[name] = time.perf_counter()
+        return lambda fraction: say(name, "progress", fraction)
+
+    def done(name: str, **figures: Any) -> None:
+        figures["seconds"] = round(time.perf_counter() - times[name], 2)
+        summary[name] = figures
+        say(name, "done", 1.0)
+
+    # collect
+    data = root / "data"
+    ccfg = collect_config(cfg.preset)
+    ccfg = dataclasses.replace(
+        ccfg, episodes=cfg.episodes or ccfg.episodes, workers=cfg.workers, seed=cfg.seed
+    )
+    tick = stage("collect")
+    count = {"n": 0}
+
+    def on_episode(msg: dict) -> None:
+        count["n"] += 1
+        tick(count["n"] / ccfg.episodes)
+
+    res = collect(ccfg, data, resume=data.exists(), on_episode=on_episode)
+    done("collect", episodes=res.episodes, success_rate=_success_rate(data))
+
+    # preprocess
+    tick = stage("preprocess")
+    pre = preprocess(
+        PreprocessConfig(levels=(cfg.level,), workers=cfg.workers),
+        data,
+        on_block=lambda d, t: tick(d / t if t else 1.0),
+    )
+    done("preprocess", level=cfg.level, frames=pre.frames)
+
+    # srl train
+    scfg = srl_config(cfg.preset)
+    scfg = dataclasses.replace(
+        scfg, model=cfg.model, level=cfg.level, steps=cfg.srl_steps or scfg.steps, seed=cfg.seed
+    )
+    tick = stage("srl")
+    srl_run = root / "srl"
+    sres = srl_train(
+        scfg, data, srl_run, resume=srl_run.exists(), callback=lambda p: tick(p.step / p.steps)
+    )
+    done("srl", model=cfg.model, steps=sres.step, val=sres.val)
+
+    # rl train
+    rcfg = rl_config(cfg.preset)
+    rcfg = dataclasses.replace(
+        rcfg, algo=cfg.algo, level=cfg.level, steps=cfg.rl_steps or rcfg.steps, seed=cfg.seed
+    )
+    tick = stage("rl")
+    rl_run = root / "rl"
+    rres = rl_train(
+        rcfg,
+        srl_run,
+        rl_run,
+        world=ccfg.world,
+        resume=(rl_run / "config.json").exists(),
+        callback=lambda p: tick(p.step / max(p.total, 1)),
+    )
+    done(
+        "rl",
+        algo=cfg.algo,
+        steps=rres.steps,
+        episodes=rres.episodes,
+        mean_success_rate=rres.mean_success_rate,
+    )
+
+    # rl eval (recorded into rl/episodes), and the scripted baseline on the same objects
+    tick = stage("eval")
+    n = cfg.eval_episodes
+
+    def on_eval(index: int, success: bool) -> None:
+        tick((index + 1) / (2 * n))
+
+    actor = rl_evaluate(rl_run, episodes=n, seed=cfg.seed, on_episode=on_eval)
+    scripted = rl_evaluate(
+        rl_run,
+        episodes=n,
+        policy="scripted",
+        seed=cfg.seed,
+        record=False,
+        on_episode=lambda i, s: tick((n + i + 1) / (2 * n)),
+    )
+    done("eval", actor=actor.to_json(), scripted=scripted.to_json())
+
+    # export lerobot
+    tick = stage("export")
+    export_dir = root / "lerobot"
+    if export_dir.exists():
+        import shutil
+
+        shutil.rmtree(export_dir)  # the recording was just replaced: export it anew
+    ex = export_lerobot(
+        LeRobotExportConfig(), rl_run, export_dir, on_episode=lambda d, t: tick(d / t)
+    )
+    done("export", repo_id=ex.repo_id, episodes=ex.episodes, frames=ex.frames)
+
+    (root / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    return summary
+
+
+def _success_rate(data: Path) -> float:
+    from graspsrl.datasets import open_dataset
+
+    eps = open_dataset(data).episodes
+    return sum(e.success for e in eps) / len(eps) if eps else 0.0

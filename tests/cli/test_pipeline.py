@@ -1,0 +1,36 @@
+"""The README's main job, end to end, small: every stage's artifact and the summary."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from graspsrl.datasets import open_dataset
+
+
+def test_pipeline_tiny_end_to_end(tmp_path):
+    out = tmp_path / "demo"
+    args = [
+        sys.executable, "-m", "graspsrl", "pipeline", "--preset", "tiny", "--out", str(out),
+        "--episodes", "4", "--srl-steps", "6", "--rl-steps", "40", "--eval-episodes", "2",
+        "--json",
+    ]  # fmt: skip
+    res = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    summary = json.loads(res.stdout)
+    assert summary["collect"]["episodes"] == 4
+    assert summary["srl"]["steps"] == 6 and summary["rl"]["steps"] == 40
+    assert summary["eval"]["actor"]["episodes"] == 2
+    assert 0.0 <= summary["eval"]["scripted"]["success_rate"] <= 1.0
+    # every artifact is there and readable through its stage's reader
+    assert open_dataset(out / "data").levels == ("L3",)
+    assert (out / "srl" / "checkpoint.safetensors").is_file()
+    assert (out / "rl" / "config.json").is_file()
+    rec = open_dataset(out / "rl" / "episodes")  # the recorded evaluation episodes
+    assert len(rec.episodes) == 2
+    assert summary["export"]["frames"] == sum(e.length for e in rec.episodes)
+    assert json.loads((out / "summary.json").read_text())["export"]["episodes"] == 2
+    # an existing DIR is refused without --resume, with one line
+    again = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 2 and "already exists" in again.stderr
