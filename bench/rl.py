@@ -9,16 +9,26 @@ world of ``--world-preset`` plays scripted episodes (learner step 0: every episo
 scripted) and its wall time per step (resets included) is split into physics (substeps),
 render, ``disentangle``, ``encode``, acting and the rest. ``encode`` runs the frozen encoder
 of ``--encoder RUN``, or a freshly initialised one of ``--srl-preset`` (the same cost).
+**Variants** (``--variant-updates N``, 0 to skip): the learners that train the conv
+(:class:`~graspsrl.rl.pixels.PixelLearner`) on an image replay of random uint8 level
+tensors — ``interleaved`` (``--variant-model``, default fm_ae: FM+AE+D4PG) and ``pure`` —
+at each conv preset of ``--variant-nets`` (default tiny,cpu), batch ``--variant-batch``
+(default 32), the RL heads of ``--preset``, the default ``actor_trains_encoder``.
+
 Prints JSON::
 
     {"preset", "batch_size", "threads", "device", "actor_hidden", "critic_hidden",
      "num_atoms", "learner": {"d4pg": {"updates_per_s", "ms_per_update"}, "ddpg": {...}},
      "robot": {"world_preset", "srl_preset", "level", "steps", "step_ms", "physics_ms",
                "render_ms", "disentangle_ms", "encode_ms", "act_ms", "other_ms",
-               "disentangle_encode_fraction"}}
+               "disentangle_encode_fraction"},
+     "variants": {"algo", "batch_size", "level", "srl_model", "updates",
+                  "interleaved": {"tiny": {"updates_per_s", "ms_per_update"}, "cpu": {...}},
+                  "pure": {...}}}
 
 Usage: ``python bench/rl.py [--preset cpu] [--updates 200] [--batch 256] [--threads 1]
-[--robot-steps 60 --world-preset cpu --srl-preset cpu --level L3 [--encoder RUN]]``
+[--robot-steps 60 --world-preset cpu --srl-preset cpu --level L3 [--encoder RUN]]
+[--variant-updates 5 --variant-batch 32 --variant-nets tiny,cpu --variant-model fm_ae]``
 """
 
 from __future__ import annotations
@@ -32,7 +42,7 @@ import numpy as np
 import torch
 
 from graspsrl.collect import ClutterGraspEnv, world_config
-from graspsrl.rl import ALGOS, Replay, make_learner, rl_config
+from graspsrl.rl import ALGOS, ImageReplay, Replay, make_learner, rl_config
 from graspsrl.rl.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
 from graspsrl.rl.robot import RLRobot
 
@@ -73,16 +83,80 @@ def learner_throughput(
     }
 
 
+def random_image_replay(n: int, channels: int, seed: int) -> ImageReplay:
+    """``n`` transitions of random uint8 images ``(channels, 128, 128)``, 10 % terminal."""
+    rng = np.random.default_rng(seed)
+    replay = ImageReplay(n, channels=channels, seed=seed)
+    shape = (n, channels, 128, 128)
+    replay.add(
+        rng.integers(0, 256, shape, dtype=np.uint8),
+        rng.uniform(0, 1, (n, STATE_DIM)),
+        rng.uniform(-1, 1, (n, ACTION_DIM)),
+        rng.choice([-0.05, 1.0], size=n, p=[0.9, 0.1]),
+        (rng.random(n) > 0.1).astype(np.float32),
+        rng.integers(0, 256, shape, dtype=np.uint8),
+        rng.uniform(0, 1, (n, STATE_DIM)),
+    )
+    return replay
+
+
+def variant_throughput(
+    preset: str,
+    *,
+    nets: list[str],
+    model: str,
+    level: str,
+    updates: int,
+    batch_size: int,
+    device: str,
+) -> dict[str, object]:
+    """Updates/s of the interleaved and pure learners (d4pg) at each conv preset."""
+    from graspsrl.datasets import LEVEL_CHANNELS
+    from graspsrl.rl.pixels import EncoderSpec, PixelLearner
+
+    channels = LEVEL_CHANNELS[level]
+    replay = random_image_replay(max(2 * batch_size, 64), channels, seed=0)
+    out: dict[str, object] = {
+        "algo": "d4pg",
+        "batch_size": batch_size,
+        "level": level,
+        "srl_model": model,
+        "updates": updates,
+    }
+    for variant in ("interleaved", "pure"):
+        cfg = dataclasses.replace(
+            rl_config(preset), algo="d4pg", variant=variant, batch_size=batch_size
+        )
+        per_net: dict[str, dict[str, float]] = {}
+        for net in nets:
+            spec = EncoderSpec(net, channels, model if variant == "interleaved" else None)
+            learner = PixelLearner(cfg, spec, device=device)
+            learner.sgd_step(replay.sample(batch_size))  # first-call allocations: not timed
+            start = time.perf_counter()
+            for _ in range(updates):
+                learner.sgd_step(replay.sample(batch_size))
+            if device.startswith("cuda"):
+                torch.cuda.synchronize()
+            seconds = time.perf_counter() - start
+            per_net[net] = {
+                "updates_per_s": round(updates / seconds, 3),
+                "ms_per_update": round(1e3 * seconds / updates, 1),
+            }
+        out[variant] = per_net
+    return out
+
+
 class _TimedEnv(ClutterGraspEnv):
     """The env with stopwatches around its substep loop and its render [s, accumulated]."""
 
     physics_s = 0.0
     render_s = 0.0
 
-    def _substeps(self, n: int) -> None:
+    def _substeps(self, n: int) -> bool:
         t = time.perf_counter()
-        super()._substeps(n)
+        touched = super()._substeps(n)  # the collision flag: the episode depends on it
         self.physics_s += time.perf_counter() - t
+        return touched
 
     def _render(self) -> tuple[np.ndarray, np.ndarray]:
         t = time.perf_counter()
@@ -154,6 +228,11 @@ def main() -> None:
     parser.add_argument("--srl-preset", default="cpu", choices=("tiny", "cpu", "paper"))
     parser.add_argument("--level", default="L3", choices=("L0", "L1", "L2", "L3"))
     parser.add_argument("--encoder", default=None, help="SRL run (default: a fresh encoder)")
+    parser.add_argument("--variant-updates", type=int, default=5, help="0: skip the variants")
+    parser.add_argument("--variant-batch", type=int, default=32)
+    parser.add_argument("--variant-nets", default="tiny,cpu", help="conv presets, comma-separated")
+    parser.add_argument("--variant-model", default="fm_ae", help="SRL model of interleaved")
+    parser.add_argument("--variant-level", default="L3", choices=("L0", "L1", "L2", "L3"))
     args = parser.parse_args()
     if args.threads is not None:
         torch.set_num_threads(args.threads)
@@ -180,6 +259,16 @@ def main() -> None:
             srl_preset=args.srl_preset,
             level=args.level,
             encoder_run=args.encoder,
+        )
+    if args.variant_updates > 0:
+        result["variants"] = variant_throughput(
+            args.preset,
+            nets=args.variant_nets.split(","),
+            model=args.variant_model,
+            level=args.variant_level,
+            updates=args.variant_updates,
+            batch_size=args.variant_batch,
+            device=args.device,
         )
     print(json.dumps(result))
 

@@ -9,14 +9,20 @@ import typer
 from graspsrl.cli.common import console, print_json, progress
 
 rl_app = typer.Typer(
-    help="Online RL on a frozen SRL encoder: D4PG/DDPG with parallel robots.",
+    help="Online RL on SRL encoders: D4PG/DDPG with parallel robots (frozen, interleaved, pure).",
     no_args_is_help=True,
 )
 
 
 @rl_app.command("train")
 def train_cmd(
-    encoder: Path = typer.Option(..., "--encoder", "-e", help="SRL run directory (frozen)."),
+    encoder: Path = typer.Option(
+        None,
+        "--encoder",
+        "-e",
+        help="SRL run directory: the frozen encoder, the interleaved SRL model, or pure's "
+        "network preset (pure may omit it when the config sets encoder_network).",
+    ),
     level: str = typer.Option(None, "--level", "-l", help="Level L0..L3 (the encoder's)."),
     algo: str = typer.Option(None, "--algo", help="d4pg or ddpg."),
     out: Path = typer.Option(..., "--out", "-o", help="RL run directory to create (or resume)."),
@@ -30,7 +36,10 @@ def train_cmd(
     backend: str = typer.Option("process", "--backend", help="process or serial."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out."),
 ) -> None:
-    """Train D4PG/DDPG from the encoder's latents; evaluations go to RUN/metrics.jsonl."""
+    """Train D4PG/DDPG (on frozen latents, or with the conv trained: interleaved, pure).
+
+    Evaluations go to RUN/metrics.jsonl.
+    """
     from graspsrl.collect import world_config
     from graspsrl.config import resolve
     from graspsrl.rl import rl_config
@@ -51,7 +60,9 @@ def train_cmd(
         },
     )
     with progress() as bar:
-        task = bar.add_task(f"rl {cfg.algo} {cfg.level}", total=cfg.steps, info="")
+        variant = "" if cfg.variant == "frozen" else f" {cfg.variant}"
+        label = f"rl {cfg.algo} {cfg.level}{variant}"
+        task = bar.add_task(label, total=cfg.steps, info="")
 
         def on_progress(p: TrainProgress) -> None:
             ev = "–" if p.mean_success_rate is None else f"{p.mean_success_rate:.0%}"

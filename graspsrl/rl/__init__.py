@@ -1,10 +1,12 @@
-"""Online RL on frozen SRL latents: D4PG and DDPG learners, latent replay, acting.
+"""Online RL on SRL encoders: D4PG and DDPG learners, replays, acting, the paper's variants.
 
 Each part stands alone (and is tested alone): :mod:`~graspsrl.rl.networks` (actor and
 critics), :mod:`~graspsrl.rl.distributional` (the categorical projection),
 :mod:`~graspsrl.rl.learning` (one SGD step, targets, checkpoints),
-:mod:`~graspsrl.rl.replay` (a ring buffer of latent transitions) and
-:mod:`~graspsrl.rl.acting` (actor policy, noise, scripted-policy schedule). The loop wires
+:mod:`~graspsrl.rl.replay` (ring buffers of latent or image transitions),
+:mod:`~graspsrl.rl.acting` (actor policy, noise, scripted-policy schedule) and
+:mod:`~graspsrl.rl.pixels` (``--variant interleaved|pure``: the conv trained online with
+the RL losses, plus L_SRL when interleaved; lazy, it imports the SRL stage). The loop wires
 them: :mod:`~graspsrl.rl.robot` (one robot's worker function), :func:`train` (K robots, one
 replay, one learner, the paper's evaluation protocol), :func:`evaluate` (test objects) and
 :func:`plot_runs` (success curves). Those three import the pybullet world, so they load
@@ -27,7 +29,7 @@ from graspsrl.rl.learning import (
     make_learner,
 )
 from graspsrl.rl.networks import Actor, Critic, DistributionalCritic
-from graspsrl.rl.replay import Batch, Replay
+from graspsrl.rl.replay import Batch, ImageBatch, ImageReplay, Replay, RingReplay
 
 __all__ = [
     "ALGOS",
@@ -43,9 +45,17 @@ __all__ = [
     "D4PGLearner",
     "DDPGLearner",
     "DistributionalCritic",
+    "EncoderSpec",
+    "ImageBatch",
+    "ImageReplay",
+    "PixelLearner",
+    "PixelPolicy",
+    "RingReplay",
     "RLConfig",
     "Replay",
     "load_learner",
+    "load_pixel_learner",
+    "make_pixel_learner",
     "evaluate",
     "make_learner",
     "perturb",
@@ -64,6 +74,11 @@ _LAZY = {
     "evaluate": "graspsrl.rl.evaluate",
     "EvalResult": "graspsrl.rl.evaluate",
     "plot_runs": "graspsrl.rl.plot",
+    "EncoderSpec": "graspsrl.rl.pixels",
+    "PixelLearner": "graspsrl.rl.pixels",
+    "PixelPolicy": "graspsrl.rl.pixels",
+    "load_pixel_learner": "graspsrl.rl.pixels",
+    "make_pixel_learner": "graspsrl.rl.pixels",
 }
 
 

@@ -32,13 +32,30 @@ Choices where the paper is silent (each also in the field's docstring):
   transitions and each should be replayed more.
 - **Schedule horizon.** ``paper``: the scripted probability reaches 0.05 after 100k of
   the 300k updates (a third of the run); ``cpu``: 10k of 20k.
+
+The two variants that train the encoder (:mod:`graspsrl.rl.pixels`, paper Eq. 10 and
+Fig. 5(f)) replay level images instead of latents. Their fields:
+
+- ``srl_weight_actor`` / ``srl_weight_critic``: the paper's w_a = w_c = 1.
+- ``init_from_encoder`` (interleaved only): False by default — the paper learns SRL and
+  D4PG *simultaneously*, so the shared conv, decoder and forward net start from the
+  seeded initialisation; True starts them from the ``--encoder`` run's trained weights.
+- ``actor_trains_encoder``: True by default — the paper's conv is shared by actor and
+  critic, so each of ``L_actor^Itlv`` and ``L_critic^Itlv`` is minimised over it (and
+  ``w_a·L_SRL`` only means something if the actor's optimiser owns the conv). False is
+  SAC-AE/DrQ's rule: the actor reads detached features, only the critic trains the conv.
+- ``encoder_network``: the conv's size preset for ``pure``; ``auto`` takes the
+  ``--encoder`` run's. ``interleaved`` always uses the run's model and network.
+- ``image_replay_capacity``: C·128·128·2 bytes per transition (393 KB at L3):
+  ``paper`` 50k (19.7 GB at L3), ``cpu`` 10k (3.9 GB), ``tiny`` 1k (393 MB, allocated
+  lazily: a short run touches only what it fills).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from graspsrl.config import check_preset, require
+from graspsrl.config import PRESETS, check_preset, require
 
 ALGOS = ("d4pg", "ddpg")
 VARIANTS = ("frozen", "interleaved", "pure")
@@ -71,7 +88,7 @@ def return_bounds(
 
 @dataclass(frozen=True)
 class RLConfig:
-    """Online RL on frozen SRL latents: D4PG or DDPG, K robots, one learner, one replay."""
+    """Online RL on SRL encoders: D4PG or DDPG, K robots, one learner, one replay."""
 
     algo: str = "d4pg"
     """Learner: ``d4pg`` (51-atom categorical critic) or ``ddpg`` (scalar critic, MSE)."""
@@ -86,7 +103,9 @@ class RLConfig:
     batch_size: int = 256
     """Transitions per learner update."""
     replay_capacity: int = 1_000_000
-    """Transitions the replay holds; the oldest are overwritten first."""
+    """Transitions the latent replay (``frozen``) holds; the oldest are overwritten first."""
+    image_replay_capacity: int = 50_000
+    """Transitions the image replay (``interleaved``, ``pure``) holds: C·128·128·2 bytes each."""
     warmup: int = 10_000
     """Transitions in the replay before the learner's first update."""
     updates_per_transition: float = 0.25
@@ -130,6 +149,18 @@ class RLConfig:
     """Learner updates between two checkpoints (learner, replay and run state)."""
     log_every: int = 500
     """Learner updates between two ``learner`` rows of ``metrics.jsonl``."""
+    srl_weight_actor: float = 1.0
+    """``interleaved``: w_a in L_actor^Itlv = L_actor + w_a·L_SRL (paper: 1)."""
+    srl_weight_critic: float = 1.0
+    """``interleaved``: w_c in L_critic^Itlv = L_critic + w_c·L_SRL (paper: 1)."""
+    init_from_encoder: bool = False
+    """``interleaved``: start the shared conv and SRL heads from the --encoder run's weights
+    (False: from scratch, as the paper trains them simultaneously)."""
+    actor_trains_encoder: bool = True
+    """``interleaved``/``pure``: the actor's loss also trains the shared conv (the paper's
+    shared network); False: the actor reads detached features (SAC-AE, DrQ)."""
+    encoder_network: str = "auto"
+    """``pure``: conv size preset tiny|cpu|paper; auto = the --encoder run's network."""
     seed: int = 0
     """Seeds the networks' initialisation, the replay's sampling and every robot."""
     device: str = "cpu"
@@ -147,6 +178,7 @@ class RLConfig:
             "steps",
             "batch_size",
             "replay_capacity",
+            "image_replay_capacity",
             "scripted_horizon",
             "policy_refresh_steps",
             "eval_every_attempts",
@@ -157,15 +189,18 @@ class RLConfig:
         require(self.num_atoms >= 2, f"num_atoms must be >= 2, got {self.num_atoms}")
         require(self.warmup >= 0, f"warmup must be >= 0, got {self.warmup}")
         require(self.eval_trials >= 0, f"eval_trials must be >= 0, got {self.eval_trials}")
+        frozen = self.variant == "frozen"
+        capacity_field = "replay_capacity" if frozen else "image_replay_capacity"
+        capacity = getattr(self, capacity_field)
         require(
-            self.warmup <= self.replay_capacity,
-            f"warmup ({self.warmup}) must not exceed replay_capacity ({self.replay_capacity})",
+            self.warmup <= capacity,
+            f"warmup ({self.warmup}) must not exceed {capacity_field} ({capacity})",
         )
         require(
-            self.batch_size <= self.replay_capacity,
-            f"batch_size ({self.batch_size}) must not exceed replay_capacity "
-            f"({self.replay_capacity})",
+            self.batch_size <= capacity,
+            f"batch_size ({self.batch_size}) must not exceed {capacity_field} ({capacity})",
         )
+        self._check_variant()
         for name in ("lr_actor", "lr_critic"):
             require(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
         require(0.0 <= self.gamma <= 1.0, f"gamma must be in [0, 1], got {self.gamma}")
@@ -193,6 +228,19 @@ class RLConfig:
             value = getattr(self, name)
             require(0.0 <= value <= 1.0, f"{name} must be a probability, got {value}")
 
+    def _check_variant(self) -> None:
+        for name in ("srl_weight_actor", "srl_weight_critic"):
+            value = getattr(self, name)
+            require(value >= 0, f"{name} must be >= 0, got {value}")
+        require(
+            self.encoder_network in ("auto", *PRESETS),
+            f"unknown encoder_network {self.encoder_network!r}; known: auto, {', '.join(PRESETS)}",
+        )
+        require(
+            not self.init_from_encoder or self.variant == "interleaved",
+            f"init_from_encoder applies to variant 'interleaved' only, not {self.variant!r}",
+        )
+
 
 def rl_config(preset: str) -> RLConfig:
     """The ``tiny`` | ``cpu`` | ``paper`` preset of the RL stage."""
@@ -204,6 +252,7 @@ def rl_config(preset: str) -> RLConfig:
             robots=2,
             steps=20_000,
             replay_capacity=200_000,
+            image_replay_capacity=10_000,
             warmup=2_000,
             actor_hidden=(256, 256),
             critic_hidden=(256, 256),
@@ -217,6 +266,7 @@ def rl_config(preset: str) -> RLConfig:
         steps=200,
         batch_size=32,
         replay_capacity=5_000,
+        image_replay_capacity=1_000,
         warmup=64,
         updates_per_transition=1.0,
         actor_hidden=(64, 64),

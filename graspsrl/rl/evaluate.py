@@ -28,9 +28,7 @@ from graspsrl.collect import (
 from graspsrl.config import from_dict, require
 from graspsrl.datasets.recorder import EpisodeRecorder
 from graspsrl.datasets.writer import ShardWriter, create_dataset
-from graspsrl.rl.acting import ActorPolicy
-from graspsrl.rl.learning import load_learner
-from graspsrl.rl.robot import Observer, Timings, play_episode
+from graspsrl.rl.robot import Observer, Timings, load_policy, play_episode
 from graspsrl.rl.train import CHECKPOINT_DIR, read_run_config
 
 POLICIES = ("actor", "scripted")
@@ -96,13 +94,9 @@ def evaluate(
     timings = Timings()
     learner_step = 0
     if policy == "actor":
-        from graspsrl.srl import load_encoder
-
-        learner = load_learner(Path(run) / CHECKPOINT_DIR)
-        actor = ActorPolicy(learner.config)
-        actor.update(learner.get_actor_weights(), learner.steps)
-        learner_step = learner.steps
-        observe = Observer(load_encoder(meta["encoder"]["run"]), learner.config.level, timings)
+        encoder_run = (meta.get("encoder") or {}).get("run")
+        actor, encoder, learner_step = load_policy(Path(run) / CHECKPOINT_DIR, encoder_run)
+        observe = Observer(encoder, meta["rl"]["level"], timings)
 
         def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
             return actor.act(latent, state, noise=False)

@@ -27,7 +27,7 @@ import copy
 import json
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import torch
 import torch.nn.functional as F
@@ -51,7 +51,9 @@ from graspsrl.versions import package_versions
 
 WEIGHTS_FILE = "learner.safetensors"
 META_FILE = "learner.json"
-_FORMAT = "graspsrl.learner/1"
+LEARNER_FORMAT = "graspsrl.learner/1"
+PIXEL_FORMAT = "graspsrl.pixel_learner/1"
+"""Format of the checkpoints of :mod:`graspsrl.rl.pixels` (written with the same files)."""
 _NETWORKS = ("actor", "critic", "target_actor", "target_critic")
 _OPTIMIZERS = ("actor_opt", "critic_opt")
 
@@ -140,40 +142,66 @@ class ActorCriticLearner:
     def sgd_step(self, batch: Batch) -> dict[str, float]:
         """One update of critic, actor and targets on ``batch``; returns scalar metrics."""
         batch = Batch(*(x.to(self.device, non_blocking=True) for x in batch))
-        # Critic: minimise the TD loss (Eq. 3 DDPG / Eq. 5 D4PG), online critic in train mode.
+        critic_loss, metrics = self.critic_step(batch)
+        actor_loss = self.actor_step(batch)
+        self.update_targets()
+        self.steps += 1
+        metrics = {"critic_loss": critic_loss, "actor_loss": actor_loss, **metrics}
+        return {k: float(v) for k, v in metrics.items()}
+
+    # The three parts of an update, also driven by the pixel learners (graspsrl.rl.pixels),
+    # which compute ``batch.latent`` with a trained encoder and add an auxiliary loss.
+
+    def critic_step(
+        self, batch: Batch, extra_loss: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Minimise the TD loss (+ ``extra_loss``) by one critic-optimiser step.
+
+        Returns the detached TD loss and the critic's metrics. The online critic runs in
+        train mode. Gradients reach whatever ``batch.latent`` was computed from.
+        """
+        # L(ω) = TD loss (Eq. 3 DDPG / Eq. 5 D4PG) [+ extra, e.g. w_c·L_SRL (Eq. 10)]
         self.critic.train()
         critic_loss, metrics = self.critic_loss(batch)
+        total = critic_loss if extra_loss is None else critic_loss + extra_loss
         self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
+        total.backward()
         self.critic_opt.step()
+        return critic_loss.detach(), metrics
 
-        # Actor: ascend J(θ) = E[Q_ω(s, π_θ(s))] through a fixed (eval-mode, frozen) critic.
+    def actor_step(self, batch: Batch, extra_loss: torch.Tensor | None = None) -> torch.Tensor:
+        """Ascend ``J(θ) = E[Q_ω(s, π_θ(s))]`` (+ minimise ``extra_loss``) by one actor step.
+
+        The critic is a fixed function here (eval mode, parameters frozen); gradients flow
+        through it to the action and to ``batch.latent``. Returns the detached actor loss.
+        """
+        # L(θ) = −E[Q_ω(s, π_θ(s))]  (Eq. 1; D4PG: Q = E[Z], Eq. 6) [+ extra, e.g. w_a·L_SRL]
         self.actor.train()
         self.critic.eval()
         with _frozen(self.critic):
             action = self.actor(batch.latent, batch.state)  # (B, A)
             q = self.q_value(self.critic, batch.latent, batch.state, action)  # (B,)
             actor_loss = -q.mean()
+            total = actor_loss if extra_loss is None else actor_loss + extra_loss
             self.actor_opt.zero_grad(set_to_none=True)
-            actor_loss.backward()
+            total.backward()
         self.actor_opt.step()
+        return actor_loss.detach()
 
-        # Targets: θ' ← (1 − τ) θ' + τ θ, ω' ← (1 − τ) ω' + τ ω.
+    def update_targets(self) -> None:
+        """Soft targets: θ' ← (1 − τ) θ' + τ θ, ω' ← (1 − τ) ω' + τ ω."""
         soft_update(self.target_actor, self.actor, self.config.tau)
         soft_update(self.target_critic, self.critic, self.config.tau)
-        self.steps += 1
-        metrics = {
-            "critic_loss": critic_loss.detach(),
-            "actor_loss": actor_loss.detach(),
-            **metrics,
-        }
-        return {k: float(v) for k, v in metrics.items()}
 
     # -- acting and inspection -----------------------------------------------------------
 
     def get_actor_weights(self) -> dict[str, torch.Tensor]:
         """A CPU copy of the online actor's ``state_dict`` (weights and BN statistics)."""
         return {k: v.detach().to("cpu", copy=True) for k, v in self.actor.state_dict().items()}
+
+    def get_policy_weights(self) -> dict[str, torch.Tensor]:
+        """What a robot's policy loads: here the actor's weights (see :class:`Learner`)."""
+        return self.get_actor_weights()
 
     @torch.no_grad()
     def value(
@@ -198,7 +226,7 @@ class ActorCriticLearner:
         """``(tensors, metadata)``: every tensor to restore the learner, and JSON-able rest."""
         tensors: dict[str, torch.Tensor] = {}
         meta: dict[str, Any] = {
-            "format": _FORMAT,
+            "format": LEARNER_FORMAT,
             "algo": self.algo,
             "steps": self.steps,
             "dims": self.dims,
@@ -222,7 +250,7 @@ class ActorCriticLearner:
 
     def load_state_dict(self, tensors: dict[str, torch.Tensor], meta: dict[str, Any]) -> None:
         """Inverse of :meth:`state_dict`; a foreign or mismatched checkpoint is an ArtifactError."""
-        if meta.get("format") != _FORMAT:
+        if meta.get("format") != LEARNER_FORMAT:
             raise ArtifactError("not a graspsrl learner checkpoint")
         if meta.get("algo") != self.algo:
             raise ArtifactError(f"checkpoint is for {meta.get('algo')!r}, not {self.algo!r}")
@@ -251,25 +279,45 @@ class ActorCriticLearner:
 
     def save(self, directory: str | Path) -> Path:
         """Write ``learner.safetensors`` + ``learner.json`` under ``directory`` (atomically)."""
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        tensors, meta = self.state_dict()
-        for name, write in (
-            (WEIGHTS_FILE, lambda p: save_file(tensors, str(p))),
-            (META_FILE, lambda p: p.write_text(json.dumps(meta, indent=2))),
-        ):
-            tmp = out / f"{name}.tmp"
-            write(tmp)
-            tmp.replace(out / name)
-        return out
+        return write_checkpoint(directory, *self.state_dict())
 
     def restore(self, directory: str | Path) -> None:
         """Load a checkpoint written by :meth:`save` into this learner."""
-        tensors, meta = _read_checkpoint(Path(directory))
+        tensors, meta = read_checkpoint(Path(directory))
         self.load_state_dict(tensors, meta)
 
 
-def _read_checkpoint(directory: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+class Learner(Protocol):
+    """What the training driver needs of a learner (latent or pixel)."""
+
+    config: RLConfig
+    steps: int
+
+    def sgd_step(self, batch: Any) -> dict[str, float]: ...
+
+    def get_policy_weights(self) -> dict[str, torch.Tensor]: ...
+
+    def save(self, directory: str | Path) -> Path: ...
+
+
+def write_checkpoint(
+    directory: str | Path, tensors: dict[str, torch.Tensor], meta: dict[str, Any]
+) -> Path:
+    """``learner.safetensors`` (``tensors``) + ``learner.json`` (``meta``), each atomically."""
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, write in (
+        (WEIGHTS_FILE, lambda p: save_file(tensors, str(p))),
+        (META_FILE, lambda p: p.write_text(json.dumps(meta, indent=2))),
+    ):
+        tmp = out / f"{name}.tmp"
+        write(tmp)
+        tmp.replace(out / name)
+    return out
+
+
+def read_checkpoint(directory: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """``(tensors, meta)`` of a checkpoint written by :func:`write_checkpoint`."""
     weights, meta_path = directory / WEIGHTS_FILE, directory / META_FILE
     for p in (weights, meta_path):
         if not p.is_file():
@@ -374,7 +422,12 @@ def load_learner(
 ) -> ActorCriticLearner:
     """Rebuild the learner saved in ``directory`` (its config and dims come from the JSON)."""
     path = Path(directory)
-    tensors, meta = _read_checkpoint(path)
+    tensors, meta = read_checkpoint(path)
+    if meta.get("format") == PIXEL_FORMAT:
+        raise ArtifactError(
+            f"{path} holds a {meta.get('variant')!r} learner with its own encoder; "
+            "load it with graspsrl.rl.pixels.load_pixel_learner"
+        )
     try:
         config = from_dict(RLConfig, meta["config"])
         dims = {k: int(v) for k, v in meta["dims"].items()}

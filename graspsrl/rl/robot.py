@@ -1,5 +1,11 @@
 """One RL robot: env → ``disentangle`` → frozen encoder → latent → transitions.
 
+In the variants that train the encoder (``interleaved``, ``pure``; see
+:mod:`graspsrl.rl.pixels`) the robot sends the level images themselves — transitions
+``(obs, state, action, reward, discount, next_obs, next_state)`` with uint8 ``obs`` — and
+acts with a :class:`~graspsrl.rl.pixels.PixelPolicy` (the learner's conv + actor, both
+refreshed with every weight message).
+
 A robot owns a training world (train objects, the bin persists across episodes as in the
 paper) and, for the evaluation protocol, a test world (test objects). Each training
 episode is played by the scripted policy or the actor (:func:`~graspsrl.rl.acting.use_scripted`,
@@ -14,7 +20,8 @@ episodes until it reads ``{"event": "stop"}``. Messages it sends::
 
     {"event": "want_weights", "worker"}                       ask for the newest actor
     {"event": "episode", "worker", "attempt", "success", "scripted", "length",
-     "collision", "transitions": {field: (N, ...) float32}}   one training episode
+     "collision", "transitions": {field: (N, ...)}}           one training episode
+                       (float32; images uint8 (N, C, 128, 128))
     {"event": "eval", "worker", "attempt", "learner_step", "successes", "trials"}
     {"event": "timings", "worker", ...seconds per part}       on stop
 
@@ -34,6 +41,7 @@ import dataclasses
 import queue as queue_mod
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -46,14 +54,17 @@ from graspsrl.datasets import LEVEL_CHANNELS, disentangle
 from graspsrl.errors import ConfigError
 from graspsrl.rl.acting import ActorPolicy, use_scripted
 from graspsrl.rl.config import RLConfig
-from graspsrl.rl.replay import Batch
+from graspsrl.rl.pixels import EncoderSpec, PixelPolicy
 
 Obs = dict[str, np.ndarray]
 Info = dict[str, Any]
 
 
 class Timings:
-    """Seconds a robot spent per part of its steps (``env`` = physics + render)."""
+    """Seconds a robot spent per part of its steps (``env`` = physics + render).
+
+    A pixel-variant robot encodes inside its policy: its conv's time is in ``act``.
+    """
 
     def __init__(self) -> None:
         self.env = self.disentangle = self.encode = self.act = 0.0
@@ -73,10 +84,13 @@ class Observer:
     """``(obs, info) -> (latent (L,), state (2,))`` float32 through ``disentangle`` + encoder.
 
     ``encoder`` maps a uint8 level tensor ``(1, C, 128, 128)`` to ``(1, L)`` latents
-    (:func:`graspsrl.srl.load_encoder`).
+    (:func:`graspsrl.srl.load_encoder`). Without an encoder (the pixel variants) the
+    observation is the level tensor itself: ``(C, 128, 128)`` uint8.
     """
 
-    def __init__(self, encoder: nn.Module, level: str, timings: Timings | None = None) -> None:
+    def __init__(
+        self, encoder: nn.Module | None, level: str, timings: Timings | None = None
+    ) -> None:
         self.encoder = encoder
         self.level = level
         self.timings = timings if timings is not None else Timings()
@@ -91,12 +105,13 @@ class Observer:
             level=self.level,
         )  # (C, 128, 128) uint8
         t1 = time.perf_counter()
+        self.timings.disentangle += t1 - t0
+        state = np.asarray(obs["state"], dtype=np.float32)  # (2,)
+        if self.encoder is None:
+            return x, state
         with torch.no_grad():
             latent = self.encoder(torch.from_numpy(x)[None])[0]  # (L,)
-        t2 = time.perf_counter()
-        self.timings.disentangle += t1 - t0
-        self.timings.encode += t2 - t1
-        state = np.asarray(obs["state"], dtype=np.float32)  # (2,)
+        self.timings.encode += time.perf_counter() - t1
         return latent.numpy().astype(np.float32, copy=False), state
 
 
@@ -104,7 +119,7 @@ class Episode(NamedTuple):
     """One training episode's transitions and outcome."""
 
     transitions: dict[str, np.ndarray]
-    """The fields of :class:`~graspsrl.rl.replay.Batch`, stacked: (N, ...) float32."""
+    """The fields of :class:`~graspsrl.rl.replay.Batch` (or ``ImageBatch``), stacked (N, ...)."""
     success: bool
     scripted: bool
     length: int
@@ -120,13 +135,18 @@ def play_episode(
     timings: Timings,
     *,
     record: bool = True,
+    obs_key: str = "latent",
 ) -> tuple[dict[str, np.ndarray], Info]:
     """Play one episode from ``(obs, info)`` (just reset); ``act(obs, info, latent, state)``.
 
-    Returns the stacked transitions (empty dict unless ``record``) and the last ``info``.
-    Unless ``record`` the terminal observation is not encoded (evaluation needs no s_T).
+    Returns the stacked transitions (empty dict unless ``record``) and the last ``info``;
+    the observation fields are ``obs_key`` and ``next_<obs_key>`` (``latent``: float32;
+    ``obs``: the uint8 level images). Unless ``record`` the terminal observation is not
+    encoded (evaluation needs no s_T).
     """
-    rows: dict[str, list[Any]] = {k: [] for k in Batch._fields}
+    next_key = f"next_{obs_key}"
+    fields = (obs_key, "state", "action", "reward", "discount", next_key, "next_state")
+    rows: dict[str, list[Any]] = {k: [] for k in fields}
     latent, state = observe(obs, info)
     done = False
     while not done:
@@ -143,42 +163,53 @@ def play_episode(
                 latent, state = observe(obs, info)
             continue
         next_latent, next_state = observe(obs, info)
-        for key, value in (
-            ("latent", latent),
-            ("state", state),
-            ("action", action),
-            ("reward", reward),
-            ("discount", 0.0 if done else 1.0),
-            ("next_latent", next_latent),
-            ("next_state", next_state),
-        ):
+        values = (latent, state, action, reward, 0.0 if done else 1.0, next_latent, next_state)
+        for key, value in zip(fields, values, strict=True):
             rows[key].append(value)
         latent, state = next_latent, next_state
     if not record:
         return {}, info
-    return {k: np.asarray(v, dtype=np.float32) for k, v in rows.items()}, info
+    return {k: _stack(v) for k, v in rows.items()}, info
+
+
+def _stack(values: list[Any]) -> np.ndarray:
+    """Rows -> (N, ...): images stay uint8, every other field becomes float32."""
+    array = np.asarray(values)
+    return array if array.dtype == np.uint8 else array.astype(np.float32)
 
 
 class RLRobot:
     """A robot of the paper's protocol; :meth:`work` plays one episode (and evaluates when due).
 
-    ``encoder`` is the frozen SRL encoder (uint8 ``(1, C, 128, 128)`` → ``(1, L)``);
-    ``world`` the training world (its ``split`` is forced to ``train``; evaluation uses the
-    same world on ``test`` objects). ``attempts`` continues a resumed robot's count.
+    ``encoder`` is the frozen SRL encoder (uint8 ``(1, C, 128, 128)`` → ``(1, L)``) of
+    ``--variant frozen``; the pixel variants pass ``None`` and the ``spec`` of their conv
+    instead. ``world`` is the training world (its ``split`` is forced to ``train``;
+    evaluation uses the same world on ``test`` objects). ``attempts`` continues a resumed
+    robot's count.
     """
 
     def __init__(
         self,
         config: RLConfig,
         world: WorldConfig,
-        encoder: nn.Module,
+        encoder: nn.Module | None,
         *,
         robot_id: int,
         generation: int = 0,
         attempts: int = 0,
         latent_dim: int = 256,
+        spec: EncoderSpec | None = None,
     ) -> None:
-        in_channels = getattr(encoder, "in_channels", LEVEL_CHANNELS[config.level])
+        if (config.variant == "frozen") != (encoder is not None) or (
+            config.variant != "frozen" and spec is None
+        ):
+            raise ConfigError(
+                f"a {config.variant!r} robot needs "
+                + ("a frozen encoder" if config.variant == "frozen" else "an encoder spec")
+            )
+        in_channels = getattr(encoder, "in_channels", None) or (
+            spec.channels if spec is not None else LEVEL_CHANNELS[config.level]
+        )
         if in_channels != LEVEL_CHANNELS[config.level]:
             raise ConfigError(
                 f"encoder reads {in_channels} channels but level {config.level} has "
@@ -190,6 +221,7 @@ class RLRobot:
         env_seed, scripted_seed, choice_seed, noise_seed, eval_seed = seeds
         self.timings = Timings()
         self.observe = Observer(encoder, config.level, self.timings)
+        self.obs_key = "latent" if encoder is not None else "obs"
         self.world = dataclasses.replace(world, split="train")
         self.test_world = dataclasses.replace(world, split="test")
         self.env = ClutterGraspEnv(config=self.world)
@@ -197,7 +229,11 @@ class RLRobot:
         self._env_seed = int(env_seed.generate_state(1)[0])
         self._eval_rng = np.random.default_rng(eval_seed)
         self.scripted = ScriptedPolicy(seed=int(scripted_seed.generate_state(1)[0]))
-        self.policy = ActorPolicy(config, latent_dim=latent_dim, seed=0)
+        self.policy: ActorPolicy = (
+            ActorPolicy(config, latent_dim=latent_dim, seed=0)
+            if spec is None
+            else PixelPolicy(config, spec, seed=0)
+        )
         self.policy.rng = np.random.default_rng(noise_seed)
         self.choice_rng = np.random.default_rng(choice_seed)
         self.attempts = attempts
@@ -261,7 +297,9 @@ class RLRobot:
                 return self.scripted.act(o, i)  # σ = 0.05 noise included
             return self.policy.act(latent, state, noise=True)
 
-        transitions, info = play_episode(self.env, obs, info, act, self.observe, self.timings)
+        transitions, info = play_episode(
+            self.env, obs, info, act, self.observe, self.timings, obs_key=self.obs_key
+        )
         length = len(transitions["reward"])
         self.attempts += 1
         self._steps_since_refresh += length
@@ -292,21 +330,57 @@ class RLRobot:
             self._test_env.close()
 
 
+def load_policy(
+    checkpoint: str | Path, encoder_run: str | None
+) -> tuple[ActorPolicy, nn.Module | None, int]:
+    """A run's noise-free acting policy: ``(policy, observer encoder, learner step)``.
+
+    ``frozen`` checkpoints give an :class:`ActorPolicy` and the frozen encoder of
+    ``encoder_run`` (for :class:`Observer`); pixel-variant checkpoints a
+    :class:`~graspsrl.rl.pixels.PixelPolicy` holding the trained conv, and ``None`` (the
+    observer then passes the level image through).
+    """
+    from graspsrl.rl.learning import PIXEL_FORMAT, load_learner, read_checkpoint
+    from graspsrl.rl.pixels import load_pixel_learner
+
+    path = Path(checkpoint)
+    _, meta = read_checkpoint(path)
+    if meta.get("format") == PIXEL_FORMAT:
+        pixel = load_pixel_learner(path)
+        policy: ActorPolicy = PixelPolicy(pixel.config, pixel.spec)
+        policy.update(pixel.get_policy_weights(), pixel.steps)
+        return policy, None, pixel.steps
+    from graspsrl.srl import load_encoder
+
+    if encoder_run is None:
+        raise ConfigError(f"{path} is a frozen-encoder learner but its run names no encoder")
+    learner = load_learner(path)
+    policy = ActorPolicy(learner.config)
+    policy.update(learner.get_actor_weights(), learner.steps)
+    return policy, load_encoder(encoder_run), learner.steps
+
+
 def robot_payload(
     config: RLConfig,
     world: WorldConfig,
-    encoder_run: str,
+    encoder_run: str | None,
     *,
     generation: int,
     attempts: int,
+    spec: EncoderSpec | None = None,
 ) -> dict[str, Any]:
-    """The JSON-able payload :func:`run_robot` needs (one per robot; the index is separate)."""
+    """The JSON-able payload :func:`run_robot` needs (one per robot; the index is separate).
+
+    ``encoder_run`` is the frozen encoder's SRL run (``frozen``); ``spec`` the conv of a
+    pixel variant (its weights come with the first weight message).
+    """
     from graspsrl.config import to_dict
 
     return {
         "rl": to_dict(config),
         "world": to_dict(world),
-        "encoder": str(encoder_run),
+        "encoder": None if encoder_run is None else str(encoder_run),
+        "spec": None if spec is None else to_dict(spec),
         "generation": generation,
         "attempts": attempts,
     }
@@ -331,7 +405,8 @@ def run_robot(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> N
     torch.set_num_threads(1)  # this process's own pool: one core per robot
     config = from_dict(RLConfig, payload["rl"])
     world = from_dict(WorldConfig, payload["world"])
-    encoder = load_encoder(payload["encoder"])
+    spec = None if payload.get("spec") is None else from_dict(EncoderSpec, payload["spec"])
+    encoder = load_encoder(payload["encoder"]) if spec is None else None
     robot = RLRobot(
         config,
         world,
@@ -339,6 +414,7 @@ def run_robot(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> N
         robot_id=index,
         generation=int(payload["generation"]),
         attempts=int(payload["attempts"]),
+        spec=spec,
     )
     try:
         outbox.put({"event": "want_weights", "worker": index})

@@ -8,18 +8,26 @@ weight requests with the newest actor, and takes learner updates while
 ``updates ≤ updates_per_transition × (transitions − warmup)``; it stops at
 ``config.steps`` updates.
 
+``config.variant`` picks the learner: ``frozen`` trains D4PG/DDPG on the encoder's latents
+(:class:`~graspsrl.rl.replay.Replay`); ``interleaved`` and ``pure`` train the conv too,
+from level images (:class:`~graspsrl.rl.replay.ImageReplay`,
+:class:`~graspsrl.rl.pixels.PixelLearner`). ``pure`` may run without an SRL run when
+``config.encoder_network`` names the conv's preset.
+
 A run directory::
 
     RUN/
       config.json         {"format", "rl": RLConfig, "world": WorldConfig, "encoder": {run,
-                           model, level, in_channels}, "versions"}
+                           model, level, in_channels} (run/model None: pure without one),
+                           "spec": EncoderSpec (interleaved, pure) or None, "versions"}
       metrics.jsonl       {"event": "learner", "step", "time_s", "transitions", "episodes",
                            "replay_size", "train_success_rate", "scripted_fraction",
                            "critic_loss", "actor_loss", "q", "target_q"}    every log_every
                           {"event": "eval", "step" (learner step of the weights), "worker",
                            "attempt", "successes", "trials", "success_rate",
                            "mean_success_rate" (mean of each robot's latest), "time_s"}
-      checkpoint/         learner.safetensors + learner.json, replay.safetensors, state.json
+      checkpoint/         learner.safetensors + learner.json, replay.safetensors (latent or
+                          image replay), state.json
                           {"step", "episodes", "attempts": [per robot], "generation",
                            "latest_eval": [per robot], "elapsed_s"}
 
@@ -43,14 +51,17 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+import torch
 
 from graspsrl.collect import WorldConfig, world_config
 from graspsrl.collect.pool import Pool, WorkerError
 from graspsrl.config import from_dict, to_dict
+from graspsrl.datasets import LEVEL_CHANNELS
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl.config import RLConfig
-from graspsrl.rl.learning import ActorCriticLearner, load_learner, make_learner
-from graspsrl.rl.replay import Replay
+from graspsrl.rl.learning import Learner, load_learner, make_learner
+from graspsrl.rl.pixels import EncoderSpec, encoder_spec, load_pixel_learner, make_pixel_learner
+from graspsrl.rl.replay import ImageReplay, Replay, RingReplay
 from graspsrl.rl.robot import RLRobot, robot_payload, run_robot
 from graspsrl.srl.train import resolve_device  # the SRL stage's auto/cpu/cuda rule
 from graspsrl.versions import package_versions
@@ -133,8 +144,8 @@ class _Driver:
         self,
         config: RLConfig,
         run_dir: Path,
-        learner: ActorCriticLearner,
-        replay: Replay,
+        learner: Learner,
+        replay: RingReplay,
         state: dict[str, Any],
         callback: Callable[[TrainProgress], None] | None,
     ) -> None:
@@ -161,7 +172,7 @@ class _Driver:
         return float(np.mean(latest)) if latest else None
 
     def weights_message(self) -> dict[str, Any]:
-        weights = {k: v.numpy() for k, v in self.learner.get_actor_weights().items()}
+        weights = {k: v.numpy() for k, v in self.learner.get_policy_weights().items()}
         return {"event": "weights", "step": self.learner.steps, "weights": weights}
 
     def handle(self, msg: dict[str, Any]) -> list[tuple[int, dict[str, Any]]]:
@@ -170,7 +181,7 @@ class _Driver:
         if event == "want_weights":
             return [(worker, self.weights_message())]
         if event == "episode":
-            self.replay.add(**msg["transitions"])
+            self.replay.extend(msg["transitions"])
             self.state["episodes"] += 1
             self.state["attempts"][worker] = int(msg["attempt"])
             self._window["episodes"] += 1
@@ -285,48 +296,103 @@ def _trim_metrics(path: Path, step: int) -> None:
     tmp.replace(path)
 
 
+class _Run(NamedTuple):
+    """What a (new or resumed) run uses, as its ``config.json`` records it."""
+
+    config: RLConfig
+    world: WorldConfig
+    encoder_run: str | None
+    """The SRL run (None only for ``pure`` without one)."""
+    spec: EncoderSpec | None
+    """The trained conv of ``interleaved`` / ``pure``; None for ``frozen``."""
+    has_checkpoint: bool
+
+
+def _reopen_run(config: RLConfig, out: Path) -> _Run:
+    """Resume: the saved config (a larger ``steps`` extends it; ``device`` is the caller's)."""
+    meta = read_run_config(out)
+    saved = from_dict(RLConfig, meta["rl"])
+    steps = max(config.steps, saved.steps)
+    config = dataclasses.replace(saved, steps=steps, device=config.device)
+    world = from_dict(WorldConfig, meta["world"])
+    run = meta["encoder"]["run"]
+    spec = None if meta.get("spec") is None else from_dict(EncoderSpec, meta["spec"])
+    meta["rl"] = to_dict(config)
+    _write_json(out / CONFIG_FILE, meta)
+    checkpoint, old = out / CHECKPOINT_DIR, out / (CHECKPOINT_DIR + ".old")
+    if not checkpoint.exists() and old.exists():
+        old.replace(checkpoint)  # a swap was interrupted: the previous one is whole
+    return _Run(config, world, None if run is None else str(run), spec, checkpoint.exists())
+
+
 def _prepare_run(
-    config: RLConfig, encoder: str | Path, out: Path, world: WorldConfig | None, resume: bool
-) -> tuple[RLConfig, WorldConfig, str, bool]:
+    config: RLConfig,
+    encoder: str | Path | None,
+    out: Path,
+    world: WorldConfig | None,
+    resume: bool,
+) -> _Run:
     """Validate and create (or reopen) the run directory; returns what the run uses."""
-    checkpoint = out / CHECKPOINT_DIR
     if (out / CONFIG_FILE).is_file():
         if not resume:
             raise ArtifactError(f"{out} already holds an RL run; pass --resume to continue it")
-        meta = read_run_config(out)
-        saved = from_dict(RLConfig, meta["rl"])
-        steps = max(config.steps, saved.steps)  # the run's own config; device is per machine
-        config = dataclasses.replace(saved, steps=steps, device=config.device)
-        world = from_dict(WorldConfig, meta["world"])
-        encoder_run = str(meta["encoder"]["run"])
-        meta["rl"] = to_dict(config)
-        _write_json(out / CONFIG_FILE, meta)
-        old = out / (CHECKPOINT_DIR + ".old")
-        if not checkpoint.exists() and old.exists():
-            old.replace(checkpoint)  # a swap was interrupted: the previous one is whole
-        return config, world, encoder_run, checkpoint.exists()
-    if config.variant != "frozen":
-        raise ConfigError(
-            f"variant {config.variant!r} trains the encoder with RL and needs an image "
-            "replay; only 'frozen' is implemented"
-        )
+        return _reopen_run(config, out)
+    if encoder is None and config.variant == "frozen":
+        raise ConfigError("variant 'frozen' needs --encoder RUN (the frozen SRL encoder)")
     world = world if world is not None else world_config("tiny")
-    description = describe_encoder(encoder, config.level)
+    if encoder is not None:
+        description = describe_encoder(encoder, config.level)
+    else:  # pure on a conv of config.encoder_network: no SRL run behind it
+        description = {
+            "run": None,
+            "model": None,
+            "level": config.level,
+            "in_channels": LEVEL_CHANNELS[config.level],
+        }
+    spec = None if config.variant == "frozen" else encoder_spec(config, encoder)
     out.mkdir(parents=True, exist_ok=True)
     meta = {
         "format": RUN_FORMAT,
         "rl": to_dict(config),
         "world": to_dict(world),
         "encoder": description,
+        "spec": None if spec is None else to_dict(spec),
         "versions": package_versions(),
     }
     _write_json(out / CONFIG_FILE, meta)
-    return config, world, description["run"], False
+    return _Run(config, world, description["run"], spec, False)
+
+
+def _new_learner(run: _Run, device: torch.device) -> tuple[Learner, RingReplay]:
+    """The variant's fresh learner and empty replay."""
+    cfg = run.config
+    if run.spec is None:
+        return make_learner(cfg, device=device), Replay(
+            cfg.replay_capacity, warmup=cfg.warmup, seed=cfg.seed
+        )
+    learner = make_pixel_learner(cfg, run.spec, encoder_run=run.encoder_run, device=device)
+    replay = ImageReplay(
+        cfg.image_replay_capacity, channels=run.spec.channels, warmup=cfg.warmup, seed=cfg.seed
+    )
+    return learner, replay
+
+
+def _restored_learner(run: _Run, ckpt: Path, device: torch.device) -> tuple[Learner, RingReplay]:
+    """The variant's learner and replay as the checkpoint ``ckpt`` holds them."""
+    learner: Learner
+    replay: RingReplay
+    if run.spec is None:
+        learner, replay = load_learner(ckpt, device=device), Replay.load(ckpt / REPLAY_FILE)
+    else:
+        learner = load_pixel_learner(ckpt, device=device)
+        replay = ImageReplay.load(ckpt / REPLAY_FILE)
+    learner.config = run.config
+    return learner, replay
 
 
 def train(
     config: RLConfig,
-    encoder: str | Path,
+    encoder: str | Path | None,
     out: str | Path,
     *,
     world: WorldConfig | None = None,
@@ -334,38 +400,37 @@ def train(
     backend: str = "process",
     callback: Callable[[TrainProgress], None] | None = None,
 ) -> TrainResult:
-    """Train ``config.algo`` on the frozen encoder of SRL run ``encoder`` into ``out``.
+    """Train ``config.algo`` (``config.variant``) with SRL run ``encoder`` into ``out``.
 
-    ``world`` is the robots' world (default: the ``tiny`` world); its ``split`` is set per
-    use (train objects for training, test objects for evaluation). See the module doc for
-    the run directory, resuming and the backends.
+    ``encoder`` is the frozen encoder (``frozen``), the SRL model whose loss is added
+    (``interleaved``), or the source of the conv's preset (``pure``; None when
+    ``config.encoder_network`` names one). ``world`` is the robots' world (default: the
+    ``tiny`` world); its ``split`` is set per use (train objects for training, test
+    objects for evaluation). See the module doc for the run directory, resuming and the
+    backends.
     """
     if backend not in BACKENDS:
         raise ConfigError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
     run_dir = Path(out)
-    config, world, encoder_run, has_checkpoint = _prepare_run(
-        config, encoder, run_dir, world, resume
-    )
+    run = _prepare_run(config, encoder, run_dir, world, resume)
+    config = run.config
     device = resolve_device(config.device)
-    if has_checkpoint:
+    if run.has_checkpoint:
         ckpt = run_dir / CHECKPOINT_DIR
-        learner = load_learner(ckpt, device=device)
-        learner.config = config
-        replay = Replay.load(ckpt / REPLAY_FILE)
+        learner, replay = _restored_learner(run, ckpt, device)
         state = json.loads((ckpt / STATE_FILE).read_text())
         state["generation"] = int(state["generation"]) + 1
         _trim_metrics(run_dir / METRICS_FILE, learner.steps)
     else:
-        learner = make_learner(config, device=device)
-        replay = Replay(config.replay_capacity, warmup=config.warmup, seed=config.seed)
+        learner, replay = _new_learner(run, device)
         state = _new_state(config.robots)
     driver = _Driver(config, run_dir, learner, replay, state, callback)
     try:
         if not driver.finished:
             if backend == "serial":
-                timings = _serial_loop(driver, world, encoder_run)
+                timings = _serial_loop(driver, run)
             else:
-                timings = _process_loop(driver, world, encoder_run)
+                timings = _process_loop(driver, run)
             driver.timings.update(timings)
         driver.checkpoint()
     except KeyboardInterrupt:
@@ -384,24 +449,26 @@ def train(
     )
 
 
-def _serial_loop(
-    driver: _Driver, world: WorldConfig, encoder_run: str
-) -> dict[int, dict[str, float]]:
+def _serial_loop(driver: _Driver, run: _Run) -> dict[int, dict[str, float]]:
     """Robots take turns in this process: one episode each, then the updates it allows."""
     from graspsrl.srl import load_encoder
 
     cfg, state = driver.config, driver.state
-    encoder = load_encoder(encoder_run)
+    encoder = None
+    if run.spec is None:
+        assert run.encoder_run is not None
+        encoder = load_encoder(run.encoder_run)
     robots: list[RLRobot] = []
     try:
         for i in range(cfg.robots):
             robot = RLRobot(
                 cfg,
-                world,
+                run.world,
                 encoder,
                 robot_id=i,
                 generation=state["generation"],
                 attempts=state["attempts"][i],
+                spec=run.spec,
             )
             robots.append(robot)
             robot.receive(driver.weights_message())
@@ -453,14 +520,17 @@ class _Reader:
         return message
 
 
-def _process_loop(
-    driver: _Driver, world: WorldConfig, encoder_run: str
-) -> dict[int, dict[str, float]]:
+def _process_loop(driver: _Driver, run: _Run) -> dict[int, dict[str, float]]:
     """Robots in spawn processes; the driver alternates messages and learner updates."""
     cfg, state = driver.config, driver.state
     payloads = [
         robot_payload(
-            cfg, world, encoder_run, generation=state["generation"], attempts=state["attempts"][i]
+            cfg,
+            run.world,
+            run.encoder_run if run.spec is None else None,
+            generation=state["generation"],
+            attempts=state["attempts"][i],
+            spec=run.spec,
         )
         for i in range(cfg.robots)
     ]

@@ -107,8 +107,8 @@ def test_same_seed_same_run(encoder_run: Path, tmp_path: Path) -> None:
 def test_bad_runs_are_refused(encoder_run: Path, tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="trained on L3, not L2"):
         train(small_config(level="L2"), encoder_run, tmp_path / "x", world=WORLD)
-    with pytest.raises(ConfigError, match="only 'frozen'"):
-        train(small_config(variant="pure"), encoder_run, tmp_path / "y", world=WORLD)
+    with pytest.raises(ConfigError, match="'frozen' needs --encoder"):
+        train(small_config(), None, tmp_path / "y", world=WORLD)
     with pytest.raises(ConfigError, match="unknown backend"):
         train(small_config(), encoder_run, tmp_path / "z", backend="ray")
     with pytest.raises(ArtifactError, match="not an SRL run"):
