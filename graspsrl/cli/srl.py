@@ -1,0 +1,118 @@
+"""``graspsrl srl train`` and ``graspsrl srl eval``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from graspsrl.cli.common import console, print_json, progress
+
+srl_app = typer.Typer(
+    help="State representation learning: train and evaluate SRL models on a dataset level.",
+    no_args_is_help=True,
+)
+
+
+@srl_app.command("train")
+def train_cmd(
+    data: str = typer.Argument(..., help="Dataset path or fsspec URL (levels materialized)."),
+    model: str = typer.Option(
+        None, "--model", "-m", help="ae, vae, beta_vae, sae, fm, fm_ae, fm_beta_vae."
+    ),
+    level: str = typer.Option(None, "--level", "-l", help="Dataset level L0..L3."),
+    out: Path = typer.Option(..., "--out", "-o", help="Run directory to create (or resume)."),
+    preset: str = typer.Option("tiny", "--preset", help="tiny, cpu or paper."),
+    steps: int = typer.Option(None, "--steps", help="Total optimizer steps."),
+    batch_size: int = typer.Option(None, "--batch-size", help="Samples per step."),
+    lr: float = typer.Option(None, "--lr", help="Adam learning rate."),
+    beta: float = typer.Option(None, "--beta", help="KL weight of beta_vae / fm_beta_vae."),
+    workers: int = typer.Option(None, "--workers", help="DataLoader worker processes."),
+    in_memory: bool = typer.Option(None, "--in-memory/--stream", help="Load the level into RAM."),
+    device: str = typer.Option(None, "--device", help="auto, cpu, cuda or cuda:N."),
+    seed: int = typer.Option(None, "--seed", help="Seed of init, split, batches, noise."),
+    config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out."),
+) -> None:
+    """Train an SRL model on one level of a dataset; writes a resumable run directory."""
+    from graspsrl.config import resolve
+    from graspsrl.srl import Progress, srl_config, train
+
+    cfg = resolve(
+        srl_config,
+        preset,
+        config,
+        {
+            "model": model,
+            "level": level,
+            "steps": steps,
+            "batch_size": batch_size,
+            "lr": lr,
+            "beta": beta,
+            "num_workers": workers,
+            "in_memory": in_memory,
+            "device": device,
+            "seed": seed,
+        },
+    )
+    with progress() as bar:
+        task = bar.add_task(f"srl {cfg.model} {cfg.level}", total=cfg.steps, info="")
+        shown: dict[str, str] = {}
+
+        def on_step(p: Progress) -> None:
+            if p.row is not None:
+                shown[p.row["split"]] = f"{p.row['split']} {p.row['loss']:.4g}"
+            bar.update(task, completed=p.step, info="  ".join(shown.values()))
+
+        result = train(cfg, data, out, resume=resume, callback=on_step)
+    _print_rows(result.train, result.val)
+    console.print(f"[green]step {result.step}/{cfg.steps}[/] → {result.run_dir}")
+
+
+@srl_app.command("eval")
+def eval_cmd(
+    run: Path = typer.Argument(..., help="Run directory written by `graspsrl srl train`."),
+    data: str = typer.Argument(..., help="Dataset to evaluate on (held-out episodes are used)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON on stdout."),
+    max_frames: int = typer.Option(
+        2000, "--max-frames", help="Frames per side (fit / test), evenly spaced."
+    ),
+    device: str = typer.Option("auto", "--device", help="auto, cpu, cuda or cuda:N."),
+) -> None:
+    """Reconstruction PSNR, linear-probe R², KNN-MSE and forward-model error of a run."""
+    from graspsrl.srl import evaluate
+
+    metrics = evaluate(run, data, max_frames=max_frames, device=device)
+    if as_json:
+        print_json(metrics)
+        return
+    from rich.table import Table
+
+    table = Table(title=f"{metrics['model']} {metrics['level']} step {metrics['step']}")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for key, value in metrics.items():
+        table.add_row(key, _fmt(value))
+    console.print(table)
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def _print_rows(*rows: dict[str, Any] | None) -> None:
+    for row in rows:
+        if row is not None:
+            parts = "  ".join(
+                f"{k} {_fmt(v)}" for k, v in row.items() if k not in ("step", "split")
+            )
+            console.print(f"{row['split']:>5} @ {row['step']}: {parts}")
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(srl_app, name="srl")

@@ -1,0 +1,113 @@
+"""The SRL stage's config: one frozen dataclass, presets ``tiny|cpu|paper``.
+
+Resolved with ``graspsrl.config.resolve(srl_config, preset, file, overrides)`` and saved
+as ``config.json`` in the run directory. The paper fixes Adam with learning rate 1e-4,
+β = 0.1 for β-VAE and α = 0.1 for FM+AE; it is silent on the batch size and the number of
+SRL steps, so the ``paper`` preset's 32 × 100k steps is our choice. ``cpu`` keeps the
+paper's learning rate; ``tiny`` (micro networks, 200 steps, for tests and the demo) uses
+1e-3 so that a run of a few hundred steps visibly learns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from graspsrl.config import check_preset, require
+
+LEVELS = ("L0", "L1", "L2", "L3")
+MODELS = ("ae", "vae", "beta_vae", "sae", "fm", "fm_ae", "fm_beta_vae")
+
+
+@dataclass(frozen=True)
+class SRLConfig:
+    """How one SRL model is trained on one level of a dataset."""
+
+    model: str = "fm_ae"
+    """Registered model name: ae, vae, beta_vae, sae, fm, fm_ae, fm_beta_vae."""
+    level: str = "L3"
+    """Materialized dataset level the model reads (L0..L3)."""
+    network: str = "tiny"
+    """Encoder/decoder size preset (tiny, cpu, paper = Tables I–II)."""
+    steps: int = 200
+    """Optimizer steps in total (a resumed run continues up to this count)."""
+    batch_size: int = 8
+    """Samples per step (frames, or (x_t, a_t, x_t+1) transitions for FM models)."""
+    lr: float = 1e-4
+    """Adam learning rate (paper: 1e-4)."""
+    beta: float = 0.1
+    """KL weight of beta_vae and fm_beta_vae (paper: 0.1; 2 for its comparison); vae uses 1."""
+    alpha: float = 0.1
+    """Weight of the reconstruction loss in fm_ae / fm_beta_vae: L_FM + alpha·L_AE (paper: 0.1)."""
+    val_fraction: float = 0.2
+    """Fraction of episodes held out for validation and evaluation (at least one)."""
+    log_every: int = 10
+    """Write a train metrics row (mean over the interval) every this many steps."""
+    eval_every: int = 100
+    """Validate, write a val row and a reconstruction grid every this many steps."""
+    checkpoint_every: int = 100
+    """Write the resumable checkpoint every this many steps (and at the end)."""
+    val_batches: int = 4
+    """Validation batches per evaluation during training."""
+    num_workers: int = 0
+    """DataLoader worker processes (0: load in the training process)."""
+    in_memory: bool = False
+    """Load the level tensors into RAM once instead of reading the store every step."""
+    grid_samples: int = 4
+    """Validation samples shown in each reconstruction grid PNG."""
+    seed: int = 0
+    """Seeds initialisation, episode split, batch order and VAE noise."""
+    device: str = "auto"
+    """Torch device: auto (cuda when available, else cpu), cpu, cuda or cuda:N."""
+
+    def __post_init__(self) -> None:
+        require(self.model in MODELS, f"unknown model {self.model!r}; known: {', '.join(MODELS)}")
+        require(self.level in LEVELS, f"unknown level {self.level!r}; known: {', '.join(LEVELS)}")
+        check_preset(self.network)
+        require(self.steps >= 1, f"steps must be >= 1, got {self.steps}")
+        require(
+            self.batch_size >= 2, f"batch_size must be >= 2 (batch norm), got {self.batch_size}"
+        )
+        require(self.lr > 0, f"lr must be > 0, got {self.lr}")
+        require(self.beta >= 0, f"beta must be >= 0, got {self.beta}")
+        require(self.alpha >= 0, f"alpha must be >= 0, got {self.alpha}")
+        require(
+            0 < self.val_fraction < 1, f"val_fraction must be in (0, 1), got {self.val_fraction}"
+        )
+        for name in ("log_every", "eval_every", "checkpoint_every", "val_batches", "grid_samples"):
+            require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        require(self.num_workers >= 0, f"num_workers must be >= 0, got {self.num_workers}")
+        require(self.seed >= 0, f"seed must be >= 0, got {self.seed}")
+        require(
+            self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:"),
+            f"device must be auto, cpu, cuda or cuda:N, got {self.device!r}",
+        )
+
+
+def srl_config(preset: str) -> SRLConfig:
+    """Preset: ``tiny`` (tests, demo), ``cpu`` (a workstation), ``paper`` (a GPU box)."""
+    check_preset(preset)
+    if preset == "paper":
+        return SRLConfig(
+            network="paper",
+            steps=100_000,
+            batch_size=32,
+            log_every=50,
+            eval_every=2_000,
+            checkpoint_every=2_000,
+            val_batches=16,
+            num_workers=4,
+            grid_samples=8,
+        )
+    if preset == "cpu":
+        return SRLConfig(
+            network="cpu",
+            steps=20_000,
+            batch_size=32,
+            log_every=50,
+            eval_every=1_000,
+            checkpoint_every=1_000,
+            val_batches=8,
+            num_workers=1,
+            grid_samples=6,
+        )
+    return SRLConfig(lr=1e-3, val_batches=2)
