@@ -49,10 +49,24 @@ class LevelDataset(Dataset):
             n = ep.length if kind == "transitions" else ep.length + 1
             index.extend((k, t) for t in range(n))
         self.index = np.asarray(index, dtype=np.int64).reshape(-1, 2)
+        self._small: dict[str, dict[str, np.ndarray]] = {}
+
+    def _small_arrays(self, shard: str) -> dict[str, np.ndarray]:
+        """A shard's per-frame vectors (state, action, truth, …), read once per process.
+
+        They are a few dozen bytes per frame, so each item then costs one read: its image.
+        """
+        if shard not in self._small:
+            ds = self.ds
+            rows = ds.shard_info(shard)["committed"] * ds.slot_frames
+            names = ("state", "action", "reward", "done", "truth/gripper_pose", "truth/target_pose")
+            self._small[shard] = {n: ds._read(shard, n, slice(0, rows)) for n in names}
+        return self._small[shard]
 
     def __getstate__(self) -> dict[str, Any]:  # DataLoader workers reopen the store
         state = self.__dict__.copy()
         state["_ds"] = None
+        state["_small"] = {}
         return state
 
     @property
@@ -74,20 +88,19 @@ class LevelDataset(Dataset):
         key = "rgb" if self.level is None else f"levels/{self.level}"
         rows = slice(row, row + 2) if self.kind == "transitions" else slice(row, row + 1)
         x = ds._read(ep.shard, key, rows)
-        state = ds._read(ep.shard, "state", rows)
-        gpose = ds._read(ep.shard, "truth/gripper_pose", row)
-        tpose = ds._read(ep.shard, "truth/target_pose", row)
+        small = self._small_arrays(ep.shard)
+        state = small["state"][rows]
         item = {
             "x": torch.from_numpy(x[0]),
-            "state": torch.from_numpy(state[0]),
-            "gripper_pos": torch.from_numpy(gpose[:3].copy()),
-            "target_pos": torch.from_numpy(tpose[:3].copy()),
+            "state": torch.from_numpy(state[0].copy()),
+            "gripper_pos": torch.from_numpy(small["truth/gripper_pose"][row, :3].copy()),
+            "target_pos": torch.from_numpy(small["truth/target_pose"][row, :3].copy()),
             "episode": torch.tensor(k, dtype=torch.int64),
         }
         if self.kind == "transitions":
-            item["action"] = torch.from_numpy(ds._read(ep.shard, "action", row))
-            item["reward"] = torch.tensor(float(ds._read(ep.shard, "reward", row)))
-            item["done"] = torch.tensor(bool(ds._read(ep.shard, "done", row)))
+            item["action"] = torch.from_numpy(small["action"][row].copy())
+            item["reward"] = torch.tensor(float(small["reward"][row]))
+            item["done"] = torch.tensor(bool(small["done"][row]))
             item["x_next"] = torch.from_numpy(x[1])
-            item["state_next"] = torch.from_numpy(state[1])
+            item["state_next"] = torch.from_numpy(state[1].copy())
         return item
