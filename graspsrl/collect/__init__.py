@@ -1,0 +1,34 @@
+"""The grasping world: a UR5 with a parallel gripper over a cluttered bin (pybullet, DIRECT).
+
+Public face::
+
+    from graspsrl.collect import ClutterGraspEnv, ScriptedPolicy, WorldConfig, world_config
+    env = ClutterGraspEnv(config=world_config("tiny"))
+    obs, info = env.reset(seed=0)
+    policy = ScriptedPolicy(seed=0)
+    obs, reward, terminated, truncated, info = env.step(policy.act(obs, info))
+
+``rollout(config, episodes=N)`` plays a policy and returns success rate (Wilson 95 %),
+mean episode length and steps/s.
+"""
+
+from __future__ import annotations
+
+from graspsrl.collect.quiet import import_pybullet_quietly
+
+import_pybullet_quietly()  # before anything imports pybullet: no banner on the terminal
+
+from graspsrl.collect.config import WorldConfig, world_config  # noqa: E402
+from graspsrl.collect.env import ClutterGraspEnv  # noqa: E402
+from graspsrl.collect.rollout import RolloutStats, rollout, wilson_interval  # noqa: E402
+from graspsrl.collect.scripted import ScriptedPolicy  # noqa: E402
+
+__all__ = [
+    "ClutterGraspEnv",
+    "RolloutStats",
+    "ScriptedPolicy",
+    "WorldConfig",
+    "rollout",
+    "wilson_interval",
+    "world_config",
+]

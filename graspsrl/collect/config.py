@@ -1,0 +1,120 @@
+"""The world's typed config and its presets (``tiny``, ``cpu``, ``paper``).
+
+The scene geometry (bin, robot placement, workspace) is fixed in :mod:`graspsrl.collect.world`
+so that every preset describes the same task; a preset only changes what costs time (render
+size, number of objects, physics substeps per action). ``cpu`` and ``paper`` are the paper's
+world: 360×360 images, 20 objects, T = 15.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from graspsrl.config import check_preset, require
+
+RENDERERS = ("tiny", "egl")
+SPLITS = ("train", "test")
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """One grasping world: scene, MDP and simulation settings."""
+
+    split: str = "train"
+    """Which object set fills the bin: ``train`` (200 objects) or ``test`` (100)."""
+    num_objects: int = 20
+    """Objects dropped into the bin when it is (re)filled."""
+    max_steps: int = 15
+    """T: an episode is truncated after this many actions."""
+    width: int = 360
+    """Rendered image width in pixels."""
+    height: int = 360
+    """Rendered image height in pixels."""
+    renderer: str = "tiny"
+    """``tiny`` (TinyRenderer, CPU) or ``egl`` (the eglRenderer plugin, when it loads)."""
+    any_object_success: bool = False
+    """Level-0 variant: holding *any* object above the lift height counts as success."""
+    lift_height: float = 0.15
+    """Success needs the gripper's tool point this high above the bin floor [m]."""
+    step_penalty: float = 0.05
+    """Subtracted from the reward at every step."""
+    success_reward: float = 1.0
+    """Added to the reward of the episode's last step when it ends in success."""
+    move_substeps: int = 48
+    """Physics substeps (1/240 s each) to move the arm to an action's target."""
+    grip_substeps: int = 24
+    """Physics substeps after the move that let the fingers close (or settle)."""
+    waypoints: int = 4
+    """IK waypoints on the straight line from the last target to the new one."""
+    reset_substeps: int = 48
+    """Substeps at ``reset`` that let a released object fall back before the first frame."""
+    gripper_force: float = 8.0
+    """Force of each finger's position motor [N] (a weak gripper: see ``world``'s calibration)."""
+    finger_friction: float = 0.4
+    """Lateral friction of the (hard) finger pads; pybullet multiplies it by the object's 1.0."""
+    split_seed: int = 0
+    """Seed of the permutation of the 1000 ``random_urdfs`` that makes the object split."""
+    num_train_objects: int = 200
+    """Size of the training object set (the first names of the permutation)."""
+    num_test_objects: int = 100
+    """Size of the test object set (the names after the training set)."""
+
+    def __post_init__(self) -> None:
+        require(
+            self.split in SPLITS, f"split must be one of {', '.join(SPLITS)}, got {self.split!r}"
+        )
+        require(
+            self.renderer in RENDERERS,
+            f"renderer must be one of {', '.join(RENDERERS)}, got {self.renderer!r}",
+        )
+        require(
+            1 <= self.num_objects <= 60, f"num_objects must be in 1..60, got {self.num_objects}"
+        )
+        require(self.max_steps >= 1, f"max_steps must be >= 1, got {self.max_steps}")
+        require(16 <= self.width <= 2048, f"width must be in 16..2048, got {self.width}")
+        require(16 <= self.height <= 2048, f"height must be in 16..2048, got {self.height}")
+        require(
+            0.02 <= self.lift_height <= 0.3,
+            f"lift_height must be in 0.02..0.3 m, got {self.lift_height}",
+        )
+        require(self.step_penalty >= 0, f"step_penalty must be >= 0, got {self.step_penalty}")
+        require(self.move_substeps >= 1, f"move_substeps must be >= 1, got {self.move_substeps}")
+        require(self.grip_substeps >= 0, f"grip_substeps must be >= 0, got {self.grip_substeps}")
+        require(
+            1 <= self.waypoints <= self.move_substeps,
+            f"waypoints must be in 1..move_substeps, got {self.waypoints}",
+        )
+        require(self.reset_substeps >= 0, f"reset_substeps must be >= 0, got {self.reset_substeps}")
+        require(self.gripper_force > 0, f"gripper_force must be > 0 N, got {self.gripper_force}")
+        require(
+            self.finger_friction > 0, f"finger_friction must be > 0, got {self.finger_friction}"
+        )
+        require(
+            self.num_train_objects >= 1 and self.num_test_objects >= 1,
+            "num_train_objects and num_test_objects must be >= 1",
+        )
+        pool = self.num_train_objects if self.split == "train" else self.num_test_objects
+        require(
+            self.num_objects <= pool,
+            f"num_objects ({self.num_objects}) exceeds the {self.split} set ({pool} objects)",
+        )
+        require(
+            self.num_train_objects + self.num_test_objects <= 1000,
+            "num_train_objects + num_test_objects must be <= 1000 (pybullet ships 1000 objects)",
+        )
+
+
+def world_config(preset: str = "paper") -> WorldConfig:
+    """The world of a preset: ``tiny`` (128², 6 objects, fewer substeps), ``cpu``/``paper``."""
+    check_preset(preset)
+    if preset == "tiny":
+        return WorldConfig(
+            num_objects=6,
+            width=128,
+            height=128,
+            move_substeps=32,
+            grip_substeps=16,
+            waypoints=3,
+            reset_substeps=32,
+        )
+    return WorldConfig()

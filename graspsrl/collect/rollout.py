@@ -1,0 +1,113 @@
+"""Play a policy for N episodes; summarise success (Wilson 95 %), episode length and speed.
+
+The world persists across episodes as in the paper (grasped objects are removed, the bin is
+refilled when empty or after a collision); only the first reset is seeded, so a run is
+reproducible from ``seed``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from graspsrl.collect.config import WorldConfig
+from graspsrl.collect.env import ClutterGraspEnv
+from graspsrl.collect.scripted import ScriptedPolicy
+from graspsrl.config import require
+
+POLICIES = ("scripted",)
+
+
+@dataclass(frozen=True)
+class RolloutStats:
+    """Summary of a rollout run."""
+
+    episodes: int
+    """Episodes played."""
+    successes: int
+    """Episodes that ended in success."""
+    success_rate: float
+    """successes / episodes."""
+    ci95: tuple[float, float]
+    """Wilson score 95 % interval of the success rate."""
+    mean_length: float
+    """Mean number of steps per episode."""
+    steps_per_s: float
+    """Environment steps per wall-clock second (resets included in the time)."""
+    collisions: int
+    """Episodes that ended with the robot touching the bin."""
+    respawns: int
+    """Times the bin was refilled (the first fill included)."""
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "success_rate": self.success_rate,
+            "ci95": list(self.ci95),
+            "episodes": self.episodes,
+            "successes": self.successes,
+            "mean_length": self.mean_length,
+            "steps_per_s": self.steps_per_s,
+            "collisions": self.collisions,
+            "respawns": self.respawns,
+        }
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % for the default ``z``)."""
+    if trials <= 0:
+        return (0.0, 1.0)
+    phat = successes / trials
+    denom = 1.0 + z * z / trials
+    centre = (phat + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(phat * (1 - phat) / trials + z * z / (4 * trials * trials)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def rollout(
+    config: WorldConfig,
+    *,
+    episodes: int,
+    policy: str = "scripted",
+    seed: int = 0,
+    on_episode: Callable[[int, bool], None] | None = None,
+) -> RolloutStats:
+    """Play ``episodes`` episodes of ``policy`` in a fresh env seeded with ``seed``.
+
+    ``on_episode(index, success)`` is called after each episode (for progress bars).
+    """
+    require(episodes >= 1, f"episodes must be >= 1, got {episodes}")
+    require(policy in POLICIES, f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
+    env = ClutterGraspEnv(config=config)
+    agent = ScriptedPolicy(seed=seed + 1)
+    successes = steps = collisions = respawns = 0
+    start = time.perf_counter()
+    try:
+        obs, info = env.reset(seed=seed)
+        for index in range(episodes):
+            if index > 0:
+                obs, info = env.reset()
+            respawns += int(info["respawned"])
+            done = False
+            while not done:
+                obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
+                steps += 1
+                done = terminated or truncated
+            successes += int(info["success"])
+            collisions += int(info["collision"])
+            if on_episode is not None:
+                on_episode(index, bool(info["success"]))
+    finally:
+        env.close()
+    elapsed = time.perf_counter() - start
+    return RolloutStats(
+        episodes=episodes,
+        successes=successes,
+        success_rate=successes / episodes,
+        ci95=wilson_interval(successes, episodes),
+        mean_length=steps / episodes,
+        steps_per_s=steps / elapsed if elapsed > 0 else float("inf"),
+        collisions=collisions,
+        respawns=respawns,
+    )

@@ -1,0 +1,156 @@
+"""ClutterGraspEnv: interface, determinism, check_env and every branch of the grasping MDP."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import graspsrl
+from graspsrl.collect import ClutterGraspEnv, WorldConfig, world, world_config
+from graspsrl.errors import ConfigError
+
+TINY = world_config("tiny")
+HOVER = np.array([0.0, 0.0, 1.0, 0.0, 1.0, -1.0], np.float32)  # stay at the start pose, open
+INFO_KEYS = {
+    "success",
+    "target_id",
+    "robot_ids",
+    "gripper_pose",
+    "target_pose",
+    "grasped",
+    "held_id",
+    "object_ids",
+    "object_indices",
+    "step",
+    "respawned",
+    "collision",
+    "bin_id",
+}
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = ClutterGraspEnv(config=TINY)
+    yield e
+    e.close()
+
+
+def test_observation_info_camera_and_split(env):
+    obs, info = env.reset(seed=0)
+    h, w = TINY.height, TINY.width
+    assert obs["rgb"].shape == (h, w, 3) and obs["rgb"].dtype == np.uint8
+    assert obs["mask"].shape == (h, w) and obs["mask"].dtype == np.int16
+    assert obs["state"].shape == (2,) and obs["state"].dtype == np.float32
+    assert obs["state"][0] == 1.0  # open at the start
+    assert obs["state"][1] == pytest.approx(world.WORKSPACE.z_high, abs=0.01)
+    assert set(info) == INFO_KEYS
+    assert info["gripper_pose"].shape == (4,) and info["gripper_pose"].dtype == np.float32
+    assert info["target_pose"].shape == (7,) and info["target_pose"].dtype == np.float32
+    assert len(info["object_ids"]) == TINY.num_objects
+    assert info["target_id"] in info["object_ids"]
+    assert info["respawned"] and info["step"] == 0 and not info["success"]
+    # The mask holds body ids from the same render: table plane, bin, robot, objects (target too).
+    ids = set(np.unique(obs["mask"]).tolist())
+    assert info["robot_ids"][0] in ids and info["target_id"] in ids and info["bin_id"] in ids
+    assert ids <= {-1, 0, info["bin_id"], *info["robot_ids"], *info["object_ids"]}
+    assert set(env.camera) >= {"width", "height", "fov_deg", "near", "far", "view_matrix"}
+    assert len(env.camera["view_matrix"]) == 16 and len(env.camera["projection_matrix"]) == 16
+    assert len(env.split["train"]) == 200 and len(env.split["test"]) == 100
+    assert not set(env.split["train"]) & set(env.split["test"])
+    assert env.split == world.object_split(0)
+    assert obs in env.observation_space
+
+
+def test_gymnasium_make_and_check_env():
+    made = gymnasium.make(graspsrl.ENV_ID, preset="tiny")
+    assert isinstance(made.unwrapped, ClutterGraspEnv)
+    check_env(made.unwrapped, skip_render_check=True)
+    made.close()
+
+
+def test_reset_seed_is_byte_identical_and_episodes_repeat(env):
+    actions = [np.array([0.3, -0.2, -0.4, 0.5, 1.0, -1.0], np.float32), HOVER]
+    runs = []
+    for e in (env, env, ClutterGraspEnv(config=TINY)):
+        obs, info = e.reset(seed=11)
+        frames = [obs["rgb"].tobytes() + obs["mask"].tobytes() + obs["state"].tobytes()]
+        for a in actions:
+            obs, r, *_, info = e.step(a)
+            frames.append(obs["rgb"].tobytes() + obs["mask"].tobytes() + obs["state"].tobytes())
+        runs.append((frames, info["target_id"], info["gripper_pose"].tobytes()))
+    assert runs[0] == runs[1] == runs[2]
+    other, _ = env.reset(seed=12)
+    assert other["rgb"].tobytes() != runs[0][0][0][: other["rgb"].nbytes]
+
+
+def test_early_terminate(env):
+    env.reset(seed=1)
+    _, reward, terminated, truncated, info = env.step(np.array([0, 0, 1, 0, 1, 1], np.float32))
+    assert terminated and not truncated
+    assert reward == pytest.approx(-0.05) and not info["success"] and info["step"] == 1
+    with pytest.raises(RuntimeError):
+        env.step(HOVER)
+
+
+def test_timeout_at_T(env):
+    env.reset(seed=2)
+    for t in range(1, TINY.max_steps + 1):
+        _, reward, terminated, truncated, info = env.step(HOVER)
+        assert reward == pytest.approx(-0.05)
+        assert not terminated
+        assert truncated == (t == TINY.max_steps)
+    assert info["step"] == 15 and not info["success"]
+
+
+def test_invalid_config_is_one_line_config_error():
+    with pytest.raises(ConfigError, match="num_objects"):
+        WorldConfig(num_objects=0)
+    with pytest.raises(ConfigError, match="split"):
+        WorldConfig(split="val")
+    with pytest.raises(ConfigError, match="exceeds the test set"):
+        WorldConfig(split="test", num_test_objects=10)
+    with pytest.raises(ConfigError, match="renderer"):
+        WorldConfig(renderer="vulkan")
+    with pytest.raises(ConfigError, match="preset"):
+        world_config("huge")
+    with pytest.raises(ConfigError) as err:
+        dataclasses.replace(TINY, width=4)
+    assert "\n" not in str(err.value)
+
+
+def test_rgb_array_render_is_the_last_observation():
+    e = ClutterGraspEnv(config=TINY, render_mode="rgb_array")
+    obs, _ = e.reset(seed=0)
+    frame = e.render()
+    assert frame is not None and np.array_equal(frame, obs["rgb"])
+    e.close()
+    with pytest.raises(ConfigError, match="render_mode"):
+        ClutterGraspEnv(config=TINY, render_mode="human")
+
+
+def test_egl_renderer_sees_the_same_scene(env):
+    try:
+        egl = ClutterGraspEnv(config=dataclasses.replace(TINY, renderer="egl"))
+    except ConfigError as exc:
+        pytest.skip(str(exc))
+    obs, _ = egl.reset(seed=0)
+    egl.close()
+    ref, _ = env.reset(seed=0)
+    assert obs["rgb"].shape == ref["rgb"].shape and obs["mask"].dtype == np.int16
+    assert np.mean(obs["mask"] == ref["mask"]) > 0.95  # same bodies, rasterised a bit differently
+
+
+def test_object_indices_name_the_random_urdfs_in_the_bin():
+    env = ClutterGraspEnv(config=world_config("tiny"))
+    try:
+        _, info = env.reset(seed=0)
+        idx = info["object_indices"]
+        assert len(idx) == len(info["object_ids"]) and all(0 <= i < 1000 for i in idx)
+        train = {int(n.split("/")[-2]) for n in env.split["train"]}
+        assert set(idx) <= train  # objects come from the training split
+    finally:
+        env.close()
