@@ -20,7 +20,7 @@ for model in fm_ae beta_vae; do
   for level in L3 L0; do
     run="$OUT/srl_${model}_${level}"
     graspsrl srl train "$OUT/data" --model "$model" --level "$level" --out "$run" \
-      --preset cpu --steps "$SRL_STEPS" --resume
+      --preset "${SRL_PRESET:-cpu}" --steps "$SRL_STEPS" --resume
     graspsrl srl eval "$run" "$OUT/test" --json > "$run/eval_test.json"
   done
 done
