@@ -81,6 +81,8 @@ def _prepare_arrays(
     for name in sorted(k for k, _ in shards.groups()):
         g = shards[name]
         assert isinstance(g, zarr.Group)
+        if schema.SHARD_KEY not in g.attrs:
+            continue  # a shard whose writer died while creating it holds nothing committed
         info = schema.attrs(g, schema.SHARD_KEY)
         committed, slot = int(info["committed"]), int(info["slot_frames"])
         rows = schema.array(g, "rgb").shape[0]

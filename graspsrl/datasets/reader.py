@@ -98,6 +98,8 @@ class GraspDataset:
         for name in sorted(k for k, _ in shards_group.groups()):
             g = shards_group[name]
             assert isinstance(g, zarr.Group)
+            if schema.SHARD_KEY not in g.attrs:
+                continue  # a group whose writer died while creating it: nothing committed
             self._shards[name] = g
         self.episodes: list[EpisodeRecord] = self._load_episodes()
         self._starts = [e.start for e in self.episodes]

@@ -150,6 +150,9 @@ class ShardWriter:
         shards = root[schema.SHARDS]
         assert isinstance(shards, zarr.Group)
         name = schema.shard_name(worker)
+        if name in shards and schema.SHARD_KEY not in shards[name].attrs:
+            # A writer killed while creating its group (attrs are written last): start over.
+            del shards[name]
         if name in shards:
             group = shards[name]
             assert isinstance(group, zarr.Group)
@@ -216,14 +219,20 @@ class ShardWriter:
         )
 
     def _ensure_capacity(self, slots: int) -> None:
-        arr = self._arrays["rgb"]
-        if arr.shape[0] >= slots * self.slot_frames:
+        """Grow every array to hold ``slots`` episodes (each array checked: a writer killed
+        between two resizes leaves them unequal)."""
+        rows = slots * self.slot_frames
+        if all(a.shape[0] >= rows for a in self._arrays.values()) and all(
+            t.shape[0] >= slots for t in self._table.values()
+        ):
             return
         new_slots = (slots // _GROW_SLOTS + 1) * _GROW_SLOTS
         for a in self._arrays.values():
-            a.resize((new_slots * self.slot_frames, *a.shape[1:]))
+            if a.shape[0] < new_slots * self.slot_frames:
+                a.resize((new_slots * self.slot_frames, *a.shape[1:]))
         for t in self._table.values():
-            t.resize((new_slots, *t.shape[1:]))
+            if t.shape[0] < new_slots:
+                t.resize((new_slots, *t.shape[1:]))
 
     def append(self, episode: EpisodeData) -> int:
         """Write ``episode`` and commit it; returns its index within this shard."""

@@ -146,3 +146,19 @@ def test_validate_reports_missing_array(tmp_path):
     shutil.rmtree(path / "shards/w000/mask")
     report = validate(str(path))
     assert not report["ok"] and any("mask" in p for p in report["problems"])
+
+
+def test_a_shard_group_killed_during_creation_is_invisible_and_recreated(tmp_path):
+    import zarr
+
+    path = tmp_path / "d"
+    write_dataset(path, (2,))
+    root = zarr.open_group(zarr.storage.LocalStore(str(path)), mode="r+")
+    half = root["shards"].create_group("w001")  # created, but killed before its attrs
+    half.create_array("rgb", shape=(6, H, W, 3), dtype="uint8")
+    ds = open_dataset(path)
+    assert ds.shards == ("w000",) and len(ds.episodes) == 2
+    assert validate(str(path))["ok"]
+    w = ShardWriter(path, worker=1, height=H, width=W, slot_frames=SLOT, max_objects=4)
+    w.append(make_episode(5))
+    assert len(open_dataset(path).episodes) == 3
