@@ -17,6 +17,7 @@ JSON-able payloads and queue messages.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import queue as queue_mod
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -40,7 +41,29 @@ class Outbox(Protocol):
 WorkerTarget = Callable[[int, Any, Any, Any], None]
 
 
-def _guarded(target: WorkerTarget, index: int, payload: Any, outbox: Any, inbox: Any) -> None:
+def _exit_with_parent(parent: int) -> None:
+    """In a worker process: exit as soon as the driver is gone (killed or crashed)."""
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="graspsrl-parent-watch", daemon=True).start()
+
+
+def _guarded(
+    target: WorkerTarget,
+    index: int,
+    payload: Any,
+    outbox: Any,
+    inbox: Any,
+    parent: int | None = None,
+) -> None:
+    if parent is not None:
+        _exit_with_parent(parent)
     try:
         target(index, payload, outbox, inbox)
     except GraspSRLError as exc:
@@ -90,7 +113,7 @@ class Pool:
             for i, payload in enumerate(self.payloads):
                 proc = ctx.Process(
                     target=_guarded,
-                    args=(self.target, i, payload, self._outbox, self._inboxes[i]),
+                    args=(self.target, i, payload, self._outbox, self._inboxes[i], os.getpid()),
                     name=f"graspsrl-worker-{i}",
                     daemon=True,
                 )

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -206,3 +207,33 @@ def test_inspect_json_and_validate_corruption(tmp_path, tiny_dataset):
     res = _cli("validate", str(bad))
     assert res.returncode == 1 and "w000" in res.stdout and "episode 0" in res.stdout
     assert time.time() - t0 < 60
+
+
+def test_workers_exit_when_the_driver_is_killed(tmp_path):
+    out = tmp_path / "d"
+    args = ["collect", str(out), "--episodes", "40", "--workers", "2", "--preset", "tiny"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "graspsrl", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 60
+    while time.time() < deadline and not (out / "shards" / "w001").exists():
+        time.sleep(0.2)
+    kids = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True)
+    workers = [int(k) for k in kids.stdout.split()]
+    assert workers
+    os.kill(proc.pid, signal.SIGKILL)  # the driver alone
+    proc.wait()
+    deadline = time.time() + 20
+    alive = workers
+    while alive and time.time() < deadline:
+        time.sleep(0.5)
+        alive = [
+            w
+            for w in workers
+            if os.path.exists(f"/proc/{w}")
+            and "Z" not in Path(f"/proc/{w}/stat").read_text().split()[2]
+        ]
+    assert not alive, f"orphaned workers still running: {alive}"
+    assert validate(str(out))["ok"]  # what they committed is intact
