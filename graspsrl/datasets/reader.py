@@ -196,11 +196,30 @@ class GraspDataset:
                 f"corrupt data in {shard}/{name}: {type(exc).__name__}; run `graspsrl validate`"
             ) from None
 
+    _IMAGES = ("rgb", "mask")
+
+    def _vectors(self, shard: str) -> dict[str, np.ndarray]:
+        """A shard's small per-frame arrays (state, action, truth, …), read once and kept:
+        a few dozen bytes per frame, so a frame read then costs two Zarr reads, not ten."""
+        cache: dict[str, dict[str, np.ndarray]] = self.__dict__.setdefault("_vector_cache", {})
+        if shard not in cache:
+            rows = int(self.shard_info(shard)["committed"]) * self.slot_frames
+            cache[shard] = {
+                name: self._read(shard, name, slice(0, rows))
+                for name in schema.ALL_FRAME_ARRAYS
+                if name not in self._IMAGES
+            }
+        return cache[shard]
+
     def frame(self, i: int) -> dict[str, np.ndarray]:
         """All raw arrays of global frame ``i`` (truth arrays under ``truth/…``)."""
         ep, t = self.locate(i)
         row = self._row(ep, t)
-        return {name: self._read(ep.shard, name, row) for name in schema.ALL_FRAME_ARRAYS}
+        small = self._vectors(ep.shard)
+        return {
+            name: self._read(ep.shard, name, row) if name in self._IMAGES else small[name][row]
+            for name in schema.ALL_FRAME_ARRAYS
+        }
 
     def episode_arrays(
         self, k: int, names: Sequence[str] = schema.ALL_FRAME_ARRAYS
