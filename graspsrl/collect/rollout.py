@@ -41,6 +41,29 @@ class RolloutStats:
     respawns: int
     """Times the bin was refilled (the first fill included)."""
 
+    @classmethod
+    def from_counts(
+        cls,
+        *,
+        episodes: int,
+        successes: int,
+        steps: int,
+        seconds: float,
+        collisions: int,
+        respawns: int,
+    ) -> RolloutStats:
+        """Rates and the Wilson 95 % interval from a rollout's raw counts."""
+        return cls(
+            episodes=episodes,
+            successes=successes,
+            success_rate=successes / episodes,
+            ci95=wilson_interval(successes, episodes),
+            mean_length=steps / episodes,
+            steps_per_s=steps / seconds if seconds > 0 else float("inf"),
+            collisions=collisions,
+            respawns=respawns,
+        )
+
     def to_json(self) -> dict[str, object]:
         return {
             "success_rate": self.success_rate,
@@ -101,13 +124,11 @@ def rollout(
     finally:
         env.close()
     elapsed = time.perf_counter() - start
-    return RolloutStats(
+    return RolloutStats.from_counts(
         episodes=episodes,
         successes=successes,
-        success_rate=successes / episodes,
-        ci95=wilson_interval(successes, episodes),
-        mean_length=steps / episodes,
-        steps_per_s=steps / elapsed if elapsed > 0 else float("inf"),
+        steps=steps,
+        seconds=elapsed,
         collisions=collisions,
         respawns=respawns,
     )

@@ -23,7 +23,6 @@ from graspsrl.collect import (
     RolloutStats,
     ScriptedPolicy,
     WorldConfig,
-    wilson_interval,
 )
 from graspsrl.config import from_dict, require
 from graspsrl.datasets.recorder import EpisodeRecorder
@@ -130,13 +129,11 @@ def evaluate(
     finally:
         env.close()
     elapsed = time.perf_counter() - start
-    stats = RolloutStats(
+    stats = RolloutStats.from_counts(
         episodes=episodes,
         successes=successes,
-        success_rate=successes / episodes,
-        ci95=wilson_interval(successes, episodes),
-        mean_length=steps / episodes,
-        steps_per_s=steps / elapsed if elapsed > 0 else float("inf"),
+        steps=steps,
+        seconds=elapsed,
         collisions=collisions,
         respawns=respawns,
     )
