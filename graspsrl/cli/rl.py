@@ -21,7 +21,29 @@ def train_cmd(
         "--encoder",
         "-e",
         help="SRL run directory: the frozen encoder, the interleaved SRL model, or pure's "
-        "network preset (pure may omit it when the config sets encoder_network).",
+        "network preset (pure may omit it when the config sets encoder_network). "
+        "Baselines: 'truth' (ground-truth state from info) or 'random' (an untrained "
+        "encoder of --network on --level).",
+    ),
+    prefill: Path = typer.Option(
+        None,
+        "--prefill",
+        help="Dataset of scripted episodes (levels materialized) inserted into the replay "
+        "before any robot acts; counts toward the warm-up.",
+    ),
+    network: str = typer.Option(
+        None,
+        "--network",
+        help="Network preset of --encoder random (default: the SRL preset's of --preset).",
+    ),
+    n_step: int = typer.Option(None, "--n-step", help="n-step TD targets (default 1)."),
+    any_object: bool = typer.Option(
+        None,
+        "--any-object/--target-only",
+        help="Success rule of training (default: any object on L0, the target otherwise).",
+    ),
+    learner_threads: int = typer.Option(
+        None, "--learner-threads", help="Learner torch threads (0: cores the robots leave)."
     ),
     level: str = typer.Option(None, "--level", "-l", help="Level L0..L3 (the encoder's)."),
     algo: str = typer.Option(None, "--algo", help="d4pg or ddpg."),
@@ -57,8 +79,15 @@ def train_cmd(
             "variant": variant,
             "seed": seed,
             "device": device,
+            "n_step": n_step,
+            "any_object_success": any_object,
+            "learner_threads": learner_threads,
         },
     )
+    if network is None:
+        from graspsrl.srl import srl_config
+
+        network = srl_config(preset).network
     with progress() as bar:
         variant = "" if cfg.variant == "frozen" else f" {cfg.variant}"
         label = f"rl {cfg.algo} {cfg.level}{variant}"
@@ -77,6 +106,8 @@ def train_cmd(
             resume=resume,
             backend=backend,
             callback=on_progress,
+            prefill=prefill,
+            network=network,
         )
     ev = "none yet" if result.mean_success_rate is None else f"{result.mean_success_rate:.1%}"
     console.print(
@@ -90,8 +121,19 @@ def train_cmd(
 def eval_cmd(
     run: Path = typer.Argument(..., help="RL run directory written by `graspsrl rl train`."),
     episodes: int = typer.Option(100, "--episodes", "-n", help="Test episodes."),
-    policy: str = typer.Option("actor", "--policy", help="actor (the run's) or scripted."),
+    policy: str = typer.Option(
+        "actor",
+        "--policy",
+        help="actor (the run's, noise-free), scripted (sigma 0.05 as collected) or "
+        "scripted-clean (noise-free).",
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of the test scenes."),
+    paired: bool = typer.Option(
+        True,
+        "--paired/--persistent",
+        help="Episode k of every policy starts from the same seeded bin (default), or one "
+        "persistent pile seeded once.",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
 ) -> None:
     """Success rate (Wilson 95 % interval) of the run's actor on test objects."""
@@ -107,7 +149,9 @@ def eval_cmd(
             wins["n"] += int(success)
             bar.update(task, advance=1, info=f"success {wins['n']}/{index + 1}")
 
-        result = evaluate(run, episodes=episodes, policy=policy, seed=seed, on_episode=on_episode)
+        result = evaluate(
+            run, episodes=episodes, policy=policy, seed=seed, paired=paired, on_episode=on_episode
+        )
     if as_json:
         print_json(result.to_json())
         return
@@ -115,7 +159,8 @@ def eval_cmd(
     lo, hi = s.ci95
     console.print(
         f"[bold]{policy}[/] (step {result.learner_step}) on test objects: success "
-        f"{s.success_rate:.1%} [{lo:.1%}, {hi:.1%}] 95% CI over {s.episodes} episodes; "
+        f"{s.success_rate:.1%} [{lo:.1%}, {hi:.1%}] 95% CI over {s.episodes} episodes "
+        f"(target {result.target_successes}, any object {result.any_successes}); "
         f"mean length {s.mean_length:.2f}",
         highlight=False,
     )

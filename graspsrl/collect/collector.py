@@ -144,6 +144,7 @@ def world_meta(env: Any, world: WorldConfig, config: dict[str, Any], seed: int) 
     """Root attrs of a dataset recorded in ``env`` (``config["world"]`` must be ``world``)."""
     _, info = env.reset(seed=seed)
     return {
+        "format": schema.FORMAT,
         "schema_version": schema.SCHEMA_VERSION,
         "kind": "dataset",
         "config": {**config, "world": to_dict(world)},

@@ -28,11 +28,24 @@ EPISODE_STEPS = DESCENT_STEPS + 1 + ASCENT_STEPS
 
 
 class ScriptedPolicy:
-    """π_scripted: ``act(obs, info) -> (6,) float32`` in [-1, 1] (noisy, then clipped)."""
+    """π_scripted: ``act(obs, info) -> (6,) float32`` in [-1, 1] (noisy, then clipped).
 
-    def __init__(self, seed: int | None = 0, workspace: Workspace = WORKSPACE) -> None:
+    ``noise_std`` is the Gaussian noise σ in action units: :data:`NOISE_STD` = 0.05 as the
+    paper collects, 0 for the noise-free script (``--policy scripted-clean``: the fair bar
+    for a learned actor, which is evaluated without noise). The wrist yaw and the descent
+    heights stay random either way: they are part of the script.
+    """
+
+    def __init__(
+        self,
+        seed: int | None = 0,
+        workspace: Workspace = WORKSPACE,
+        *,
+        noise_std: float = NOISE_STD,
+    ) -> None:
         self.rng = np.random.default_rng(seed)
         self.workspace = workspace
+        self.noise_std = float(noise_std)
         self._plan: np.ndarray | None = None  # (EPISODE_STEPS, 6) noiseless actions
 
     def act(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
@@ -40,7 +53,7 @@ class ScriptedPolicy:
         if step == 0 or self._plan is None:
             self._plan = self._make_plan(obs, info)
         base = self._plan[min(step, EPISODE_STEPS - 1)]
-        noise = self.rng.normal(0.0, NOISE_STD, size=6)
+        noise = self.rng.normal(0.0, self.noise_std, size=6) if self.noise_std > 0 else 0.0
         # The env clips actions to its Box anyway; clipping here keeps recorded actions in it.
         return np.clip(base + noise, -1.0, 1.0).astype(np.float32)
 

@@ -13,6 +13,7 @@ shard by shard.
 from __future__ import annotations
 
 import bisect
+import logging
 from collections.abc import Iterator, Sequence
 from functools import cached_property
 from pathlib import Path
@@ -23,6 +24,8 @@ import zarr
 
 from graspsrl.datasets import schema
 from graspsrl.errors import DatasetError
+
+_log = logging.getLogger("graspsrl")
 
 
 class EpisodeRecord(NamedTuple):
@@ -83,11 +86,19 @@ class GraspDataset:
         meta = self.root.attrs.get(schema.META_KEY)
         if not isinstance(meta, dict):
             raise DatasetError(f"{self.url} is not a graspsrl dataset (no graspsrl attrs)")
-        if meta.get("schema_version") != schema.SCHEMA_VERSION:
-            raise DatasetError(
-                f"{self.url} has schema version {meta.get('schema_version')!r}; "
-                f"this graspsrl reads {schema.SCHEMA_VERSION}"
+        self.format_version = schema.parse_format(meta, self.url)
+        if self.format_version > schema.FORMAT_VERSION:
+            major, minor = self.format_version
+            _log.warning(
+                "%s is dataset format %d.%d, newer than this graspsrl's %s: "
+                "fields it added are ignored",
+                self.url,
+                major,
+                minor,
+                schema.FORMAT,
             )
+        self.frame_arrays = schema.frame_arrays(self.format_version)
+        """The frame arrays this dataset's format holds (``truth/held_id`` since 1.1)."""
         self.meta: dict[str, Any] = meta
         try:
             shards_group = self.root[schema.SHARDS]
@@ -158,6 +169,19 @@ class GraspDataset:
         return records
 
     @cached_property
+    def id(self) -> str:
+        """A stable id of the dataset: 16 hex digits of the sha256 of its creation record
+        (config, seed, split, creation time), the same wherever the dataset is copied."""
+        import hashlib
+        import json
+
+        if isinstance(self.meta.get("id"), str):
+            return str(self.meta["id"])
+        record = {k: self.meta.get(k) for k in ("config", "seed", "split", "created")}
+        text = json.dumps(record, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    @cached_property
     def levels(self) -> tuple[str, ...]:
         """Levels materialized for every committed episode of every shard."""
         names: set[str] | None = None
@@ -206,7 +230,7 @@ class GraspDataset:
             rows = int(self.shard_info(shard)["committed"]) * self.slot_frames
             cache[shard] = {
                 name: self._read(shard, name, slice(0, rows))
-                for name in schema.ALL_FRAME_ARRAYS
+                for name in self.frame_arrays
                 if name not in self._IMAGES
             }
         return cache[shard]
@@ -218,13 +242,15 @@ class GraspDataset:
         small = self._vectors(ep.shard)
         return {
             name: self._read(ep.shard, name, row) if name in self._IMAGES else small[name][row]
-            for name in schema.ALL_FRAME_ARRAYS
+            for name in self.frame_arrays
         }
 
     def episode_arrays(
-        self, k: int, names: Sequence[str] = schema.ALL_FRAME_ARRAYS
+        self, k: int, names: Sequence[str] | None = None
     ) -> dict[str, np.ndarray]:
-        """Arrays of episode ``k`` with length+1 rows each (one read per array)."""
+        """Arrays of episode ``k`` with length+1 rows each (one read per array); ``names``
+        defaults to every frame array of the dataset's format."""
+        names = self.frame_arrays if names is None else names
         ep = self.episodes[k]
         lo = self._row(ep, 0)
         return {n: self._read(ep.shard, n, slice(lo, lo + ep.length + 1)) for n in names}

@@ -61,4 +61,5 @@ class EpisodeRecorder(gymnasium.Wrapper):
             success=bool(last["success"]),
             objects=tuple(int(o) for o in first.get("object_indices", ())),
             seed=self._seed,
+            held_id=np.asarray([int(i.get("held_id", -1)) for i in self._infos], np.int32),
         )

@@ -1,4 +1,4 @@
-"""The on-disk layout of a graspsrl dataset (Zarr v3), version 1.
+"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.1``.
 
 ```
 DATA/                                   root group; attrs["graspsrl"] = DatasetMeta (JSON)
@@ -15,6 +15,7 @@ DATA/                                   root group; attrs["graspsrl"] = DatasetM
         ├── truth/gripper_pose (N,4) float32  (x, y, z [m], yaw [rad])   evaluation only
         ├── truth/target_pose  (N,7) float32  (x, y, z, qx, qy, qz, qw)   evaluation only
         ├── truth/grasped      (N,)  bool     target held above the lift height
+        ├── truth/held_id      (N,)  int32    body the pads hold (-1: none)      since 1.1
         ├── episodes/{length,success,target,seed,checksum} (E_cap,)  the episode table
         ├── episodes/objects   (E_cap, O) int16  random_urdfs indices in the bin (-1 pad)
         └── levels/Lk  (N,C,128,128) uint8     written by `preprocess`, same slots
@@ -30,6 +31,16 @@ Commit protocol (one writer per shard group): write the episode's frame shards, 
 episode-table row, then bump ``committed`` in the shard group's attrs. Zarr's local store
 replaces each file atomically, so a kill at any moment leaves either the old or the new
 ``committed``; rows and slots past ``committed`` are invisible and get overwritten on resume.
+
+Format versions (root attrs ``format = "graspsrl.dataset/<major>.<minor>"``): a minor bump
+only adds arrays or fields, so a reader reads every older minor of its major (arrays added
+later are simply absent, see :data:`ADDED_IN`) and a newer minor with a warning; another
+major is refused. Datasets written before the field existed carry ``schema_version = 1``
+only and are format 1.0.
+
+- 1.0: the first layout.
+- 1.1: ``truth/held_id`` (which body the gripper holds on every frame), so that level-0
+  runs can relabel stored episodes with the paper's any-object success.
 """
 
 from __future__ import annotations
@@ -37,6 +48,10 @@ from __future__ import annotations
 from typing import Any
 
 SCHEMA_VERSION = 1
+"""The format's major version (the root attrs' ``schema_version``, kept for 1.0 readers)."""
+FORMAT_NAME = "graspsrl.dataset"
+FORMAT_VERSION = (1, 1)
+FORMAT = f"{FORMAT_NAME}/{FORMAT_VERSION[0]}.{FORMAT_VERSION[1]}"
 META_KEY = "graspsrl"
 SHARD_KEY = "graspsrl_shard"
 LEVEL_KEY = "graspsrl_level"
@@ -44,9 +59,45 @@ SHARDS = "shards"
 
 # Frame arrays: name -> (dtype, trailing shape builder, dimension names)
 FRAME_ARRAYS = ("rgb", "mask", "state", "action", "reward", "done", "target")
-TRUTH_ARRAYS = ("truth/gripper_pose", "truth/target_pose", "truth/grasped")
+TRUTH_ARRAYS = ("truth/gripper_pose", "truth/target_pose", "truth/grasped", "truth/held_id")
 EPISODE_FIELDS = ("length", "success", "target", "seed", "checksum")
 ALL_FRAME_ARRAYS = FRAME_ARRAYS + TRUTH_ARRAYS
+ADDED_IN: dict[str, tuple[int, int]] = {"truth/held_id": (1, 1)}
+"""Frame arrays that a minor version added, with that version (absent from older ones)."""
+
+
+def parse_format(meta: dict[str, Any], url: str) -> tuple[int, int]:
+    """``(major, minor)`` of a dataset's root attrs; 1.0 when only ``schema_version`` is set.
+
+    Raises :class:`~graspsrl.errors.DatasetError` for a malformed string or another major
+    version than this graspsrl's; a newer minor is returned (the caller warns).
+    """
+    from graspsrl.errors import DatasetError
+
+    ours = f"{FORMAT_VERSION[0]}.{FORMAT_VERSION[1]}"
+    text = meta.get("format")
+    if text is None:
+        if meta.get("schema_version") != SCHEMA_VERSION:
+            raise DatasetError(
+                f"{url} has schema version {meta.get('schema_version')!r}; "
+                f"this graspsrl reads format {ours}"
+            )
+        return (1, 0)
+    name, _, version = str(text).partition("/")
+    major, _, minor = version.partition(".")
+    if name != FORMAT_NAME or not major.isdigit() or not minor.isdigit():
+        raise DatasetError(f"{url} has an unknown format {text!r}; this graspsrl reads {FORMAT}")
+    if int(major) != FORMAT_VERSION[0]:
+        raise DatasetError(
+            f"{url} is dataset format {major}.{minor}; this graspsrl reads format {ours} "
+            f"(major {FORMAT_VERSION[0]} only)"
+        )
+    return int(major), int(minor)
+
+
+def frame_arrays(version: tuple[int, int]) -> tuple[str, ...]:
+    """The frame arrays a dataset of format ``version`` holds (later additions left out)."""
+    return tuple(n for n in ALL_FRAME_ARRAYS if ADDED_IN.get(n, (0, 0)) <= version)
 
 
 def frame_layout(
@@ -64,6 +115,7 @@ def frame_layout(
         "truth/gripper_pose": ("float32", (4,), ("frame", "pose")),
         "truth/target_pose": ("float32", (7,), ("frame", "pose")),
         "truth/grasped": ("bool", (), ("frame",)),
+        "truth/held_id": ("int32", (), ("frame",)),
     }
 
 

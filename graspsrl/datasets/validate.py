@@ -24,6 +24,8 @@ def _shard_arrays(ds: Any, g: zarr.Group, name: str, rows: int, problems: list[s
     layout = schema.frame_layout(int(cfg.get("height", 0)), int(cfg.get("width", 0)))
     arrays: dict[str, Any] = {}
     for key, (dtype, shape, _dims) in layout.items():
+        if key not in ds.frame_arrays:
+            continue  # added by a later minor version than the dataset's
         try:
             arr = schema.array(g, key)
         except KeyError:

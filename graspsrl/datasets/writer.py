@@ -45,6 +45,7 @@ class EpisodeData:
     success: bool
     objects: tuple[int, ...]
     seed: int
+    held_id: np.ndarray | None = None  # (L+1,) int32 body the pads hold, -1 none (None: all -1)
 
     @property
     def length(self) -> int:
@@ -67,6 +68,11 @@ class EpisodeData:
             "truth/gripper_pose": self.gripper_pose,
             "truth/target_pose": self.target_pose,
             "truth/grasped": self.grasped,
+            "truth/held_id": (
+                np.full(n, -1, np.int32)
+                if self.held_id is None
+                else np.asarray(self.held_id, np.int32)
+            ),
         }
         out = {}
         for name, arr in rows.items():
@@ -172,6 +178,12 @@ class ShardWriter:
                 "slot_frames": slot_frames,
             }
         self.name = name
+        missing = [k for k in schema.ALL_FRAME_ARRAYS if k not in self.group]
+        if missing:
+            raise DatasetError(
+                f"shard {name} predates format {schema.FORMAT} (no {', '.join(missing)}); "
+                "collect into a new dataset to add episodes"
+            )
         self._arrays = {k: schema.array(self.group, k) for k in schema.ALL_FRAME_ARRAYS}
         self._table = {
             k: schema.array(self.group, f"episodes/{k}")

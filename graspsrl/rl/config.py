@@ -161,6 +161,17 @@ class RLConfig:
     shared network); False: the actor reads detached features (SAC-AE, DrQ)."""
     encoder_network: str = "auto"
     """``pure``: conv size preset tiny|cpu|paper; auto = the --encoder run's network."""
+    n_step: int = 1
+    """Steps per TD target (:mod:`graspsrl.rl.adder`); Acme's D4PG uses 5, the paper does
+    not say, so every preset keeps 1."""
+    any_object_success: bool | None = None
+    """Success rule of training: holding *any* object (the paper's L0: "the robot gets
+    reward 1 if the gripper holds an any object") or the target. None = from the level
+    (L0 → any object, L1–L3 → the target); the run's config.json records the resolved rule."""
+    learner_threads: int = 0
+    """torch threads of the learner process; 0 = one per core the robots leave free
+    (``max(1, cores − robots)``): robots run one thread each, and two threads fighting two
+    robot processes measured 2.5 updates/s against ~70 with one."""
     seed: int = 0
     """Seeds the networks' initialisation, the replay's sampling and every robot."""
     device: str = "cpu"
@@ -187,6 +198,10 @@ class RLConfig:
         ):
             require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
         require(self.num_atoms >= 2, f"num_atoms must be >= 2, got {self.num_atoms}")
+        require(1 <= self.n_step <= 15, f"n_step must be in 1..15, got {self.n_step}")
+        require(
+            self.learner_threads >= 0, f"learner_threads must be >= 0, got {self.learner_threads}"
+        )
         require(self.warmup >= 0, f"warmup must be >= 0, got {self.warmup}")
         require(self.eval_trials >= 0, f"eval_trials must be >= 0, got {self.eval_trials}")
         frozen = self.variant == "frozen"
@@ -240,6 +255,24 @@ class RLConfig:
             not self.init_from_encoder or self.variant == "interleaved",
             f"init_from_encoder applies to variant 'interleaved' only, not {self.variant!r}",
         )
+
+
+def success_rule(config: RLConfig) -> bool:
+    """Whether training uses any-object success: the explicit setting, else ``level == L0``."""
+    if config.any_object_success is not None:
+        return bool(config.any_object_success)
+    return config.level == "L0"
+
+
+def learner_threads(config: RLConfig, robots: int | None = None, cores: int | None = None) -> int:
+    """The learner's torch thread count: the explicit setting, else the cores robots leave."""
+    import os
+
+    if config.learner_threads > 0:
+        return config.learner_threads
+    cores = cores if cores is not None else (os.cpu_count() or 1)
+    robots = config.robots if robots is None else robots
+    return max(1, cores - robots)
 
 
 def rl_config(preset: str) -> RLConfig:

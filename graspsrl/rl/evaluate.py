@@ -1,10 +1,15 @@
-"""``evaluate(run)``: the trained actor (or the scripted policy) on test objects.
+"""``evaluate(run)``: the trained actor (or a scripted baseline) on test objects.
 
-One test world (the run's world with ``split="test"``) is seeded once with ``seed`` and
-persists across episodes as in training: a grasped object leaves the bin, the bin is
-refilled when empty or after a collision. The actor acts without noise. The same ``seed``
-gives the same first bin to every policy, so ``policy="scripted"`` is the baseline on the
-same test objects. The result carries the Wilson 95 % interval of the success rate.
+Paired evaluation (the default): episode ``k`` starts from ``reset(seed=episode_seed(seed,
+k))``, a fresh bin of test objects that depends only on ``(seed, k)``, so every policy —
+the actor, ``scripted`` (σ = 0.05 as collected) and ``scripted-clean`` (σ = 0) — faces
+exactly the same bins and targets, and their difference is not scene luck.
+``paired=False`` is the persistent pile of training instead (seeded once, a grasped object
+leaves the bin, refilled when empty or after a collision).
+
+The actor acts without noise. Each result carries target success and any-object success
+(the paper's L0 rule), each with its Wilson 95 % interval; ``success_rate`` is the run's
+own rule (any-object for a run on L0).
 """
 
 from __future__ import annotations
@@ -24,13 +29,20 @@ from graspsrl.collect import (
     ScriptedPolicy,
     WorldConfig,
 )
+from graspsrl.collect.scripted import NOISE_STD
 from graspsrl.config import from_dict, require
 from graspsrl.datasets.recorder import EpisodeRecorder
 from graspsrl.datasets.writer import ShardWriter, create_dataset
-from graspsrl.rl.robot import Observer, Timings, load_policy, play_episode
+from graspsrl.rl.encoders import Timings
+from graspsrl.rl.robot import play_episode
 from graspsrl.rl.train import CHECKPOINT_DIR, read_run_config
 
-POLICIES = ("actor", "scripted")
+POLICIES = ("actor", "scripted", "scripted-clean")
+
+
+def episode_seed(seed: int, k: int) -> int:
+    """The reset seed of paired episode ``k`` (the same for every policy evaluated)."""
+    return int(np.random.SeedSequence([int(seed), int(k)]).generate_state(1)[0])
 
 
 @dataclass(frozen=True)
@@ -38,14 +50,39 @@ class EvalResult:
     """Success of one policy on test objects."""
 
     policy: str
-    """``actor`` (the run's learner, noise-free) or ``scripted``."""
+    """``actor`` (the run's learner, noise-free), ``scripted`` or ``scripted-clean``."""
     learner_step: int
     """Learner step of the evaluated actor (0 for the scripted policy)."""
     stats: RolloutStats
-    """Episodes, successes, ``success_rate`` with its Wilson 95 % ``ci95``, lengths, speed."""
+    """Episodes, successes (the run's rule), ``success_rate`` with its Wilson 95 % ``ci95``."""
+    target_successes: int = 0
+    """Episodes that ended holding the target above the lift height."""
+    any_successes: int = 0
+    """Episodes that ended holding any object above the lift height (paper's L0 rule)."""
+    terminations: int = 0
+    """Episodes the policy ended itself (terminate command), not by collision or T."""
+    closes: int = 0
+    """Episodes in which the policy closed the gripper at least once."""
+    paired: bool = True
+    seed: int = 0
 
     def to_json(self) -> dict[str, Any]:
-        return {"policy": self.policy, "learner_step": self.learner_step, **self.stats.to_json()}
+        from graspsrl.collect.rollout import wilson_interval
+
+        n = self.stats.episodes
+        return {
+            "policy": self.policy,
+            "learner_step": self.learner_step,
+            **self.stats.to_json(),
+            "target_success_rate": self.target_successes / n,
+            "target_ci95": list(wilson_interval(self.target_successes, n)),
+            "any_success_rate": self.any_successes / n,
+            "any_ci95": list(wilson_interval(self.any_successes, n)),
+            "termination_rate": self.terminations / n,
+            "close_rate": self.closes / n,
+            "paired": self.paired,
+            "seed": self.seed,
+        }
 
 
 RECORDING_DIR = "episodes"
@@ -78,14 +115,18 @@ def evaluate(
     policy: str = "actor",
     seed: int = 0,
     record: bool = True,
+    paired: bool = True,
     on_episode: Callable[[int, bool], None] | None = None,
 ) -> EvalResult:
     """Play ``episodes`` test episodes of ``policy`` in the world of RL run ``run``.
 
     With ``record`` the episodes (frames, masks, actions, rewards, truth) are written as a
     graspsrl dataset at ``RUN/episodes`` (replacing an earlier recording), which
-    ``graspsrl export lerobot RUN`` and ``graspsrl view`` read.
+    ``graspsrl export lerobot RUN`` and ``graspsrl view`` read. See the module doc for
+    ``paired``.
     """
+    from graspsrl.rl.robot import load_acting, outcomes
+
     require(episodes >= 1, f"episodes must be >= 1, got {episodes}")
     require(policy in POLICIES, f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
     meta = read_run_config(run)
@@ -93,15 +134,16 @@ def evaluate(
     timings = Timings()
     learner_step = 0
     if policy == "actor":
-        encoder_run = (meta.get("encoder") or {}).get("run")
-        actor, encoder, learner_step = load_policy(Path(run) / CHECKPOINT_DIR, encoder_run)
-        observe = Observer(encoder, meta["rl"]["level"], timings)
+        actor, observe, learner_step = load_acting(
+            Path(run) / CHECKPOINT_DIR, meta.get("encoder"), meta["rl"]["level"], timings
+        )
 
         def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
             return actor.act(latent, state, noise=False)
 
     else:
-        scripted = ScriptedPolicy(seed=seed + 1)
+        sigma = 0.0 if policy == "scripted-clean" else NOISE_STD
+        scripted = ScriptedPolicy(seed=seed + 1, noise_std=sigma)
 
         def observe(o: Any, i: Any) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[misc]
             return np.zeros(0, np.float32), np.asarray(o["state"], np.float32)
@@ -109,21 +151,39 @@ def evaluate(
         def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
             return scripted.act(o, i)
 
+    actions: list[np.ndarray] = []
+
+    def acting(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
+        a = act(o, i, latent, state)
+        actions.append(np.asarray(a))
+        return a
+
     env = EpisodeRecorder(ClutterGraspEnv(config=world))
     writer = _recording(Path(run), env, world, policy, seed, learner_step) if record else None
-    successes = steps = collisions = respawns = 0
+    counts = dict.fromkeys(
+        ("success", "target", "any", "steps", "collision", "respawn", "terminate", "close"), 0
+    )
     start = time.perf_counter()
     try:
         for index in range(episodes):
-            obs, info = env.reset(seed=seed) if index == 0 else env.reset()
-            respawns += int(info["respawned"])
+            if paired:
+                obs, info = env.reset(seed=episode_seed(seed, index))
+            else:
+                obs, info = env.reset(seed=seed) if index == 0 else env.reset()
+            counts["respawn"] += int(info["respawned"] or paired)
             before = timings.steps
-            _, info = play_episode(env, obs, info, act, observe, timings, record=False)  # type: ignore[arg-type]
+            actions.clear()
+            _, info = play_episode(env, obs, info, acting, observe, timings, record=False)  # type: ignore[arg-type]
             if writer is not None:
                 writer.append(env.episode())
-            steps += timings.steps - before
-            successes += int(info["success"])
-            collisions += int(info["collision"])
+            target, any_object = outcomes(info, world.lift_height)
+            counts["steps"] += timings.steps - before
+            counts["success"] += int(info["success"])
+            counts["target"] += int(target)
+            counts["any"] += int(any_object)
+            counts["collision"] += int(info["collision"])
+            counts["terminate"] += int(float(np.clip(actions[-1][5], -1, 1)) > 0.5)
+            counts["close"] += int(any(float(a[4]) <= 0.5 for a in actions))
             if on_episode is not None:
                 on_episode(index, bool(info["success"]))
     finally:
@@ -131,10 +191,20 @@ def evaluate(
     elapsed = time.perf_counter() - start
     stats = RolloutStats.from_counts(
         episodes=episodes,
-        successes=successes,
-        steps=steps,
+        successes=counts["success"],
+        steps=counts["steps"],
         seconds=elapsed,
-        collisions=collisions,
-        respawns=respawns,
+        collisions=counts["collision"],
+        respawns=counts["respawn"],
     )
-    return EvalResult(policy, learner_step, stats)
+    return EvalResult(
+        policy,
+        learner_step,
+        stats,
+        target_successes=counts["target"],
+        any_successes=counts["any"],
+        terminations=counts["terminate"],
+        closes=counts["close"],
+        paired=paired,
+        seed=seed,
+    )

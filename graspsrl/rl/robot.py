@@ -49,70 +49,32 @@ import torch
 from torch import nn
 
 from graspsrl.collect import ClutterGraspEnv, ScriptedPolicy, WorldConfig
+from graspsrl.collect.world import FLOOR_Z
 from graspsrl.config import from_dict
-from graspsrl.datasets import LEVEL_CHANNELS, disentangle
+from graspsrl.datasets import LEVEL_CHANNELS
 from graspsrl.errors import ConfigError
 from graspsrl.rl.acting import ActorPolicy, use_scripted
 from graspsrl.rl.config import RLConfig
+from graspsrl.rl.encoders import Observer, Timings, TruthObserver, make_observer
 from graspsrl.rl.pixels import EncoderSpec, PixelPolicy
 
 Obs = dict[str, np.ndarray]
 Info = dict[str, Any]
 
+__all__ = ["Observer", "Timings", "TruthObserver", "RLRobot", "play_episode", "run_robot"]
 
-class Timings:
-    """Seconds a robot spent per part of its steps (``env`` = physics + render).
 
-    A pixel-variant robot encodes inside its policy: its conv's time is in ``act``.
+def outcomes(info: Info, lift_height: float) -> tuple[bool, bool]:
+    """``(target success, any-object success)`` of an episode from its last ``info``.
+
+    Both need an end without collision and the tool point ``lift_height`` above the floor;
+    the first needs the target between the pads (``info["grasped"]``), the second any
+    object (``info["held_id"] >= 0``): the paper's L0 rule.
     """
-
-    def __init__(self) -> None:
-        self.env = self.disentangle = self.encode = self.act = 0.0
-        self.steps = 0
-
-    def as_dict(self) -> dict[str, float]:
-        return {
-            "steps": self.steps,
-            "env_s": self.env,
-            "disentangle_s": self.disentangle,
-            "encode_s": self.encode,
-            "act_s": self.act,
-        }
-
-
-class Observer:
-    """``(obs, info) -> (latent (L,), state (2,))`` float32 through ``disentangle`` + encoder.
-
-    ``encoder`` maps a uint8 level tensor ``(1, C, 128, 128)`` to ``(1, L)`` latents
-    (:func:`graspsrl.srl.load_encoder`). Without an encoder (the pixel variants) the
-    observation is the level tensor itself: ``(C, 128, 128)`` uint8.
-    """
-
-    def __init__(
-        self, encoder: nn.Module | None, level: str, timings: Timings | None = None
-    ) -> None:
-        self.encoder = encoder
-        self.level = level
-        self.timings = timings if timings is not None else Timings()
-
-    def __call__(self, obs: Obs, info: Info) -> tuple[np.ndarray, np.ndarray]:
-        t0 = time.perf_counter()
-        x = disentangle(
-            obs["rgb"],
-            obs["mask"],
-            robot_ids=info["robot_ids"],
-            target_id=info["target_id"],
-            level=self.level,
-        )  # (C, 128, 128) uint8
-        t1 = time.perf_counter()
-        self.timings.disentangle += t1 - t0
-        state = np.asarray(obs["state"], dtype=np.float32)  # (2,)
-        if self.encoder is None:
-            return x, state
-        with torch.no_grad():
-            latent = self.encoder(torch.from_numpy(x)[None])[0]  # (L,)
-        self.timings.encode += time.perf_counter() - t1
-        return latent.numpy().astype(np.float32, copy=False), state
+    if info.get("collision"):
+        return False, False
+    lifted = float(info["gripper_pose"][2]) - FLOOR_Z >= lift_height
+    return bool(info["grasped"]), bool(lifted and int(info["held_id"]) >= 0)
 
 
 class Episode(NamedTuple):
@@ -199,8 +161,12 @@ class RLRobot:
         attempts: int = 0,
         latent_dim: int = 256,
         spec: EncoderSpec | None = None,
+        observer: Callable[[Obs, Info], tuple[np.ndarray, np.ndarray]] | None = None,
     ) -> None:
-        if (config.variant == "frozen") != (encoder is not None) or (
+        if observer is not None and encoder is None and config.variant == "frozen":
+            encoder = getattr(observer, "encoder", None)
+        has_observer = encoder is not None or observer is not None
+        if (config.variant == "frozen") != has_observer or (
             config.variant != "frozen" and spec is None
         ):
             raise ConfigError(
@@ -210,6 +176,8 @@ class RLRobot:
         in_channels = getattr(encoder, "in_channels", None) or (
             spec.channels if spec is not None else LEVEL_CHANNELS[config.level]
         )
+        if isinstance(observer, TruthObserver):
+            in_channels = LEVEL_CHANNELS[config.level]  # no image is read
         if in_channels != LEVEL_CHANNELS[config.level]:
             raise ConfigError(
                 f"encoder reads {in_channels} channels but level {config.level} has "
@@ -220,8 +188,12 @@ class RLRobot:
         seeds = np.random.SeedSequence(config.seed, spawn_key=(robot_id, generation)).spawn(5)
         env_seed, scripted_seed, choice_seed, noise_seed, eval_seed = seeds
         self.timings = Timings()
-        self.observe = Observer(encoder, config.level, self.timings)
-        self.obs_key = "latent" if encoder is not None else "obs"
+        if observer is not None:
+            observer.timings = self.timings  # type: ignore[attr-defined]
+            self.observe = observer
+        else:
+            self.observe = Observer(encoder, config.level, self.timings)
+        self.obs_key = "latent" if config.variant == "frozen" else "obs"
         self.world = dataclasses.replace(world, split="train")
         self.test_world = dataclasses.replace(world, split="test")
         self.env = ClutterGraspEnv(config=self.world)
@@ -265,14 +237,14 @@ class RLRobot:
         ]
         cfg = self.config
         if cfg.eval_trials > 0 and self.attempts % cfg.eval_every_attempts == 0:
-            successes = self.evaluate(cfg.eval_trials)
+            counts = self.evaluate(cfg.eval_trials)
             out.append(
                 {
                     "event": "eval",
                     "worker": self.robot_id,
                     "attempt": self.attempts,
                     "learner_step": self.policy.learner_step,
-                    "successes": successes,
+                    **counts,
                     "trials": cfg.eval_trials,
                 }
             )
@@ -307,13 +279,20 @@ class RLRobot:
             transitions, bool(info["success"]), scripted, length, bool(info["collision"])
         )
 
-    def evaluate(self, trials: int) -> int:
-        """The paper's protocol: a fresh bin of test objects, ``trials`` noise-free actor grasps."""
+    def evaluate(self, trials: int) -> dict[str, int]:
+        """The paper's protocol: a fresh bin of test objects, ``trials`` noise-free actor grasps.
+
+        Returns ``{"successes"`` (the run's rule), ``"target_successes"``,
+        ``"any_successes"}``; its time goes to ``timings.eval_s``, not to the training parts.
+        """
+        t0 = time.perf_counter()
+        parts = self.timings.as_dict()
         if self._test_env is None:
             self._test_env = ClutterGraspEnv(config=self.test_world)
         env = self._test_env
         seed = int(self._eval_rng.integers(2**31))
-        successes = 0
+        counts = {"successes": 0, "target_successes": 0, "any_successes": 0}
+        steps_before = self.timings.steps
         for trial in range(trials):
             obs, info = env.reset(seed=seed) if trial == 0 else env.reset()
 
@@ -321,8 +300,18 @@ class RLRobot:
                 return self.policy.act(latent, state, noise=False)
 
             _, info = play_episode(env, obs, info, act, self.observe, self.timings, record=False)
-            successes += int(info["success"])
-        return successes
+            target, any_object = outcomes(info, self.world.lift_height)
+            counts["successes"] += int(info["success"])
+            counts["target_successes"] += int(target)
+            counts["any_successes"] += int(any_object)
+        # Evaluation time is its own part: take it back out of the training parts.
+        t = self.timings
+        t.env, t.disentangle = parts["env_s"], parts["disentangle_s"]
+        t.encode, t.act = parts["encode_s"], parts["act_s"]
+        t.eval_steps += t.steps - steps_before
+        t.steps = steps_before
+        t.eval_s += time.perf_counter() - t0
+        return counts
 
     def close(self) -> None:
         self.env.close()
@@ -355,15 +344,40 @@ def load_policy(
     if encoder_run is None:
         raise ConfigError(f"{path} is a frozen-encoder learner but its run names no encoder")
     learner = load_learner(path)
-    policy = ActorPolicy(learner.config)
+    policy = ActorPolicy(learner.config, latent_dim=learner.dims["latent_dim"])
     policy.update(learner.get_actor_weights(), learner.steps)
     return policy, load_encoder(encoder_run), learner.steps
+
+
+def load_acting(
+    checkpoint: str | Path, encoder: dict[str, Any] | None, level: str, timings: Timings
+) -> tuple[ActorPolicy, Callable[[Obs, Info], tuple[np.ndarray, np.ndarray]], int]:
+    """A run's noise-free policy and the observer it acts on: ``(policy, observe, step)``.
+
+    ``encoder`` is the run's encoder description (``config.json``'s ``"encoder"``): an SRL
+    run, ``random`` or ``truth`` for ``frozen`` runs; pixel-variant checkpoints carry their
+    own conv and observe the level image.
+    """
+    from graspsrl.rl.encoders import kind
+    from graspsrl.rl.learning import PIXEL_FORMAT, load_learner, read_checkpoint
+
+    path = Path(checkpoint)
+    _, meta = read_checkpoint(path)
+    if meta.get("format") == PIXEL_FORMAT or encoder is None:
+        policy, module, step = load_policy(path, None if encoder is None else encoder.get("run"))
+        return policy, Observer(module, level, timings), step
+    learner = load_learner(path)
+    policy = ActorPolicy(learner.config, latent_dim=learner.dims["latent_dim"])
+    policy.update(learner.get_actor_weights(), learner.steps)
+    if kind(encoder) == "srl" and encoder.get("run") is None:
+        raise ConfigError(f"{path} is a frozen-encoder learner but its run names no encoder")
+    return policy, make_observer(encoder, level, timings), learner.steps
 
 
 def robot_payload(
     config: RLConfig,
     world: WorldConfig,
-    encoder_run: str | None,
+    encoder: dict[str, Any] | str | None,
     *,
     generation: int,
     attempts: int,
@@ -371,15 +385,20 @@ def robot_payload(
 ) -> dict[str, Any]:
     """The JSON-able payload :func:`run_robot` needs (one per robot; the index is separate).
 
-    ``encoder_run`` is the frozen encoder's SRL run (``frozen``); ``spec`` the conv of a
-    pixel variant (its weights come with the first weight message).
+    ``encoder`` is the frozen encoder's description (:mod:`graspsrl.rl.encoders`; an SRL
+    run path is accepted too) for ``frozen``; ``spec`` the conv of a pixel variant (its
+    weights come with the first weight message).
     """
     from graspsrl.config import to_dict
+    from graspsrl.rl.encoders import latent_dim
 
+    if isinstance(encoder, str | Path):
+        encoder = {"kind": "srl", "run": str(encoder)}
     return {
         "rl": to_dict(config),
         "world": to_dict(world),
-        "encoder": None if encoder_run is None else str(encoder_run),
+        "latent_dim": 256 if encoder is None else latent_dim(encoder),
+        "encoder": encoder,
         "spec": None if spec is None else to_dict(spec),
         "generation": generation,
         "attempts": attempts,
@@ -400,21 +419,26 @@ def run_robot(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> N
     It first asks for the learner's weights and waits for them, then alternates between
     reading its inbox (weights, stop) and :meth:`RLRobot.work`.
     """
-    from graspsrl.srl import load_encoder
-
     torch.set_num_threads(1)  # this process's own pool: one core per robot
     config = from_dict(RLConfig, payload["rl"])
     world = from_dict(WorldConfig, payload["world"])
     spec = None if payload.get("spec") is None else from_dict(EncoderSpec, payload["spec"])
-    encoder = load_encoder(payload["encoder"]) if spec is None else None
+    observer = None
+    if spec is None:
+        desc = payload["encoder"]
+        if isinstance(desc, str):  # an SRL run path (payloads written before kinds)
+            desc = {"kind": "srl", "run": desc}
+        observer = make_observer(desc, config.level)
     robot = RLRobot(
         config,
         world,
-        encoder,
+        None,
         robot_id=index,
         generation=int(payload["generation"]),
         attempts=int(payload["attempts"]),
         spec=spec,
+        latent_dim=int(payload.get("latent_dim", 256)),
+        observer=observer,
     )
     try:
         outbox.put({"event": "want_weights", "worker": index})

@@ -58,7 +58,9 @@ from graspsrl.collect.pool import Pool, WorkerError
 from graspsrl.config import from_dict, to_dict
 from graspsrl.datasets import LEVEL_CHANNELS
 from graspsrl.errors import ArtifactError, ConfigError
-from graspsrl.rl.config import RLConfig
+from graspsrl.rl import encoders
+from graspsrl.rl.adder import n_step_transitions
+from graspsrl.rl.config import RLConfig, learner_threads, success_rule
 from graspsrl.rl.learning import Learner, load_learner, make_learner
 from graspsrl.rl.pixels import EncoderSpec, encoder_spec, load_pixel_learner, make_pixel_learner
 from graspsrl.rl.replay import ImageReplay, Replay, RingReplay
@@ -159,6 +161,22 @@ class _Driver:
         self.start = time.perf_counter() - float(state["elapsed_s"])
         self._window = {"episodes": 0, "successes": 0, "scripted": 0}
         self.timings: dict[int, dict[str, float]] = {}
+        self.split = dict.fromkeys(("update", "handle", "wait", "checkpoint"), 0.0)
+        """Seconds of the driver's time per part since the last learner row."""
+        self._mark = (time.perf_counter(), self.learner.steps, self.online_transitions)
+
+    @property
+    def prefill_transitions(self) -> int:
+        return int((self.state.get("prefill") or {}).get("transitions", 0))
+
+    @property
+    def online_transitions(self) -> int:
+        """Transitions the robots inserted (the curves' x-axis); prefill excluded."""
+        return self.replay.inserted - self.prefill_transitions
+
+    def insert(self, transitions: dict[str, Any]) -> None:
+        """One episode's one-step transitions through the adder into the replay."""
+        self.replay.extend(n_step_transitions(transitions, self.config.n_step, self.config.gamma))
 
     @property
     def finished(self) -> bool:
@@ -181,7 +199,7 @@ class _Driver:
         if event == "want_weights":
             return [(worker, self.weights_message())]
         if event == "episode":
-            self.replay.extend(msg["transitions"])
+            self.insert(msg["transitions"])
             self.state["episodes"] += 1
             self.state["attempts"][worker] = int(msg["attempt"])
             self._window["episodes"] += 1
@@ -196,7 +214,10 @@ class _Driver:
                 "worker": worker,
                 "attempt": int(msg["attempt"]),
                 "successes": int(msg["successes"]),
+                "target_successes": int(msg.get("target_successes", msg["successes"])),
+                "any_successes": int(msg.get("any_successes", msg["successes"])),
                 "trials": int(msg["trials"]),
+                "online_transitions": self.online_transitions,
                 "success_rate": rate,
                 "mean_success_rate": self.mean_success_rate(),
                 "time_s": round(self.elapsed(), 3),
@@ -213,28 +234,50 @@ class _Driver:
         return self.learner.steps < self.config.updates_per_transition * fresh
 
     def update(self) -> None:
+        t0 = time.perf_counter()
         metrics = self.learner.sgd_step(self.replay.sample(self.config.batch_size))
+        self.split["update"] += time.perf_counter() - t0
         step = self.learner.steps
         row = None
         if step % self.config.log_every == 0 or step == self.config.steps:
-            w = self._window
-            row = {
-                "event": "learner",
-                "step": step,
-                "time_s": round(self.elapsed(), 3),
-                "transitions": self.replay.inserted,
-                "episodes": self.state["episodes"],
-                "replay_size": len(self.replay),
-                "train_success_rate": w["successes"] / w["episodes"] if w["episodes"] else None,
-                "scripted_fraction": w["scripted"] / w["episodes"] if w["episodes"] else None,
-                **metrics,
-            }
-            self._window = {"episodes": 0, "successes": 0, "scripted": 0}
+            row = self._learner_row(step, metrics)
             self._write(row)
         if step % self.config.checkpoint_every == 0 or step == self.config.steps:
+            t1 = time.perf_counter()
             self.checkpoint()
+            self.split["checkpoint"] += time.perf_counter() - t1
         if self.callback is not None:
             self.callback(self._progress(row))
+
+    def _learner_row(self, step: int, metrics: dict[str, float]) -> dict[str, Any]:
+        """A ``learner`` row: losses, Q, the mix, rates and where the driver's time went."""
+        w = self._window
+        now = time.perf_counter()
+        t_mark, step_mark, online_mark = self._mark
+        window_s = max(now - t_mark, 1e-9)
+        busy = sum(self.split.values())
+        split = {k: round(v / window_s, 4) for k, v in self.split.items()}
+        split["other"] = round(max(0.0, 1.0 - busy / window_s), 4)
+        row = {
+            "event": "learner",
+            "step": step,
+            "time_s": round(self.elapsed(), 3),
+            "transitions": self.replay.inserted,
+            "online_transitions": self.online_transitions,
+            "prefill_transitions": self.prefill_transitions,
+            "episodes": self.state["episodes"],
+            "replay_size": len(self.replay),
+            "train_success_rate": w["successes"] / w["episodes"] if w["episodes"] else None,
+            "scripted_fraction": w["scripted"] / w["episodes"] if w["episodes"] else None,
+            "updates_per_s": round((step - step_mark) / window_s, 3),
+            "transitions_per_s": round((self.online_transitions - online_mark) / window_s, 3),
+            "time_split": split,
+            **metrics,
+        }
+        self._window = {"episodes": 0, "successes": 0, "scripted": 0}
+        self.split = dict.fromkeys(self.split, 0.0)
+        self._mark = (now, step, self.online_transitions)
+        return row
 
     def _progress(self, row: dict[str, Any] | None) -> TrainProgress:
         return TrainProgress(
@@ -302,10 +345,13 @@ class _Run(NamedTuple):
     config: RLConfig
     world: WorldConfig
     encoder_run: str | None
-    """The SRL run (None only for ``pure`` without one)."""
+    """The SRL run (None for ``pure`` without one, and for the truth/random baselines)."""
     spec: EncoderSpec | None
     """The trained conv of ``interleaved`` / ``pure``; None for ``frozen``."""
     has_checkpoint: bool
+    encoder: dict[str, Any]
+    """``config.json``'s encoder description (:mod:`graspsrl.rl.encoders`)."""
+    meta: dict[str, Any]
 
 
 def _reopen_run(config: RLConfig, out: Path) -> _Run:
@@ -322,7 +368,15 @@ def _reopen_run(config: RLConfig, out: Path) -> _Run:
     checkpoint, old = out / CHECKPOINT_DIR, out / (CHECKPOINT_DIR + ".old")
     if not checkpoint.exists() and old.exists():
         old.replace(checkpoint)  # a swap was interrupted: the previous one is whole
-    return _Run(config, world, None if run is None else str(run), spec, checkpoint.exists())
+    return _Run(
+        config,
+        world,
+        None if run is None else str(run),
+        spec,
+        checkpoint.exists(),
+        dict(meta["encoder"]),
+        meta,
+    )
 
 
 def _prepare_run(
@@ -331,6 +385,7 @@ def _prepare_run(
     out: Path,
     world: WorldConfig | None,
     resume: bool,
+    network: str = "tiny",
 ) -> _Run:
     """Validate and create (or reopen) the run directory; returns what the run uses."""
     if (out / CONFIG_FILE).is_file():
@@ -338,9 +393,21 @@ def _prepare_run(
             raise ArtifactError(f"{out} already holds an RL run; pass --resume to continue it")
         return _reopen_run(config, out)
     if encoder is None and config.variant == "frozen":
-        raise ConfigError("variant 'frozen' needs --encoder RUN (the frozen SRL encoder)")
+        raise ConfigError(
+            "variant 'frozen' needs --encoder RUN (the frozen SRL encoder), random or truth"
+        )
+    baseline = str(encoder) in ("truth", "random")
+    if baseline and config.variant != "frozen":
+        raise ConfigError(f"--encoder {encoder} is a frozen baseline; use --variant frozen")
+    # The paper's L0 rule: any object counts, set from the level unless given.
+    config = dataclasses.replace(config, any_object_success=success_rule(config))
     world = world if world is not None else world_config("tiny")
-    if encoder is not None:
+    world = dataclasses.replace(world, any_object_success=bool(config.any_object_success))
+    if config.variant == "frozen":
+        description = encoders.describe(
+            encoder, level=config.level, network=network, seed=config.seed, run_dir=out
+        )
+    elif encoder is not None:
         description = describe_encoder(encoder, config.level)
     else:  # pure on a conv of config.encoder_network: no SRL run behind it
         description = {
@@ -357,18 +424,20 @@ def _prepare_run(
         "world": to_dict(world),
         "encoder": description,
         "spec": None if spec is None else to_dict(spec),
+        "prefill": None,
         "versions": package_versions(),
     }
     _write_json(out / CONFIG_FILE, meta)
-    return _Run(config, world, description["run"], spec, False)
+    return _Run(config, world, description["run"], spec, False, description, meta)
 
 
 def _new_learner(run: _Run, device: torch.device) -> tuple[Learner, RingReplay]:
     """The variant's fresh learner and empty replay."""
     cfg = run.config
     if run.spec is None:
-        return make_learner(cfg, device=device), Replay(
-            cfg.replay_capacity, warmup=cfg.warmup, seed=cfg.seed
+        dim = encoders.latent_dim(run.encoder)
+        return make_learner(cfg, device=device, latent_dim=dim), Replay(
+            cfg.replay_capacity, warmup=cfg.warmup, seed=cfg.seed, latent_dim=dim
         )
     learner = make_pixel_learner(cfg, run.spec, encoder_run=run.encoder_run, device=device)
     replay = ImageReplay(
@@ -399,6 +468,8 @@ def train(
     resume: bool = False,
     backend: str = "process",
     callback: Callable[[TrainProgress], None] | None = None,
+    prefill: str | Path | None = None,
+    network: str = "tiny",
 ) -> TrainResult:
     """Train ``config.algo`` (``config.variant``) with SRL run ``encoder`` into ``out``.
 
@@ -406,15 +477,25 @@ def train(
     (``interleaved``), or the source of the conv's preset (``pure``; None when
     ``config.encoder_network`` names one). ``world`` is the robots' world (default: the
     ``tiny`` world); its ``split`` is set per use (train objects for training, test
-    objects for evaluation). See the module doc for the run directory, resuming and the
-    backends.
+    objects for evaluation). ``encoder`` may also be ``"truth"`` or ``"random"`` (the
+    baselines of :mod:`graspsrl.rl.encoders`; ``network`` is the random encoder's preset).
+    ``prefill`` is a dataset of scripted episodes inserted into the replay before any robot
+    acts (:mod:`graspsrl.rl.prefill`; a new run only). See the module doc for the run
+    directory, resuming and the backends.
     """
     if backend not in BACKENDS:
         raise ConfigError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
     run_dir = Path(out)
-    run = _prepare_run(config, encoder, run_dir, world, resume)
+    if prefill is not None and not (run_dir / CONFIG_FILE).is_file():
+        from graspsrl.datasets import open_dataset
+
+        prefill_ds = open_dataset(prefill)  # a bad dataset fails before the run exists
+    run = _prepare_run(config, encoder, run_dir, world, resume, network)
     config = run.config
     device = resolve_device(config.device)
+    threads_before = torch.get_num_threads()
+    robots_in_process = 0 if backend == "serial" else config.robots
+    torch.set_num_threads(learner_threads(config, robots=robots_in_process))
     if run.has_checkpoint:
         ckpt = run_dir / CHECKPOINT_DIR
         learner, replay = _restored_learner(run, ckpt, device)
@@ -424,7 +505,20 @@ def train(
     else:
         learner, replay = _new_learner(run, device)
         state = _new_state(config.robots)
+        if prefill is not None and not run.has_checkpoint and run.spec is None:
+            state["prefill"] = _prefill(replay, run, prefill_ds, run_dir)
+        elif prefill is not None:
+            raise ConfigError("--prefill fills a latent replay: use it with --variant frozen")
+    state["learner_threads"] = torch.get_num_threads()
     driver = _Driver(config, run_dir, learner, replay, state, callback)
+    if state.get("prefill") and learner.steps == 0 and not run.has_checkpoint:
+        record = state["prefill"]  # prefilled episodes are scripted experience in the mix
+        driver._window = {
+            "episodes": record["episodes"],
+            "successes": record["successes"],
+            "scripted": record["episodes"],
+        }
+        driver.checkpoint()  # a resume never encodes the dataset again
     try:
         if not driver.finished:
             if backend == "serial":
@@ -438,6 +532,7 @@ def train(
         raise
     finally:
         driver.close()
+        torch.set_num_threads(threads_before)
     return TrainResult(
         run_dir=run_dir,
         steps=learner.steps,
@@ -449,26 +544,58 @@ def train(
     )
 
 
+def _prefill(replay: RingReplay, run: _Run, dataset: Any, run_dir: Path) -> dict[str, Any]:
+    """Insert ``dataset``'s episodes (through the adder) and record what went in."""
+    from graspsrl.rl.prefill import prefill_episodes
+
+    cfg = run.config
+    episodes = successes = 0
+    t0 = time.perf_counter()
+    for ep in prefill_episodes(
+        dataset,
+        run.encoder,
+        cfg.level,
+        run.world,
+        any_object=bool(cfg.any_object_success),
+    ):
+        replay.extend(n_step_transitions(ep.transitions, cfg.n_step, cfg.gamma))
+        episodes += 1
+        successes += int(ep.success)
+    record = {
+        "dataset_id": dataset.id,
+        "url": str(dataset.url),
+        "episodes": episodes,
+        "transitions": replay.inserted,
+        "successes": successes,
+        "any_object_relabelled": bool(cfg.any_object_success),
+        "seconds": round(time.perf_counter() - t0, 3),
+    }
+    meta = dict(run.meta)
+    meta["prefill"] = record
+    _write_json(run_dir / CONFIG_FILE, meta)
+    return record
+
+
 def _serial_loop(driver: _Driver, run: _Run) -> dict[int, dict[str, float]]:
     """Robots take turns in this process: one episode each, then the updates it allows."""
-    from graspsrl.srl import load_encoder
 
     cfg, state = driver.config, driver.state
-    encoder = None
-    if run.spec is None:
-        assert run.encoder_run is not None
-        encoder = load_encoder(run.encoder_run)
     robots: list[RLRobot] = []
     try:
         for i in range(cfg.robots):
+            observer = None
+            if run.spec is None:
+                observer = encoders.make_observer(run.encoder, cfg.level)
             robot = RLRobot(
                 cfg,
                 run.world,
-                encoder,
+                None,
                 robot_id=i,
                 generation=state["generation"],
                 attempts=state["attempts"][i],
                 spec=run.spec,
+                latent_dim=encoders.latent_dim(run.encoder),
+                observer=observer,
             )
             robots.append(robot)
             robot.receive(driver.weights_message())
@@ -527,7 +654,7 @@ def _process_loop(driver: _Driver, run: _Run) -> dict[int, dict[str, float]]:
         robot_payload(
             cfg,
             run.world,
-            run.encoder_run if run.spec is None else None,
+            run.encoder if run.spec is None else None,
             generation=state["generation"],
             attempts=state["attempts"][i],
             spec=run.spec,

@@ -35,6 +35,7 @@ def make_episode(seed: int, length: int | None = None) -> EpisodeData:
 
 def meta() -> dict:
     return {
+        "format": schema.FORMAT,
         "schema_version": schema.SCHEMA_VERSION,
         "kind": "dataset",
         "config": {"world": {"height": H, "width": W, "max_steps": SLOT - 1}, "workers": 1},

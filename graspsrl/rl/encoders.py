@@ -1,0 +1,299 @@
+"""What stands in the latent's place: a frozen SRL encoder, a random one, or the ground truth.
+
+``rl train --encoder`` takes three kinds (the S-RL Toolbox's references, Raffin et al.):
+
+- ``RUN`` (kind ``srl``): the frozen encoder of an SRL run, on its level. The robot maps
+  ``(obs, info)`` through :func:`~graspsrl.datasets.disentangle` and the encoder to a
+  (256,) latent.
+- ``random``: the same network, untrained: a seeded initialisation of the ``--network``
+  preset (the one the compared SRL runs use) on the same level, frozen (batch norm in eval
+  mode, so its running statistics stay 0 / 1). Its weights are written into the RL run
+  (``RUN/random_encoder.safetensors``) so every robot, ``rl eval`` and the prefill use
+  exactly the same function.
+- ``truth``: no pixels at all. The (11,) ground-truth state from ``info`` (never from the
+  image), see :func:`truth_state`. It is the upper reference: what RL does when the state
+  representation is perfect.
+
+Each kind is described by one JSON dict (``config.json``'s ``"encoder"``), and
+:func:`make_observer` turns such a description into the ``(obs, info) -> (latent, state)``
+callable robots act on. :func:`encode_frames` applies the same function to stored dataset
+frames (the replay prefill), so online and stored transitions agree.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+from graspsrl.config import check_preset
+from graspsrl.datasets import LEVEL_CHANNELS, disentangle
+from graspsrl.errors import ArtifactError, ConfigError
+
+KINDS = ("srl", "random", "truth")
+TRUTH_DIM = 11
+"""Size of :func:`truth_state`."""
+RANDOM_ENCODER_FILE = "random_encoder.safetensors"
+
+Obs = dict[str, np.ndarray]
+Info = dict[str, Any]
+
+
+def truth_state(
+    gripper_pose: np.ndarray, target_pose: np.ndarray, open_flag: np.ndarray | float
+) -> np.ndarray:
+    """The ground-truth state of the ``truth`` baseline: ``(..., 11)`` float32.
+
+    Inputs (from ``info`` online, from ``truth/*`` and ``state`` in a dataset):
+    ``gripper_pose`` (..., 4) = tool point (x, y, z) [m] and wrist yaw [rad];
+    ``target_pose`` (..., 7) = target base (x, y, z) [m] and quaternion (qx, qy, qz, qw);
+    ``open_flag`` (...) = 1 when the gripper is open.
+
+    Output, in order: the target's position relative to the tool point (3, [m]); the
+    target's yaw relative to the wrist as ``sin 2Δ, cos 2Δ`` (2; a parallel gripper is
+    symmetric under a half turn); the tool point (3, [m]); ``sin, cos`` of the wrist yaw
+    (2); the open flag (1).
+    """
+    g = np.asarray(gripper_pose, np.float64)
+    t = np.asarray(target_pose, np.float64)
+    qx, qy, qz, qw = t[..., 3], t[..., 4], t[..., 5], t[..., 6]
+    target_yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    delta = target_yaw - g[..., 3]
+    parts = [
+        t[..., :3] - g[..., :3],
+        np.sin(2 * delta)[..., None],
+        np.cos(2 * delta)[..., None],
+        g[..., :3],
+        np.sin(g[..., 3])[..., None],
+        np.cos(g[..., 3])[..., None],
+        np.asarray(open_flag, np.float64)[..., None] * np.ones_like(g[..., :1]),
+    ]
+    return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+def random_encoder(network: str, level: str, seed: int) -> nn.Module:
+    """A frozen, untrained SRL encoder of preset ``network`` for ``level``, seeded.
+
+    ``(B, C, 128, 128)`` uint8 → ``(B, 256)`` latent mean, like :func:`graspsrl.srl.load_encoder`.
+    """
+    from graspsrl.srl import LatentEncoder, make_encoder
+
+    check_preset(network)
+    channels = LEVEL_CHANNELS[level]
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        encoder = make_encoder(network, channels)
+    return LatentEncoder(encoder, channels)
+
+
+def _load_random_encoder(desc: Mapping[str, Any]) -> nn.Module:
+    path = Path(desc["weights"])
+    if not path.is_file():
+        raise ArtifactError(f"random encoder weights missing: {path}")
+    encoder = random_encoder(desc["network"], desc["level"], int(desc["seed"]))
+    encoder.load_state_dict(load_file(str(path)), strict=True)
+    return encoder.eval()
+
+
+def describe(
+    encoder: str | Path | None,
+    *,
+    level: str,
+    network: str,
+    seed: int,
+    run_dir: Path,
+) -> dict[str, Any]:
+    """The JSON description (``config.json``'s ``"encoder"``) of ``--encoder`` for a new run.
+
+    ``encoder`` is ``"truth"``, ``"random"`` or an SRL run directory. ``random`` writes its
+    weights into ``run_dir`` here, once.
+    """
+    if str(encoder) == "truth":
+        return {
+            "kind": "truth",
+            "run": None,
+            "model": None,
+            "level": level,
+            "in_channels": 0,
+            "latent_dim": TRUTH_DIM,
+        }
+    if str(encoder) == "random":
+        enc = random_encoder(network, level, seed)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        path = run_dir / RANDOM_ENCODER_FILE
+        save_file({k: v.contiguous() for k, v in enc.state_dict().items()}, str(path))
+        return {
+            "kind": "random",
+            "run": None,
+            "model": None,
+            "level": level,
+            "in_channels": LEVEL_CHANNELS[level],
+            "latent_dim": 256,
+            "network": network,
+            "seed": seed,
+            "weights": str(path.resolve()),
+        }
+    from graspsrl.srl.checkpoint import read_run_info
+
+    info = read_run_info(encoder)  # type: ignore[arg-type]
+    if info.config.level != level:
+        raise ConfigError(
+            f"encoder {encoder} was trained on {info.config.level}, not {level}; "
+            f"pass --level {info.config.level}"
+        )
+    return {
+        "kind": "srl",
+        "run": str(Path(encoder).resolve()),
+        "model": info.config.model,  # type: ignore[arg-type]
+        "level": info.config.level,
+        "in_channels": info.in_channels,
+        "latent_dim": 256,
+        "network": info.config.network,
+    }
+
+
+def kind(desc: Mapping[str, Any] | None) -> str:
+    """The kind of an encoder description; runs written before kinds existed are ``srl``."""
+    if desc is None:
+        return "srl"
+    return str(desc.get("kind") or "srl")
+
+
+def latent_dim(desc: Mapping[str, Any]) -> int:
+    return int(desc.get("latent_dim") or 256)
+
+
+def load_frozen(desc: Mapping[str, Any]) -> nn.Module | None:
+    """The frozen image encoder a description names (None for ``truth``)."""
+    k = kind(desc)
+    if k == "truth":
+        return None
+    if k == "random":
+        return _load_random_encoder(desc)
+    if desc.get("run") is None:
+        raise ArtifactError("the run's encoder description names no SRL run")
+    from graspsrl.srl import load_encoder
+
+    return load_encoder(desc["run"])
+
+
+class Timings:
+    """Seconds a robot spent per part of its steps (``env`` = physics + render).
+
+    ``eval_env_s`` … are the same parts spent inside evaluation episodes, which the training
+    parts exclude, so ``eval_share`` = evaluation / all robot time.
+    A pixel-variant robot encodes inside its policy: its conv's time is in ``act``.
+    """
+
+    def __init__(self) -> None:
+        self.env = self.disentangle = self.encode = self.act = 0.0
+        self.steps = 0
+        self.eval_s = 0.0
+        self.eval_steps = 0
+
+    def as_dict(self) -> dict[str, float]:
+        total = self.env + self.disentangle + self.encode + self.act
+        return {
+            "steps": self.steps,
+            "env_s": self.env,
+            "disentangle_s": self.disentangle,
+            "encode_s": self.encode,
+            "act_s": self.act,
+            "eval_s": self.eval_s,
+            "eval_steps": self.eval_steps,
+            "eval_share": self.eval_s / total if total > 0 else 0.0,
+        }
+
+
+class Observer:
+    """``(obs, info) -> (latent (L,), state (2,))`` float32 through ``disentangle`` + encoder.
+
+    ``encoder`` maps a uint8 level tensor ``(1, C, 128, 128)`` to ``(1, L)`` latents
+    (:func:`graspsrl.srl.load_encoder`, :func:`random_encoder`). Without an encoder (the
+    pixel variants) the observation is the level tensor itself: ``(C, 128, 128)`` uint8.
+    """
+
+    def __init__(
+        self, encoder: nn.Module | None, level: str, timings: Timings | None = None
+    ) -> None:
+        self.encoder = encoder
+        self.level = level
+        self.timings = timings if timings is not None else Timings()
+
+    def __call__(self, obs: Obs, info: Info) -> tuple[np.ndarray, np.ndarray]:
+        t0 = time.perf_counter()
+        x = disentangle(
+            obs["rgb"],
+            obs["mask"],
+            robot_ids=info["robot_ids"],
+            target_id=info["target_id"],
+            level=self.level,
+        )  # (C, 128, 128) uint8
+        t1 = time.perf_counter()
+        self.timings.disentangle += t1 - t0
+        state = np.asarray(obs["state"], dtype=np.float32)  # (2,)
+        if self.encoder is None:
+            return x, state
+        with torch.no_grad():
+            latent = self.encoder(torch.from_numpy(x)[None])[0]  # (L,)
+        self.timings.encode += time.perf_counter() - t1
+        return latent.numpy().astype(np.float32, copy=False), state
+
+
+class TruthObserver:
+    """``(obs, info) -> (truth_state (11,), state (2,))``: the ``truth`` baseline's observer.
+
+    Reads ``info["gripper_pose"]``, ``info["target_pose"]`` and the open flag of
+    ``obs["state"]``; never the pixels.
+    """
+
+    def __init__(self, timings: Timings | None = None) -> None:
+        self.timings = timings if timings is not None else Timings()
+
+    def __call__(self, obs: Obs, info: Info) -> tuple[np.ndarray, np.ndarray]:
+        t0 = time.perf_counter()
+        state = np.asarray(obs["state"], dtype=np.float32)
+        latent = truth_state(info["gripper_pose"], info["target_pose"], state[0])
+        self.timings.encode += time.perf_counter() - t0
+        return latent, state
+
+
+def make_observer(
+    desc: Mapping[str, Any], level: str, timings: Timings | None = None
+) -> Observer | TruthObserver:
+    """The observer of an encoder description (loads the frozen encoder when there is one)."""
+    if kind(desc) == "truth":
+        return TruthObserver(timings)
+    return Observer(load_frozen(desc), level, timings)
+
+
+def encode_frames(
+    encoder: nn.Module | None,
+    arrays: Mapping[str, np.ndarray],
+    level: str,
+    *,
+    batch_size: int = 256,
+) -> np.ndarray:
+    """Latents of stored frames: ``(N, L)`` float32, the same function robots apply online.
+
+    ``arrays`` holds the frames' ``levels/<level>`` (N, C, 128, 128) uint8 for an image
+    encoder, or ``truth/gripper_pose``, ``truth/target_pose`` and ``state`` for ``truth``
+    (``encoder=None``). Images are encoded ``batch_size`` at a time.
+    """
+    if encoder is None:
+        return truth_state(
+            arrays["truth/gripper_pose"], arrays["truth/target_pose"], arrays["state"][:, 0]
+        )
+    images = arrays[f"levels/{level}"]
+    out = []
+    with torch.no_grad():
+        for lo in range(0, len(images), batch_size):
+            batch = torch.from_numpy(np.ascontiguousarray(images[lo : lo + batch_size]))
+            out.append(encoder(batch).numpy().astype(np.float32, copy=False))
+    return np.concatenate(out) if out else np.zeros((0, 256), np.float32)

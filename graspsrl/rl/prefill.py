@@ -1,0 +1,159 @@
+"""``rl train --prefill DATASET``: the stored scripted experience as the replay's warm-up.
+
+A collected dataset already holds what the paper's warm-up collects: episodes of the
+scripted policy on train objects. :func:`prefill_episodes` turns each committed episode of
+``L`` steps into ``L`` transitions, with the observation computed by the run's own frozen
+function (:func:`graspsrl.rl.encoders.encode_frames`): the materialized ``levels/Lk``
+through the SRL (or random) encoder, in batches, or the truth vector from ``truth/*``.
+
+Row ``t`` of an episode is ``(z_t, s_t, a_t, r_t, d_t, z_{t+1}, s_{t+1})`` with ``z`` the
+latent of frame ``t``, ``s`` its ``state``, ``d_t = 0`` when the step ended the episode,
+so the last step (frame ``L`` = x_T) is included.
+
+Rewards: as stored (target success), or, for a run on the any-object rule (the paper's
+L0), relabelled: ``r_t = −step_penalty`` every step plus ``success_reward`` on the last step
+when the episode ended without collision holding *any* object (``truth/held_id`` of frame
+``L`` ≥ 0) with the tool point at least ``lift_height`` above the floor (``state[L, 1]``).
+A collision is recognised as an early end without the terminate command
+(``a_{L−1}[5] ≤ 0.5`` and ``L < T``). Relabelling needs ``truth/held_id`` (format ≥ 1.1).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from graspsrl.collect import WorldConfig
+from graspsrl.config import from_dict, to_dict
+from graspsrl.errors import DatasetError
+from graspsrl.rl.encoders import encode_frames, kind, load_frozen
+
+#: World fields that may differ between the dataset and the run: which objects (the
+#: dataset must be train objects anyway) and which success rule (relabelled here).
+_FREE_FIELDS = ("split", "any_object_success")
+
+
+@dataclass(frozen=True)
+class PrefillEpisode:
+    transitions: dict[str, np.ndarray]
+    """Fields of :class:`~graspsrl.rl.replay.Batch`, stacked (L, ...), float32."""
+    success: bool
+    """Success under the run's rule (target, or any object when relabelled)."""
+
+
+def check_world(dataset_world: Mapping[str, Any], world: WorldConfig, url: str) -> None:
+    """Refuse a dataset recorded in another world than the run's (one line naming a field)."""
+    theirs = to_dict(from_dict(WorldConfig, dict(dataset_world)))
+    ours = to_dict(world)
+    for key in ours:
+        if key in _FREE_FIELDS:
+            continue
+        if theirs.get(key) != ours[key]:
+            raise DatasetError(
+                f"--prefill {url} was collected in another world: {key} = {theirs.get(key)!r}, "
+                f"the run's is {ours[key]!r}"
+            )
+    if dataset_world.get("split", "train") != "train":
+        raise DatasetError(
+            f"--prefill {url} holds {dataset_world.get('split')} objects; "
+            "prefill from a dataset of train objects"
+        )
+
+
+def any_object_rewards(
+    arrays: Mapping[str, np.ndarray], length: int, world: WorldConfig
+) -> tuple[np.ndarray, bool]:
+    """The any-object rule's rewards ``(L,)`` and success of one stored episode (see module)."""
+    held = int(arrays["truth/held_id"][length])
+    height = float(arrays["state"][length, 1])
+    terminated_by_choice = float(arrays["action"][length - 1, 5]) > 0.5
+    collision = not terminated_by_choice and length < world.max_steps
+    success = (not collision) and held >= 0 and height >= world.lift_height
+    reward = np.full(length, -world.step_penalty, np.float32)
+    if success:
+        reward[-1] += world.success_reward
+    return reward, success
+
+
+def prefill_episodes(
+    dataset: Any,
+    encoder_desc: Mapping[str, Any],
+    level: str,
+    world: WorldConfig,
+    *,
+    any_object: bool,
+    batch_size: int = 256,
+) -> Iterator[PrefillEpisode]:
+    """Every committed episode of ``dataset`` (a :class:`GraspDataset`) as replay rows.
+
+    Frames of several episodes are encoded together, ``batch_size`` at a time.
+    """
+    check_world(dataset.config.get("world", {}), world, dataset.url)
+    truth = kind(encoder_desc) == "truth"
+    if not truth and level not in dataset.levels:
+        have = ", ".join(dataset.levels) or "none"
+        raise DatasetError(
+            f"--prefill {dataset.url} has no level {level} (have: {have}); "
+            f"run `graspsrl preprocess {dataset.url} --levels {level}`"
+        )
+    if any_object and "truth/held_id" not in dataset.frame_arrays:
+        major, minor = dataset.format_version
+        raise DatasetError(
+            f"--prefill {dataset.url} is format {major}.{minor} without truth/held_id: the "
+            "any-object (L0) reward cannot be relabelled; collect it again with this graspsrl"
+        )
+    encoder = None if truth else load_frozen(encoder_desc)
+    names = ["state", "action", "reward", "done"]
+    names += ["truth/gripper_pose", "truth/target_pose"] if truth else [f"levels/{level}"]
+    if any_object:
+        names.append("truth/held_id")
+    pending: list[tuple[Any, dict[str, np.ndarray]]] = []
+    frames = 0
+    for ep in dataset.episodes:
+        pending.append((ep, dataset.episode_arrays(ep.index, names)))
+        frames += ep.length + 1
+        if frames >= batch_size:
+            yield from _flush(pending, encoder, level, world, any_object, batch_size)
+            pending, frames = [], 0
+    yield from _flush(pending, encoder, level, world, any_object, batch_size)
+
+
+def _flush(
+    pending: list[tuple[Any, dict[str, np.ndarray]]],
+    encoder: Any,
+    level: str,
+    world: WorldConfig,
+    any_object: bool,
+    batch_size: int,
+) -> Iterator[PrefillEpisode]:
+    if not pending:
+        return
+    keys = pending[0][1].keys()
+    stacked = {k: np.concatenate([a[k] for _, a in pending]) for k in keys}
+    latents = encode_frames(encoder, stacked, level, batch_size=batch_size)
+    lo = 0
+    for ep, arrays in pending:
+        n = ep.length
+        z = latents[lo : lo + n + 1]
+        lo += n + 1
+        state = arrays["state"].astype(np.float32)
+        if any_object:
+            reward, success = any_object_rewards(arrays, n, world)
+        else:
+            reward, success = arrays["reward"][:n].astype(np.float32), bool(ep.success)
+        done = arrays["done"][:n].astype(bool)
+        yield PrefillEpisode(
+            {
+                "latent": z[:n],
+                "state": state[:n],
+                "action": arrays["action"][:n].astype(np.float32),
+                "reward": reward,
+                "discount": np.where(done, 0.0, 1.0).astype(np.float32),
+                "next_latent": z[1 : n + 1],
+                "next_state": state[1 : n + 1],
+            },
+            success,
+        )

@@ -1,0 +1,321 @@
+"""Truth and random encoders, the dataset prefill, the L0 rule, threads, n-step, paired eval."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from graspsrl.collect import world_config
+from graspsrl.datasets import open_dataset
+from graspsrl.errors import ConfigError, DatasetError
+from graspsrl.rl import Replay, RLConfig, rl_config
+from graspsrl.rl.adder import n_step_transitions
+from graspsrl.rl.config import learner_threads, success_rule
+from graspsrl.rl.encoders import (
+    TRUTH_DIM,
+    TruthObserver,
+    encode_frames,
+    load_frozen,
+    random_encoder,
+    truth_state,
+)
+from graspsrl.rl.evaluate import episode_seed, evaluate
+from graspsrl.rl.prefill import any_object_rewards, check_world, prefill_episodes
+from graspsrl.rl.train import CHECKPOINT_DIR, CONFIG_FILE, REPLAY_FILE, STATE_FILE, train
+
+WORLD = world_config("tiny")
+
+
+def small_config(**changes: object) -> RLConfig:
+    base = dataclasses.replace(
+        rl_config("tiny"),
+        robots=1,
+        steps=30,
+        warmup=16,
+        eval_every_attempts=2,
+        eval_trials=1,
+        log_every=10,
+        checkpoint_every=15,
+    )
+    return dataclasses.replace(base, **changes)
+
+
+# -- truth --------------------------------------------------------------------------------
+
+
+def test_truth_state_by_hand() -> None:
+    yaw_t = 0.7  # target yaw about z
+    quat = [0.0, 0.0, np.sin(yaw_t / 2), np.cos(yaw_t / 2)]
+    gripper = np.array([0.10, -0.05, 0.30, 0.2], np.float32)
+    target = np.array([0.13, 0.05, 0.04, *quat], np.float32)
+    s = truth_state(gripper, target, 1.0)
+    delta = yaw_t - 0.2
+    expected = [
+        0.03, 0.10, -0.26,
+        np.sin(2 * delta), np.cos(2 * delta),
+        0.10, -0.05, 0.30,
+        np.sin(0.2), np.cos(0.2),
+        1.0,
+    ]  # fmt: skip
+    assert s.shape == (TRUTH_DIM,) and s.dtype == np.float32
+    np.testing.assert_allclose(s, expected, atol=1e-6)
+    # batched over frames, as the prefill uses it
+    many = truth_state(np.stack([gripper] * 3), np.stack([target] * 3), np.array([1.0, 0, 1]))
+    assert many.shape == (3, TRUTH_DIM) and many[1, -1] == 0.0
+
+
+def test_truth_observer_reads_info_never_pixels() -> None:
+    info = {
+        "gripper_pose": np.array([0.0, 0.0, 0.2, 0.0], np.float32),
+        "target_pose": np.array([0.1, 0.0, 0.0, 0, 0, 0, 1], np.float32),
+    }
+    obs = {"rgb": None, "mask": None, "state": np.array([0.0, 0.17], np.float32)}
+    latent, state = TruthObserver()(obs, info)
+    assert latent.shape == (TRUTH_DIM,)
+    np.testing.assert_allclose(latent[:3], [0.1, 0.0, -0.2], atol=1e-6)
+    np.testing.assert_array_equal(state, obs["state"])
+
+
+# -- random encoder -------------------------------------------------------------------------
+
+
+def test_random_encoder_is_seeded_frozen_and_reloads(tmp_path: Path) -> None:
+    torch.manual_seed(123)
+    x = torch.randint(0, 256, (2, 12, 128, 128), dtype=torch.uint8)
+    a, b, c = (random_encoder("tiny", "L3", s) for s in (0, 0, 1))
+    za, zb, zc = a(x), b(x), c(x)
+    assert za.shape == (2, 256)
+    assert torch.equal(za, zb) and not torch.allclose(za, zc)
+    assert not any(p.requires_grad for p in a.parameters())
+    a.train()
+    assert not a.training  # batch norm stays on its running statistics
+    from safetensors.torch import save_file
+
+    save_file({k: v.contiguous() for k, v in a.state_dict().items()}, str(tmp_path / "w.st"))
+    desc = {"kind": "random", "network": "tiny", "level": "L3", "seed": 0,
+            "weights": str(tmp_path / "w.st")}  # fmt: skip
+    loaded = load_frozen(desc)
+    assert loaded is not None and torch.equal(loaded(x), za)
+
+
+def test_random_baseline_run_trains_and_evaluates(tiny_dataset: str, tmp_path: Path) -> None:
+    out = tmp_path / "random"
+    train(small_config(steps=20), "random", out, world=WORLD, backend="serial", network="tiny")
+    meta = json.loads((out / CONFIG_FILE).read_text())
+    assert meta["encoder"]["kind"] == "random" and meta["encoder"]["network"] == "tiny"
+    assert Path(meta["encoder"]["weights"]).is_file()
+    result = evaluate(out, episodes=2, record=False)
+    assert result.stats.episodes == 2 and result.learner_step == 20
+
+
+# -- prefill --------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def truth_prefill_run(tiny_dataset: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("truth") / "run"
+    cfg = small_config(steps=24, warmup=16)
+    train(cfg, "truth", out, world=WORLD, backend="serial", prefill=tiny_dataset)
+    return out
+
+
+def test_prefill_counts_alignment_reward_and_done(truth_prefill_run: Path, tiny_dataset: str):
+    ds = open_dataset(tiny_dataset)
+    meta = json.loads((truth_prefill_run / CONFIG_FILE).read_text())
+    record = meta["prefill"]
+    total = sum(e.length for e in ds.episodes)
+    assert record["dataset_id"] == ds.id and record["episodes"] == len(ds.episodes)
+    assert record["transitions"] == total
+    assert record["successes"] == sum(e.success for e in ds.episodes)
+    # The prefill is in the first checkpoint, row for row (robots append after it).
+    episodes = list(prefill_episodes(ds, meta["encoder"], "L3", WORLD, any_object=False))
+    arrays = Replay.load(truth_prefill_run / CHECKPOINT_DIR / REPLAY_FILE).arrays()
+    lo = 0
+    for ep, pe in zip(ds.episodes, episodes, strict=True):
+        n = ep.length
+        raw = ds.episode_arrays(ep.index)
+        rows = {k: v[lo : lo + n] for k, v in arrays.items()}
+        lo += n
+        z = truth_state(raw["truth/gripper_pose"], raw["truth/target_pose"], raw["state"][:, 0])
+        np.testing.assert_allclose(rows["latent"], z[:n], atol=1e-6)
+        np.testing.assert_allclose(rows["next_latent"], z[1:], atol=1e-6)
+        np.testing.assert_array_equal(rows["next_latent"][:-1], rows["latent"][1:])
+        np.testing.assert_array_equal(rows["action"], raw["action"][:n])
+        np.testing.assert_array_equal(rows["reward"], raw["reward"][:n])
+        assert rows["discount"].tolist() == [1.0] * (n - 1) + [0.0]  # done on the last step
+        np.testing.assert_array_equal(pe.transitions["reward"], rows["reward"])
+    assert lo == total
+
+
+def test_prefill_counts_toward_warmup_and_as_scripted(truth_prefill_run: Path) -> None:
+    lines = (truth_prefill_run / "metrics.jsonl").read_text().splitlines()
+    learner = [json.loads(x) for x in lines if json.loads(x)["event"] == "learner"]
+    first = learner[0]
+    assert first["prefill_transitions"] > 0
+    assert first["transitions"] == first["prefill_transitions"] + first["online_transitions"]
+    assert first["scripted_fraction"] == 1.0  # prefilled episodes are scripted experience
+    for key in ("updates_per_s", "transitions_per_s", "time_split"):
+        assert key in first
+    assert set(first["time_split"]) == {"update", "handle", "wait", "checkpoint", "other"}
+    state = json.loads((truth_prefill_run / CHECKPOINT_DIR / STATE_FILE).read_text())
+    assert state["prefill"]["transitions"] == first["prefill_transitions"]
+
+
+def test_truth_run_evaluates_paired_with_both_success_rules(truth_prefill_run: Path) -> None:
+    actor = evaluate(truth_prefill_run, episodes=2, seed=3)
+    clean = evaluate(truth_prefill_run, episodes=2, seed=3, policy="scripted-clean")
+    seeds_actor = open_dataset(truth_prefill_run / "episodes")
+    assert [e.seed for e in seeds_actor.episodes] == [episode_seed(3, k) for k in range(2)]
+    j = actor.to_json()
+    for key in ("target_success_rate", "any_success_rate", "termination_rate", "close_rate"):
+        assert 0.0 <= j[key] <= 1.0
+    assert clean.any_successes >= clean.target_successes
+
+
+def test_paired_evaluation_gives_every_policy_the_same_bins(encoder_run: Path, tmp_path: Path):
+    out = tmp_path / "run"
+    train(small_config(steps=16, warmup=16), encoder_run, out, world=WORLD, backend="serial")
+    firsts = []
+    for policy in ("actor", "scripted", "scripted-clean"):
+        evaluate(out, episodes=2, seed=11, policy=policy)
+        ds = open_dataset(out / "episodes")
+        assert [e.seed for e in ds.episodes] == [episode_seed(11, 0), episode_seed(11, 1)]
+        firsts.append([ds.frame(e.start)["rgb"] for e in ds.episodes])
+    for other in firsts[1:]:
+        for a, b in zip(firsts[0], other, strict=True):
+            np.testing.assert_array_equal(a, b)  # the same bin before the first action
+    assert episode_seed(11, 0) != episode_seed(11, 1) != episode_seed(12, 1)
+
+
+def test_prefill_refuses_another_world_and_missing_level(tiny_dataset: str) -> None:
+    ds = open_dataset(tiny_dataset)
+    other = dataclasses.replace(WORLD, num_objects=WORLD.num_objects - 1)
+    with pytest.raises(DatasetError, match="num_objects"):
+        check_world(ds.config["world"], other, ds.url)
+    desc = {"kind": "srl", "run": "x"}
+    with pytest.raises(DatasetError, match="no level L9|has no level"):
+        next(prefill_episodes(ds, desc, "L9", WORLD, any_object=False))
+
+
+def test_prefill_encodes_levels_like_the_robot(tiny_dataset: str, encoder_run: Path) -> None:
+    from graspsrl.srl import load_encoder
+
+    ds = open_dataset(tiny_dataset)
+    desc = {"kind": "srl", "run": str(encoder_run)}
+    ep = next(prefill_episodes(ds, desc, "L3", WORLD, any_object=False))
+    first = ds.episodes[0]
+    images = ds.episode_arrays(first.index, ["levels/L3"])["levels/L3"]
+    enc = load_encoder(encoder_run)
+    z = encode_frames(enc, {"levels/L3": images}, "L3", batch_size=3)
+    with torch.no_grad():
+        single = np.stack([enc(torch.from_numpy(x)[None])[0].numpy() for x in images])
+    np.testing.assert_allclose(z, single, rtol=1e-5, atol=1e-5)  # batching changes nothing
+    np.testing.assert_allclose(ep.transitions["latent"], z[:-1], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(ep.transitions["next_latent"], z[1:], rtol=1e-5, atol=1e-5)
+
+
+# -- the L0 rule ------------------------------------------------------------------------------
+
+
+def test_l0_runs_use_any_object_success_unless_overridden() -> None:
+    assert success_rule(small_config(level="L0")) is True
+    assert success_rule(small_config(level="L3")) is False
+    assert success_rule(small_config(level="L0", any_object_success=False)) is False
+    assert success_rule(small_config(level="L3", any_object_success=True)) is True
+
+
+def test_l0_relabel_by_hand() -> None:
+    world = world_config("tiny")
+    lift = world.lift_height
+    arrays = {
+        "truth/held_id": np.array([-1, -1, 7, 7], np.int32),
+        "state": np.array([[1, 0.2], [1, 0.05], [0, 0.02], [0, lift + 0.01]], np.float32),
+        "action": np.array([[0, 0, 0, 0, 1, -1], [0, 0, 0, 0, -1, -1], [0, 0, 0, 0, -1, 1]],
+                           np.float32),
+    }  # fmt: skip
+    reward, success = any_object_rewards(arrays, 3, world)
+    assert success
+    np.testing.assert_allclose(reward, [-0.05, -0.05, 0.95])
+    low = {**arrays, "state": arrays["state"].copy()}
+    low["state"][3, 1] = lift - 0.01
+    assert any_object_rewards(low, 3, world)[1] is False
+    empty = {**arrays, "truth/held_id": np.array([-1, -1, -1, -1], np.int32)}
+    assert any_object_rewards(empty, 3, world)[1] is False
+    crash = {**arrays, "action": arrays["action"].copy()}
+    crash["action"][2, 5] = -1.0  # ended early without the terminate command: a collision
+    assert any_object_rewards(crash, 3, world)[1] is False
+
+
+def test_l0_prefill_relabels_and_target_successes_stay_successes(tiny_dataset: str) -> None:
+    ds = open_dataset(tiny_dataset)
+    assert "truth/held_id" in ds.frame_arrays
+    truth = {"kind": "truth"}
+    target = list(prefill_episodes(ds, truth, "L0", WORLD, any_object=False))
+    anyobj = list(prefill_episodes(ds, truth, "L0", WORLD, any_object=True))
+    for t, a in zip(target, anyobj, strict=True):
+        assert a.success or not t.success  # a target grasp is also an any-object grasp
+        assert float(a.transitions["reward"][-1]) == pytest.approx(0.95 if a.success else -0.05)
+
+
+def test_l0_rule_is_recorded_in_the_run_config(encoder_run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "l0"
+    train(small_config(steps=2, level="L0"), "truth", out, world=WORLD, backend="serial")
+    meta = json.loads((out / CONFIG_FILE).read_text())
+    assert meta["rl"]["any_object_success"] is True
+    assert meta["world"]["any_object_success"] is True
+    with pytest.raises(ConfigError, match="trained on L3"):
+        train(small_config(level="L0"), encoder_run, tmp_path / "bad", world=WORLD)
+
+
+# -- threads ------------------------------------------------------------------------------------
+
+
+def test_learner_threads_leave_one_core_per_robot() -> None:
+    assert learner_threads(small_config(robots=2), cores=2) == 1
+    assert learner_threads(small_config(robots=1), cores=4) == 3
+    assert learner_threads(small_config(robots=8), cores=4) == 1
+    assert learner_threads(small_config(robots=2, learner_threads=3), cores=2) == 3
+    with pytest.raises(ConfigError):
+        small_config(learner_threads=-1)
+
+
+def test_train_sets_and_restores_the_learner_threads(tmp_path: Path) -> None:
+    before = torch.get_num_threads()
+    out = tmp_path / "t"
+    train(small_config(steps=2, learner_threads=1), "truth", out, world=WORLD, backend="serial")
+    state = json.loads((out / CHECKPOINT_DIR / STATE_FILE).read_text())
+    assert state["learner_threads"] == 1
+    assert torch.get_num_threads() == before
+
+
+# -- n-step ---------------------------------------------------------------------------------------
+
+
+def test_n_step_targets_by_hand() -> None:
+    g = 0.9
+    ep = {
+        "latent": np.arange(4, dtype=np.float32)[:, None],
+        "reward": np.array([-0.05, -0.05, -0.05, 0.95], np.float32),
+        "discount": np.array([1, 1, 1, 0], np.float32),
+        "next_latent": np.arange(1, 5, dtype=np.float32)[:, None],
+    }
+    out = n_step_transitions(ep, 3, g)
+    r = [
+        -0.05 - 0.05 * g - 0.05 * g * g,
+        -0.05 - 0.05 * g + 0.95 * g * g,
+        -0.05 + 0.95 * g,
+        0.95,
+    ]
+    np.testing.assert_allclose(out["reward"], r, rtol=1e-6)
+    # stored discount × γ (the learner's) = γ^m Π d: γ³ for a full window, 0 past the end
+    np.testing.assert_allclose(out["discount"] * g, [g**3, 0.0, 0.0, 0.0], rtol=1e-6)
+    np.testing.assert_array_equal(out["next_latent"][:, 0], [3, 4, 4, 4])
+    np.testing.assert_array_equal(out["latent"], ep["latent"])
+    same = n_step_transitions(ep, 1, g)
+    for k in ep:
+        np.testing.assert_array_equal(same[k], ep[k])
