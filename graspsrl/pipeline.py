@@ -158,6 +158,7 @@ def run_pipeline(
         world=ccfg.world,
         resume=(rl_run / "config.json").exists(),
         callback=lambda p: tick(p.step / max(p.total, 1)),
+        prefill=None if (rl_run / "config.json").exists() else data,
     )
     done(
         "rl",
@@ -172,18 +173,27 @@ def run_pipeline(
     n = cfg.eval_episodes
 
     def on_eval(index: int, success: bool) -> None:
-        tick((index + 1) / (2 * n))
+        tick((index + 1) / (3 * n))
 
+    # Paired: episode k of each policy starts from the same seeded test bin.
     actor = rl_evaluate(rl_run, episodes=n, seed=cfg.seed, on_episode=on_eval)
-    scripted = rl_evaluate(
-        rl_run,
-        episodes=n,
-        policy="scripted",
-        seed=cfg.seed,
-        record=False,
-        on_episode=lambda i, s: tick((n + i + 1) / (2 * n)),
+    baselines = {
+        policy: rl_evaluate(
+            rl_run,
+            episodes=n,
+            policy=policy,
+            seed=cfg.seed,
+            record=False,
+            on_episode=lambda i, s, k=k: tick(((k + 1) * n + i + 1) / (3 * n)),
+        ).to_json()
+        for k, policy in enumerate(("scripted", "scripted-clean"))
+    }
+    done(
+        "eval",
+        actor=actor.to_json(),
+        scripted=baselines["scripted"],
+        scripted_clean=baselines["scripted-clean"],
     )
-    done("eval", actor=actor.to_json(), scripted=scripted.to_json())
 
     # export lerobot
     tick = stage("export")

@@ -56,7 +56,11 @@ def pipeline_cmd(
         print_json(summary)
         return
     ev = summary["eval"]
-    a, s = ev["actor"], ev["scripted"]
+    a, s, c = ev["actor"], ev["scripted"], ev["scripted_clean"]
+
+    def rate(r: dict) -> str:
+        return f"{r['success_rate']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}]"
+
     console.print(
         f"[bold]pipeline done[/] → {out}\n"
         f"  dataset   {summary['collect']['episodes']} episodes, "
@@ -64,8 +68,8 @@ def pipeline_cmd(
         f"  srl       {summary['srl']['model']} on {level}, {summary['srl']['steps']} steps\n"
         f"  rl        {summary['rl']['algo']}, {summary['rl']['steps']} updates, "
         f"{summary['rl']['episodes']} episodes\n"
-        f"  test      actor {a['success_rate']:.2f} [{a['ci95'][0]:.2f}, {a['ci95'][1]:.2f}]"
-        f"  vs scripted {s['success_rate']:.2f} on {a['episodes']} episodes\n"
+        f"  test      actor {rate(a)} vs scripted {rate(s)} vs scripted-clean {rate(c)}, "
+        f"the same {a['episodes']} test bins (95% intervals)\n"
         f"  lerobot   {summary['export']['frames']} frames → {out / 'lerobot'}"
     )
 

@@ -172,11 +172,38 @@ def plot_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="PNG file to write."),
     baseline: float = typer.Option(None, "--baseline", help="Scripted success to draw, 0..1."),
     window: int = typer.Option(None, "--window", help="Points in the moving average."),
+    x: str = typer.Option(
+        "steps", "--x", help="x axis: steps (learner updates) or transitions (online)."
+    ),
+    label: list[str] = typer.Option(None, "--label", help="Legend label per run (in order)."),
+    line: list[str] = typer.Option(
+        None, "--line", help="Extra dashed baseline NAME=RATE (0..1), repeatable."
+    ),
+    title: str = typer.Option(None, "--title", help="Figure title."),
 ) -> None:
     """Raw and smoothed success curves of several runs, overlaid (like the paper's figure)."""
+    from graspsrl.errors import ConfigError
     from graspsrl.rl.plot import plot_runs
 
-    path = plot_runs(runs, out, baseline=baseline, window=window)
+    lines = {}
+    for item in line or []:
+        name, _, value = item.rpartition("=")
+        try:
+            lines[name] = float(value)
+        except ValueError:
+            raise ConfigError(f"--line expects NAME=RATE, got {item!r}") from None
+    if label and len(label) != len(runs):
+        raise ConfigError(f"--label given {len(label)} times for {len(runs)} runs")
+    path = plot_runs(
+        runs,
+        out,
+        baseline=baseline,
+        baselines=lines,
+        window=window,
+        labels=label or None,
+        x=x,
+        title=title,
+    )
     console.print(f"[green]wrote[/] {path}")
 
 

@@ -1,45 +1,54 @@
-"""Success curves of RL runs, drawn like the paper's results figure (Pillow, no matplotlib).
+"""Success curves of RL runs, drawn like the paper's results figure (matplotlib).
 
 For each run the ``eval`` rows of ``metrics.jsonl`` give one point per evaluation:
-x = learner step of the evaluated weights, y = the mean over robots of their latest
-success rate (the paper's "average of the last success rates produced by each robot").
-Each run is drawn twice in one colour: the raw curve, light, and a moving average, bold.
-An optional horizontal dashed line marks a baseline (e.g. the scripted policy's success
-on the same test objects).
+y = the mean over robots of their latest success rate (the paper's "average of the last
+success rates produced by each robot"); x = the learner step of the evaluated weights
+(``x="steps"``, the paper's axis) or the transitions the robots had collected online
+(``x="transitions"``; a replay prefilled from a dataset is not counted there, and the
+legend states its size). Each run is drawn twice in one colour: the raw curve, light, and
+a trailing moving average, bold (the window is stated in the legend). Horizontal dashed
+lines mark baselines (e.g. the scripted policies on the same test objects).
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, ImageDraw, ImageFont
 
-from graspsrl.errors import ArtifactError
+from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl.train import METRICS_FILE, read_run_config
 
-_COLOURS = [(31, 119, 180), (214, 39, 40), (44, 160, 44), (148, 103, 189), (255, 127, 14)]
-_SIZE = (960, 600)
-_MARGIN = (80, 30, 30, 60)  # left, top, right, bottom [px]
+X_AXES = ("steps", "transitions")
+SIZE_INCHES = (9.6, 6.0)
+DPI = 100
+"""A figure is 960 × 600 pixels."""
 
 
-def eval_curve(run: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """``(steps (N,), mean success rate (N,))`` of a run's evaluations, in logged order."""
+def eval_curve(run: str | Path, x: str = "steps") -> tuple[np.ndarray, np.ndarray]:
+    """``(x (N,), mean success rate (N,))`` of a run's evaluations, in logged order.
+
+    ``x``: ``steps`` (learner updates) or ``transitions`` (collected online; rows logged
+    before that field existed fall back to the learner step).
+    """
+    if x not in X_AXES:
+        raise ConfigError(f"unknown x axis {x!r}; known: {', '.join(X_AXES)}")
     path = Path(run) / METRICS_FILE
     read_run_config(run)
     if not path.is_file():
         raise ArtifactError(f"RL run {run} has no {METRICS_FILE}")
-    steps, rates = [], []
+    xs, rates = [], []
     for line in path.read_text().splitlines():
         if not line.strip():
             continue
         row = json.loads(line)
         if row.get("event") == "eval" and row.get("mean_success_rate") is not None:
-            steps.append(float(row["step"]))
+            key = "online_transitions" if x == "transitions" else "step"
+            xs.append(float(row.get(key, row["step"])))
             rates.append(float(row["mean_success_rate"]))
-    return np.asarray(steps), np.asarray(rates)
+    return np.asarray(xs), np.asarray(rates)
 
 
 def moving_average(values: np.ndarray, window: int) -> np.ndarray:
@@ -57,86 +66,73 @@ def plot_runs(
     out: str | Path,
     *,
     baseline: float | None = None,
+    baselines: Mapping[str, float] | None = None,
     window: int | None = None,
     labels: Sequence[str] | None = None,
+    x: str = "steps",
+    title: str | None = None,
 ) -> Path:
-    """Draw the runs' success curves into PNG ``out``; returns its path.
+    """Draw the runs' success curves into PNG ``out`` (960 × 600); returns its path.
 
-    ``window``: points in the moving average (default: a tenth of the longest curve, >= 1).
+    ``window``: points in the moving average (default: a tenth of the longest curve,
+    >= 1). ``baseline`` draws one dashed line labelled "scripted"; ``baselines`` any number
+    of labelled ones.
     """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     if not runs:
         raise ArtifactError("plot needs at least one RL run")
-    curves = [eval_curve(r) for r in runs]
-    names = list(labels) if labels is not None else [_label(r) for r in runs]
-    longest = max(len(x) for x, _ in curves)
-    window = window or max(1, longest // 10)
-    x_max = max([float(x.max()) for x, _ in curves if len(x)] + [1.0])
-    y_max = max([float(y.max()) for _, y in curves if len(y)] + [baseline or 0.0, 0.1])
-    y_max = min(1.0, float(np.ceil(y_max * 1.1 * 10) / 10))
-
-    image = Image.new("RGB", _SIZE, "white")
-    draw = ImageDraw.Draw(image, "RGBA")
-    font = ImageFont.load_default()
-    left, top, right, bottom = _MARGIN
-    width, height = _SIZE[0] - left - right, _SIZE[1] - top - bottom
-
-    def to_px(x: np.ndarray, y: np.ndarray) -> list[tuple[float, float]]:
-        px = left + x / x_max * width
-        py = top + height - y / y_max * height
-        return list(zip(px.tolist(), py.tolist(), strict=True))
-
-    _axes(draw, font, x_max, y_max, (left, top, width, height))
-    for k, ((x, y), name) in enumerate(zip(curves, names, strict=True)):
-        colour = _COLOURS[k % len(_COLOURS)]
-        if len(x) >= 2:
-            draw.line(to_px(x, y), fill=(*colour, 90), width=1)
-            draw.line(to_px(x, moving_average(y, window)), fill=(*colour, 255), width=3)
-        elif len(x) == 1:
-            ((cx, cy),) = to_px(x, y)
-            draw.ellipse((cx - 3, cy - 3, cx + 3, cy + 3), fill=colour)
-        draw.line(
-            (left + 12, top + 12 + 16 * k, left + 36, top + 12 + 16 * k), fill=colour, width=3
-        )
-        draw.text(
-            (left + 42, top + 6 + 16 * k), f"{name} ({len(x)} evals)", fill="black", font=font
-        )
-    if baseline is not None:
-        ((_, by),) = to_px(np.array([0.0]), np.array([baseline]))
-        for x0 in range(left, left + width, 12):
-            draw.line((x0, by, min(x0 + 6, left + width), by), fill=(90, 90, 90), width=2)
-        draw.text(
-            (left + width - 150, by - 14), f"scripted {baseline:.1%}", fill="black", font=font
-        )
     out_path = Path(out)
     if out_path.suffix.lower() != ".png":
         raise ArtifactError(f"{out_path}: expected a .png path")
+    curves = [eval_curve(r, x) for r in runs]
+    names = list(labels) if labels is not None else [_label(r) for r in runs]
+    longest = max(len(c[0]) for c in curves)
+    window = window or max(1, longest // 10)
+    lines = dict(baselines or {})
+    if baseline is not None:
+        lines["scripted"] = baseline
+
+    fig, ax = plt.subplots(figsize=SIZE_INCHES, dpi=DPI)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, ((xs, ys), name) in enumerate(zip(curves, names, strict=True)):
+        colour = colours[k % len(colours)]
+        if len(xs) >= 2:
+            ax.plot(xs, ys, color=colour, alpha=0.3, linewidth=1)
+            ax.plot(xs, moving_average(ys, window), color=colour, linewidth=2.5,
+                    label=f"{name} ({len(xs)} evals)")  # fmt: skip
+        else:
+            ax.plot(xs, ys, "o", color=colour, label=f"{name} ({len(xs)} evals)")
+    greys = ("0.35", "0.6", "0.15", "0.8")
+    for k, (name, value) in enumerate(lines.items()):
+        ax.axhline(value, color=greys[k % len(greys)], linestyle="--", linewidth=1.5,
+                   label=f"{name} {value:.1%}")  # fmt: skip
+    ax.set_xlabel("learner steps" if x == "steps" else "transitions collected online")
+    ax.set_ylabel("success rate (mean of each robot's latest evaluation)")
+    ax.yaxis.set_major_formatter(matplotlib.ticker.PercentFormatter(1.0))
+    top = max([float(y.max()) for _, y in curves if len(y)] + list(lines.values()) + [0.1])
+    ax.set_ylim(0.0, min(1.0, top * 1.15))
+    ax.set_xlim(left=0.0)
+    ax.grid(alpha=0.25)
+    ax.legend(loc="upper left", fontsize=8, title=f"bold: moving average of {window} evals",
+              title_fontsize=8)  # fmt: skip
+    if title:
+        ax.set_title(title, fontsize=10)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    image.save(out_path)
+    fig.tight_layout()
+    fig.savefig(out_path, dpi=DPI)
+    plt.close(fig)
     return out_path
 
 
 def _label(run: str | Path) -> str:
     meta = read_run_config(run)
     rl, enc = meta["rl"], meta["encoder"]
-    return f"{Path(run).name}: {rl['algo']} {enc.get('model', '?')} {rl['level']}"
-
-
-def _axes(
-    draw: ImageDraw.ImageDraw,
-    font: ImageFont.ImageFont | ImageFont.FreeTypeFont,
-    x_max: float,
-    y_max: float,
-    box: tuple[int, int, int, int],
-) -> None:
-    left, top, width, height = box
-    draw.rectangle((left, top, left + width, top + height), outline="black")
-    for i in range(6):
-        y = y_max * i / 5
-        py = top + height - height * i / 5
-        draw.line((left, py, left + width, py), fill=(0, 0, 0, 30))
-        draw.text((left - 45, py - 6), f"{y:.0%}", fill="black", font=font)
-        x = x_max * i / 5
-        px = left + width * i / 5
-        draw.text((px - 15, top + height + 8), f"{x:,.0f}", fill="black", font=font)
-    draw.text((left + width // 2 - 40, top + height + 30), "learner steps", fill="black", font=font)
-    draw.text((10, top + height // 2), "success", fill="black", font=font)
+    kind = enc.get("kind") or "srl"
+    model = enc.get("model") if kind == "srl" else kind
+    prefill = (meta.get("prefill") or {}).get("transitions")
+    extra = f", prefill {prefill:,}" if prefill else ""
+    return f"{Path(run).name}: {rl['algo']} {model} {rl['level']}{extra}"

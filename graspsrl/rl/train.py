@@ -526,6 +526,9 @@ def train(
             else:
                 timings = _process_loop(driver, run)
             driver.timings.update(timings)
+            for worker in sorted(driver.timings):  # where the robots' time went
+                row = {"event": "robot_timings", "worker": worker, "step": learner.steps}
+                driver._write({**row, **driver.timings[worker]})
         driver.checkpoint()
     except KeyboardInterrupt:
         driver.checkpoint()

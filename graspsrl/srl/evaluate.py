@@ -10,6 +10,9 @@ Metrics (``evaluate(run, data)``; keys of the returned dict and of ``srl eval --
   ``1 − Σ‖y − ŷ‖² / Σ‖y − ȳ‖²`` over the three coordinates (the fraction of position
   variance explained); the ridge strength is picked on the fit set by exact
   leave-one-out error over a log grid, features standardised by the fit set.
+* ``probe_err_target_cm`` / ``probe_err_gripper_cm`` — the same probes' error as a
+  distance: the root mean squared Euclidean error ``sqrt(mean ‖y − ŷ‖²)`` on the test
+  episodes, in centimetres.
 * ``knn_mse`` — for every test frame, the mean squared ground-truth distance (m²) to its
   k = 5 nearest test frames in latent space (Euclidean), ground truth being
   ``(gripper xyz, target xyz)``; averaged over test frames (Lesort et al.'s KNN-MSE).
@@ -97,6 +100,14 @@ def r2_score(y: np.ndarray, y_hat: np.ndarray) -> float:
 def probe_r2(z_fit: np.ndarray, y_fit: np.ndarray, z_test: np.ndarray, y_test: np.ndarray) -> float:
     """Held-out R² of a ridge probe fitted on (z_fit, y_fit)."""
     return r2_score(y_test, ridge_predict(ridge_fit(z_fit, y_fit), z_test))
+
+
+def probe_error_cm(
+    z_fit: np.ndarray, y_fit: np.ndarray, z_test: np.ndarray, y_test: np.ndarray
+) -> float:
+    """Held-out RMS Euclidean error [cm] of the ridge probe of positions ``y`` [m]."""
+    y_hat = ridge_predict(ridge_fit(z_fit, y_fit), z_test)
+    return float(np.sqrt(((y_test - y_hat) ** 2).sum(axis=1).mean()) * 100.0)
 
 
 def knn_mse(z: np.ndarray, truth: np.ndarray, k: int = KNN_K) -> float:
@@ -203,6 +214,12 @@ def evaluate(
         "mse": mse,
         "probe_r2_target": _finite(probe_r2(fit["z"], fit["target"], test["z"], test["target"])),
         "probe_r2_gripper": _finite(probe_r2(fit["z"], fit["gripper"], test["z"], test["gripper"])),
+        "probe_err_target_cm": _finite(
+            probe_error_cm(fit["z"], fit["target"], test["z"], test["target"])
+        ),
+        "probe_err_gripper_cm": _finite(
+            probe_error_cm(fit["z"], fit["gripper"], test["z"], test["gripper"])
+        ),
         "knn_mse": _finite(
             knn_mse(test["z"], np.concatenate((test["gripper"], test["target"]), 1))
         ),

@@ -1,0 +1,101 @@
+#!/usr/bin/env bash
+# The learning experiment behind docs/results.md ("Does RL learn?"), on one 2-core CPU machine.
+#
+#   bash scripts/learning_experiment.sh [OUT=runs/learn] [STAGE=all]
+#
+# STAGE: data | srl | rl | eval | plot | all. Every stage resumes (re-running skips what is done),
+# and every artifact is reproducible from the seeds below.
+#
+# Layout: a cpu-preset dataset of scripted episodes on train objects (the SRL data *and* the
+# RL replay's prefill) and one on test objects (SRL probes); FM+AE encoders at L3 and L0;
+# D4PG runs with one robot each (serial backend: robot and learner take turns in one process,
+# one core per run, two runs side by side on the two cores): truth (2 seeds), random L3,
+# FM+AE L3 (2 seeds), FM+AE L0 (any-object reward), truth with 5-step returns; then a paired
+# evaluation of every actor and both scripted policies on the same 100 test bins.
+set -euo pipefail
+OUT="${1:-runs/learn}"
+STAGE="${2:-all}"
+EPISODES="${EPISODES:-1000}"          # scripted train-object episodes (prefill + SRL data)
+TEST_EPISODES="${TEST_EPISODES:-100}" # test-object episodes (SRL probes)
+SRL_STEPS="${SRL_STEPS:-6000}"
+SRL_NETWORK="${SRL_NETWORK:-tiny}"
+RL_STEPS="${RL_STEPS:-12000}"
+EVAL_EPISODES="${EVAL_EPISODES:-100}"
+mkdir -p "$OUT"
+export OMP_NUM_THREADS=1
+
+stage() { [[ "$STAGE" == all || "$STAGE" == "$1" ]]; }
+
+if stage data; then
+  graspsrl collect "$OUT/data" --preset cpu --episodes "$EPISODES" --workers 2 --seed 0 --resume
+  graspsrl collect "$OUT/test" --preset cpu --split test --episodes "$TEST_EPISODES" --workers 2 \
+    --seed 1 --resume
+  graspsrl preprocess "$OUT/data" --levels L0,L3 --workers 2
+  graspsrl preprocess "$OUT/test" --levels L0,L3 --workers 2
+  graspsrl inspect "$OUT/data" --json > "$OUT/data.json"
+fi
+
+if stage srl; then
+  cat > "$OUT/srl.yaml" <<YAML
+network: $SRL_NETWORK
+batch_size: 16
+lr: 0.001
+num_workers: 0
+YAML
+  for level in L3 L0; do
+    run="$OUT/srl_fm_ae_$level"
+    graspsrl srl train "$OUT/data" --model fm_ae --level "$level" --out "$run" --preset cpu \
+      --config "$OUT/srl.yaml" --steps "$SRL_STEPS" --resume &
+  done
+  wait
+  for level in L3 L0; do
+    run="$OUT/srl_fm_ae_$level"
+    graspsrl srl eval "$run" "$OUT/test" --json > "$run/eval_test.json"
+  done
+fi
+
+# One D4PG run: NAME ENCODER LEVEL SEED [extra flags]
+rl_run() {
+  local name="$1" encoder="$2" level="$3" seed="$4"
+  shift 4
+  graspsrl rl train --encoder "$encoder" --level "$level" --algo d4pg --out "$OUT/$name" \
+    --preset cpu --config "$OUT/rl.yaml" --robots 1 --backend serial --learner-threads 1 \
+    --prefill "$OUT/data" --seed "$seed" --steps "$RL_STEPS" --resume "$@" \
+    > "$OUT/$name.log" 2>&1
+}
+
+if stage rl; then
+  # The cpu preset with: warm-up from the prefill, scripted probability decaying over the
+  # first 2/3 of the updates, the paper's protocol (10 trials per 50 attempts).
+  cat > "$OUT/rl.yaml" <<YAML
+warmup: 1000
+scripted_horizon: $((RL_STEPS * 2 / 3))
+checkpoint_every: 2000
+log_every: 250
+YAML
+  net=(--network "$SRL_NETWORK")
+  rl_run truth_s0 truth L3 0 & rl_run truth_s1 truth L3 1 & wait
+  rl_run fm_ae_L3_s0 "$OUT/srl_fm_ae_L3" L3 0 & rl_run fm_ae_L3_s1 "$OUT/srl_fm_ae_L3" L3 1 & wait
+  rl_run fm_ae_L0_s0 "$OUT/srl_fm_ae_L0" L0 0 & rl_run random_L3_s0 random L3 0 "${net[@]}" & wait
+  rl_run truth_n5_s0 truth L3 0 --n-step 5
+fi
+
+if stage eval; then
+  for name in truth_s0 truth_s1 fm_ae_L3_s0 fm_ae_L3_s1 fm_ae_L0_s0 random_L3_s0 truth_n5_s0; do
+    [[ -f "$OUT/$name/eval_actor.json" ]] || graspsrl rl eval "$OUT/$name" \
+      --episodes "$EVAL_EPISODES" --seed 7 --json > "$OUT/$name/eval_actor.json"
+  done
+  for policy in scripted scripted-clean; do  # the same 100 bins (paired by seed 7)
+    [[ -f "$OUT/eval_$policy.json" ]] || graspsrl rl eval "$OUT/truth_s0" --policy "$policy" \
+      --episodes "$EVAL_EPISODES" --seed 7 --json > "$OUT/eval_$policy.json"
+  done
+fi
+
+if stage plot; then
+  rate() { python -c "import json,sys;print(json.load(open(sys.argv[1]))['success_rate'])" "$1"; }
+  graspsrl rl plot "$OUT"/truth_s0 "$OUT"/truth_s1 "$OUT"/fm_ae_L3_s0 "$OUT"/fm_ae_L3_s1 \
+    "$OUT"/fm_ae_L0_s0 "$OUT"/random_L3_s0 --x transitions --out docs/learning_curves.png \
+    --line "scripted=$(rate "$OUT/eval_scripted.json")" \
+    --line "scripted-clean=$(rate "$OUT/eval_scripted-clean.json")" \
+    --title "D4PG, 1 robot, replay prefilled with $EPISODES scripted episodes"
+fi
