@@ -1,16 +1,27 @@
-"""Cost of one ``ClutterGraspEnv.step``: physics substeps, the render and the rest.
+"""Cost of one ``ClutterGraspEnv.step`` and ``reset``: today's world against the legacy one.
 
-Plays the scripted policy (resets are not timed) and prints JSON::
+Runs the same preset twice, side by side in one process: ``new`` (``world_config(preset)``)
+and ``legacy`` (``world_config(preset, legacy=True)``: pybullet's default 50 solver iterations
+and TinyRenderer, the settings before the world was made faster; ``bench/world_legacy.yaml``).
+Both play the scripted policy with the same seeds; the two worlds take turns, a few steps at a
+time, so that both see the same load on a shared machine. Prints JSON::
 
-    {"preset", "renderer", "width", "height", "objects", "steps", "substeps_per_step",
-     "step_ms", "physics_ms", "render_ms", "rest_ms", "render_floor_ms", "ratio"}
+    {"preset", "steps", "rounds",
+     "new": {...}, "legacy": {...},
+     "speedup": {"step", "step_cpu", "physics", "render", "reset", "build"}}
 
-``physics_ms`` and ``render_ms`` are measured inside the step (means per step);
-``render_floor_ms`` is the median of bare renders of the same scene;
-``ratio = step_ms / (render_floor_ms + physics_ms)`` is what a step costs over the floor of
-one render plus the same substeps (target <= 1.15).
+where each world's entry holds ``renderer, solver_iterations, width, height, objects,
+substeps_per_step``, the means per step ``step_ms``, ``physics_ms`` (the substep loops, bin
+contact checks included), ``render_ms`` and ``rest_ms`` (IK, motor commands, sensing, info),
+``render_floor_ms`` (median of bare renders of the same scene), ``ratio = step_ms /
+(render_floor_ms + physics_ms)``, ``reset_ms`` (mean of the between-episode ``reset()``
+calls, refills included), ``step_cpu_ms`` (CPU time of the process per step, all its threads:
+what a step costs a core, so a renderer that spreads over both cores cannot look cheaper
+than it is), ``refill_resets`` (how many of them rebuilt the bin) and
+``build_ms`` (mean ``reset(seed=...)``: a fresh scene, 20 objects dropped and settled).
+``speedup`` is legacy / new of each mean.
 
-Usage: ``python bench/env_step.py [--preset paper] [--steps 60] [--seed 0]``
+Usage: ``python bench/env_step.py [--preset paper] [--steps 60] [--seed 0] [--builds 2]``
 """
 
 from __future__ import annotations
@@ -22,6 +33,10 @@ import time
 import numpy as np
 
 from graspsrl.collect import ClutterGraspEnv, ScriptedPolicy, world_config
+from graspsrl.collect.config import WorldConfig
+
+CHUNK = 5
+"""Steps one world plays before the other takes its turn."""
 
 
 class TimedEnv(ClutterGraspEnv):
@@ -43,54 +58,126 @@ class TimedEnv(ClutterGraspEnv):
         return out
 
 
-def measure(preset: str, steps: int, seed: int) -> dict[str, object]:
-    cfg = world_config(preset)
-    env = TimedEnv(config=cfg)
-    policy = ScriptedPolicy(seed=seed)
-    obs, info = env.reset(seed=seed)
-    step_s = physics_s = render_s = 0.0
-    for _ in range(steps):
-        action = policy.act(obs, info)
-        env.physics_s = env.render_s = 0.0
-        t = time.perf_counter()
-        obs, _, terminated, truncated, info = env.step(action)
-        step_s += time.perf_counter() - t
-        physics_s += env.physics_s
-        render_s += env.render_s
-        if terminated or truncated:
-            obs, info = env.reset()
-    floor = []
-    for _ in range(10):
-        t = time.perf_counter()
-        ClutterGraspEnv._render(env)
-        floor.append(time.perf_counter() - t)
-    env.close()
-    step_ms, physics_ms, render_ms = (1e3 * v / steps for v in (step_s, physics_s, render_s))
-    render_floor_ms = 1e3 * float(np.median(floor))
-    return {
-        "preset": preset,
-        "renderer": cfg.renderer,
-        "width": cfg.width,
-        "height": cfg.height,
-        "objects": cfg.num_objects,
-        "steps": steps,
-        "substeps_per_step": cfg.move_substeps + cfg.grip_substeps,
-        "step_ms": round(step_ms, 2),
-        "physics_ms": round(physics_ms, 2),
-        "render_ms": round(render_ms, 2),
-        "rest_ms": round(step_ms - physics_ms - render_ms, 2),
-        "render_floor_ms": round(render_floor_ms, 2),
-        "ratio": round(step_ms / (render_floor_ms + physics_ms), 3),
+class Runner:
+    """One world playing the scripted policy, a chunk of steps at a time, with its tallies."""
+
+    def __init__(self, cfg: WorldConfig, seed: int) -> None:
+        self.cfg = cfg
+        self.env = TimedEnv(config=cfg)
+        self.policy = ScriptedPolicy(seed=seed)
+        self.step_s = self.physics_s = self.render_s = self.cpu_s = 0.0
+        self.steps = 0
+        self.reset_s: list[float] = []
+        self.refills = 0
+        self.obs, self.info = self.env.reset(seed=seed)
+
+    def play(self, steps: int) -> None:
+        env = self.env
+        for _ in range(steps):
+            action = self.policy.act(self.obs, self.info)
+            env.physics_s = env.render_s = 0.0
+            t, cpu = time.perf_counter(), time.process_time()
+            self.obs, _, terminated, truncated, self.info = env.step(action)
+            self.step_s += time.perf_counter() - t
+            self.cpu_s += time.process_time() - cpu
+            self.physics_s += env.physics_s
+            self.render_s += env.render_s
+            self.steps += 1
+            if terminated or truncated:
+                t = time.perf_counter()
+                self.obs, self.info = env.reset()
+                self.reset_s.append(time.perf_counter() - t)
+                self.refills += int(self.info["respawned"])
+
+    def builds(self, seeds: list[int]) -> list[float]:
+        out = []
+        for s in seeds:
+            t = time.perf_counter()
+            self.obs, self.info = self.env.reset(seed=s)
+            out.append(time.perf_counter() - t)
+        return out
+
+    def render_floor(self) -> float:
+        floor = []
+        for _ in range(10):
+            t = time.perf_counter()
+            ClutterGraspEnv._render(self.env)
+            floor.append(time.perf_counter() - t)
+        return float(np.median(floor))
+
+    def summary(self, build_s: list[float], floor_s: float) -> dict[str, object]:
+        cfg, n = self.cfg, max(self.steps, 1)
+        step_ms, physics_ms, render_ms = (
+            1e3 * v / n for v in (self.step_s, self.physics_s, self.render_s)
+        )
+        floor_ms = 1e3 * floor_s
+        return {
+            "renderer": cfg.renderer,
+            "solver_iterations": cfg.solver_iterations,
+            "width": cfg.width,
+            "height": cfg.height,
+            "objects": cfg.num_objects,
+            "substeps_per_step": cfg.move_substeps + cfg.grip_substeps,
+            "steps": self.steps,
+            "step_ms": round(step_ms, 2),
+            "step_cpu_ms": round(1e3 * self.cpu_s / n, 2),
+            "physics_ms": round(physics_ms, 2),
+            "render_ms": round(render_ms, 2),
+            "rest_ms": round(step_ms - physics_ms - render_ms, 2),
+            "render_floor_ms": round(floor_ms, 2),
+            "ratio": round(step_ms / (floor_ms + physics_ms), 3),
+            "resets": len(self.reset_s),
+            "refill_resets": self.refills,
+            "reset_ms": round(1e3 * float(np.mean(self.reset_s)), 2) if self.reset_s else None,
+            "build_ms": round(1e3 * float(np.mean(build_s)), 2) if build_s else None,
+        }
+
+
+def measure(preset: str, steps: int, seed: int, builds: int = 2) -> dict[str, object]:
+    runners = {
+        "new": Runner(world_config(preset), seed),
+        "legacy": Runner(world_config(preset, legacy=True), seed),
     }
+    rounds = 0
+    while min(r.steps for r in runners.values()) < steps:
+        for r in runners.values():
+            r.play(min(CHUNK, steps - r.steps))
+        rounds += 1
+    build_seeds = [seed + 1000 + k for k in range(builds)]
+    build_s: dict[str, list[float]] = {k: [] for k in runners}
+    for s in build_seeds:  # interleaved too
+        for k, r in runners.items():
+            build_s[k] += r.builds([s])
+    out: dict[str, object] = {"preset": preset, "steps": steps, "rounds": rounds}
+    for k, r in runners.items():
+        out[k] = r.summary(build_s[k], r.render_floor())
+        r.env.close()
+    new, old = out["new"], out["legacy"]
+    assert isinstance(new, dict) and isinstance(old, dict)
+
+    def ratio(key: str) -> float | None:
+        a, b = old.get(key), new.get(key)
+        return round(float(a) / float(b), 3) if a and b else None
+
+    out["speedup"] = {
+        "step": ratio("step_ms"),
+        "step_cpu": ratio("step_cpu_ms"),
+        "physics": ratio("physics_ms"),
+        "render": ratio("render_ms"),
+        "reset": ratio("reset_ms"),
+        "build": ratio("build_ms"),
+    }
+    return out
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description="Cost of one ClutterGraspEnv step.")
+    parser = argparse.ArgumentParser(description="Cost of one ClutterGraspEnv step: new vs legacy.")
     parser.add_argument("--preset", default="paper")
     parser.add_argument("--steps", type=int, default=60)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--builds", type=int, default=2, help="timed reset(seed=...) per world")
     args = parser.parse_args()
-    print(json.dumps(measure(args.preset, args.steps, args.seed)))
+    print(json.dumps(measure(args.preset, args.steps, args.seed, args.builds)))
 
 
 if __name__ == "__main__":

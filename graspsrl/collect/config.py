@@ -2,18 +2,27 @@
 
 The scene geometry (bin, robot placement, workspace) is fixed in :mod:`graspsrl.collect.world`
 so that every preset describes the same task; a preset only changes what costs time (render
-size, number of objects, physics substeps per action). ``cpu`` and ``paper`` are the paper's
-world: 360×360 images, 20 objects, T = 15.
+size and renderer). ``cpu`` and ``paper`` are the paper's world: 360×360 images, 20 objects,
+T = 15; ``tiny`` is the same world (20 objects, the same substeps and motion) seen at 128².
+
+The *legacy* world (``world_config(preset, legacy=True)``, or the file
+``bench/world_legacy.yaml`` given to ``--config``) restores the simulation settings used before
+the world was made faster: pybullet's default 50 solver iterations and TinyRenderer. The
+substep (1/240 s), the motion, the geometry and the bin-contact check (every substep) are the
+same in both; ``bench/env_step.py`` times the two side by side.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from graspsrl.config import check_preset, require
 
 RENDERERS = ("tiny", "egl")
 SPLITS = ("train", "test")
+
+LEGACY = {"solver_iterations": 50, "renderer": "tiny"}
+"""The simulation settings of the world before it was made faster (pybullet's defaults)."""
 
 
 @dataclass(frozen=True)
@@ -30,8 +39,11 @@ class WorldConfig:
     """Rendered image width in pixels."""
     height: int = 360
     """Rendered image height in pixels."""
-    renderer: str = "tiny"
-    """``tiny`` (TinyRenderer, CPU) or ``egl`` (the eglRenderer plugin, when it loads)."""
+    renderer: str = "egl"
+    """``egl`` (the eglRenderer plugin; on Mesa's llvmpipe it renders in the calling thread,
+    ~30–38 ms of one core at 360² against TinyRenderer's ~52 ms) or ``tiny`` (TinyRenderer:
+    needs nothing but pybullet). Same camera, same mask; the images differ a little in
+    shading."""
     any_object_success: bool = False
     """Level-0 variant: holding *any* object above the lift height counts as success."""
     lift_height: float = 0.15
@@ -48,6 +60,11 @@ class WorldConfig:
     """IK waypoints on the straight line from the last target to the new one."""
     reset_substeps: int = 48
     """Substeps at ``reset`` that let a released object fall back before the first frame."""
+    solver_iterations: int = 10
+    """Iterations of Bullet's constraint solver per substep (pybullet's default, 50, is the
+    legacy world's). A substep costs ~0.6× as much with 10; the scripted success stays in the
+    paper's range (22.0 % on train and on test objects against 16.3 % with 50, 300 episodes
+    each: see ``world``'s calibration)."""
     gripper_force: float = 8.0
     """Force of each finger's position motor [N] (a weak gripper: see ``world``'s calibration)."""
     finger_friction: float = 0.4
@@ -85,6 +102,10 @@ class WorldConfig:
             f"waypoints must be in 1..move_substeps, got {self.waypoints}",
         )
         require(self.reset_substeps >= 0, f"reset_substeps must be >= 0, got {self.reset_substeps}")
+        require(
+            1 <= self.solver_iterations <= 1000,
+            f"solver_iterations must be in 1..1000, got {self.solver_iterations}",
+        )
         require(self.gripper_force > 0, f"gripper_force must be > 0 N, got {self.gripper_force}")
         require(
             self.finger_friction > 0, f"finger_friction must be > 0, got {self.finger_friction}"
@@ -104,17 +125,19 @@ class WorldConfig:
         )
 
 
-def world_config(preset: str = "paper") -> WorldConfig:
-    """The world of a preset: ``tiny`` (128², 6 objects, fewer substeps), ``cpu``/``paper``."""
+def world_config(preset: str = "paper", legacy: bool = False) -> WorldConfig:
+    """The world of a preset: ``cpu``/``paper`` (360², EGL), ``tiny`` (the same world at 128²).
+
+    ``tiny`` renders with TinyRenderer (at 128² it is cheaper than EGL). ``legacy=True``
+    gives the preset with the old simulation settings (:data:`LEGACY`).
+    """
     check_preset(preset)
+    cfg = WorldConfig()
     if preset == "tiny":
-        return WorldConfig(
-            num_objects=6,
-            width=128,
-            height=128,
-            move_substeps=32,
-            grip_substeps=16,
-            waypoints=3,
-            reset_substeps=32,
-        )
-    return WorldConfig()
+        cfg = WorldConfig(width=128, height=128, renderer="tiny")
+    return legacy_world(cfg) if legacy else cfg
+
+
+def legacy_world(cfg: WorldConfig) -> WorldConfig:
+    """``cfg`` with the legacy simulation settings (:data:`LEGACY`): the old, slower world."""
+    return replace(cfg, **LEGACY)

@@ -57,6 +57,9 @@ Obs = dict[str, Any]
 class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
     """A UR5 + parallel gripper grasping a chosen target among objects in a bin.
 
+    ``ClutterGraspEnv()`` (and ``gymnasium.make("graspsrl/ClutterGrasp-v0")``) is the paper's
+    world; ``preset="tiny"`` is the same world at 128² (for tests), ``config=`` any world.
+
     Observation: ``rgb`` (H,W,3) uint8, ``mask`` (H,W) int16 (pybullet body id per pixel,
     -1 background), ``state`` (2,) float32 = (gripper open flag 0/1, tool-point height above
     the bin floor [m]). See the module docstring for the action, step order and reward.
@@ -67,7 +70,7 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
     def __init__(
         self,
         config: WorldConfig | None = None,
-        preset: str = "tiny",
+        preset: str = "paper",
         render_mode: str | None = None,
     ) -> None:
         self.config = config if config is not None else world_config(preset)
@@ -177,7 +180,11 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
 
     def close(self) -> None:
         if self.client >= 0 and p.isConnected(self.client):
-            p.disconnect(self.client)
+            if self.config.renderer == "egl":
+                with world.quiet_c_output():  # the EGL plugin says goodbye on stdout
+                    p.disconnect(self.client)
+            else:
+                p.disconnect(self.client)
         self.client = -1
         super().close()
 
@@ -189,7 +196,11 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         p.resetSimulation(physicsClientId=c)
         p.setGravity(0.0, 0.0, GRAVITY, physicsClientId=c)
         p.setTimeStep(TIME_STEP, physicsClientId=c)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
+        p.setPhysicsEngineParameter(
+            deterministicOverlappingPairs=1,
+            numSolverIterations=self.config.solver_iterations,
+            physicsClientId=c,
+        )
         p.loadURDF(world.object_urdf("plane.urdf"), physicsClientId=c)
         self._bin = p.loadURDF(
             str(world.ASSETS / world.BIN_URDF), useFixedBase=True, physicsClientId=c

@@ -17,11 +17,21 @@ Raising table level and weakening the gripper bring it down: 24.7 % (3 cm, 10 N,
 8 N, 0.4: the default). Neighbouring settings differ by a few points, about as much as the
 run-to-run spread of this chaotic pile, so the defaults are "in the paper's range", not a
 fitted optimum.
+
+Re-checked after the world was made faster (10 solver iterations instead of pybullet's 50,
+EGL rendering; same 1/240 s substep, motion, contacts and geometry), 300 episodes each with
+``graspsrl rollout --policy scripted --episodes 300 --preset paper --seed 0``: 22.0 %
+[17.7, 27.0] on train objects and 22.0 % [17.7, 27.0] on test objects (Wilson 95 %).
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
+import os
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -148,30 +158,65 @@ def camera_spec(width: int, height: int) -> dict[str, object]:
     }
 
 
+@contextlib.contextmanager
+def quiet_c_output() -> Iterator[None]:
+    """Point file descriptors 1 and 2 at /dev/null for the block (the EGL plugin's chatter).
+
+    The eglRenderer plugin prints its GL vendor banner when it loads and a line when its client
+    disconnects, straight to the process's stdout, which would corrupt ``--json`` output.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = (os.dup(1), os.dup(2))
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        yield
+        ctypes.CDLL(None).fflush(None)  # flush C stdio while it still points at /dev/null
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            os.close(fd)
+
+
 def load_egl(client: int) -> None:
-    """Load the eglRenderer plugin into ``client``; ConfigError if this machine lacks it."""
+    """Load the eglRenderer plugin into ``client``; ConfigError if this machine lacks it.
+
+    On Mesa's software EGL (llvmpipe), rendering stays in the calling thread
+    (``LP_NUM_THREADS=0`` unless already set): one robot process, one core. Measured on 2 busy
+    cores, llvmpipe's own threads made a 360² render slower (~56 ms wall) than none (~38 ms).
+    """
     import pkgutil
 
+    os.environ.setdefault("LP_NUM_THREADS", "0")
     loader = pkgutil.get_loader("eglRenderer")
     filename = getattr(loader, "get_filename", lambda: None)() if loader else None
     plugin = -1
     if filename:
-        plugin = p.loadPlugin(filename, "_eglRendererPlugin", physicsClientId=client)
+        with quiet_c_output():
+            plugin = p.loadPlugin(filename, "_eglRendererPlugin", physicsClientId=client)
     if plugin < 0:
-        raise ConfigError("renderer 'egl' is not available here (eglRenderer plugin did not load)")
+        raise ConfigError(
+            "renderer 'egl' is not available here (eglRenderer plugin did not load); "
+            "use renderer: tiny (a --config file with 'renderer: tiny')"
+        )
 
 
 def render(client: int, camera: dict[str, object], renderer: str) -> tuple[np.ndarray, np.ndarray]:
     """One render: rgb (H,W,3) uint8 and mask (H,W) int16 (body id per pixel, -1 background)."""
     width, height = int(camera["width"]), int(camera["height"])  # type: ignore[call-overload]
-    _, _, rgba, _, seg = p.getCameraImage(
-        width,
-        height,
-        viewMatrix=camera["view_matrix"],
-        projectionMatrix=camera["projection_matrix"],
-        renderer=p.ER_TINY_RENDERER if renderer == "tiny" else p.ER_BULLET_HARDWARE_OPENGL,
-        physicsClientId=client,
-    )
+    quiet = quiet_c_output() if renderer == "egl" else contextlib.nullcontext()
+    with quiet:  # the EGL plugin prints its vendor on its first renders
+        _, _, rgba, _, seg = p.getCameraImage(
+            width,
+            height,
+            viewMatrix=camera["view_matrix"],
+            projectionMatrix=camera["projection_matrix"],
+            renderer=p.ER_TINY_RENDERER if renderer == "tiny" else p.ER_BULLET_HARDWARE_OPENGL,
+            physicsClientId=client,
+        )
     rgb = np.ascontiguousarray(np.reshape(rgba, (height, width, 4))[:, :, :3], dtype=np.uint8)
     mask = np.reshape(seg, (height, width)).astype(np.int16)
     return rgb, mask

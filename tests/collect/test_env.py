@@ -6,6 +6,7 @@ import dataclasses
 
 import gymnasium
 import numpy as np
+import pybullet as p
 import pytest
 from gymnasium.utils.env_checker import check_env
 
@@ -154,3 +155,57 @@ def test_object_indices_name_the_random_urdfs_in_the_bin():
         assert set(idx) <= train  # objects come from the training split
     finally:
         env.close()
+
+
+def test_registered_env_defaults_to_the_paper_world():
+    try:
+        made = gymnasium.make(graspsrl.ENV_ID)
+    except ConfigError as exc:  # no EGL on this machine: the paper world renders with it
+        pytest.skip(str(exc))
+    try:
+        assert made.unwrapped.config == world_config("paper")
+    finally:
+        made.close()
+    plain = ClutterGraspEnv(preset="tiny")
+    assert plain.config == TINY
+    plain.close()
+
+
+def test_tiny_is_the_paper_task_at_a_smaller_image():
+    paper = dataclasses.asdict(world_config("paper"))
+    tiny = dataclasses.asdict(TINY)
+    differ = {k for k in paper if paper[k] != tiny[k]}
+    assert differ == {"width", "height", "renderer"}
+    assert TINY.width == TINY.height == 128 and TINY.num_objects == 20
+
+
+def test_legacy_world_restores_the_old_simulation_settings():
+    from pathlib import Path
+
+    from graspsrl.collect.config import LEGACY, legacy_world
+    from graspsrl.config import resolve
+
+    old = world_config("paper", legacy=True)
+    assert old.solver_iterations == 50 and old.renderer == "tiny"
+    assert (
+        old
+        == legacy_world(world_config("paper"))
+        == dataclasses.replace(world_config("paper"), **LEGACY)
+    )
+    yaml_file = Path(__file__).parents[2] / "bench" / "world_legacy.yaml"
+    assert resolve(world_config, "paper", yaml_file, {}) == old
+    with pytest.raises(ConfigError, match="solver_iterations"):
+        WorldConfig(solver_iterations=0)
+
+
+def test_solver_iterations_reach_the_engine(env):
+    env.reset(seed=0)
+    params = p.getPhysicsEngineParameters(physicsClientId=env.client)
+    assert params["numSolverIterations"] == TINY.solver_iterations == 10
+    old = ClutterGraspEnv(config=world_config("tiny", legacy=True))
+    try:
+        old.reset(seed=0)
+        params = p.getPhysicsEngineParameters(physicsClientId=old.client)
+        assert params["numSolverIterations"] == 50
+    finally:
+        old.close()

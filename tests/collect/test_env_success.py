@@ -15,9 +15,9 @@ import pytest
 from graspsrl.collect import ClutterGraspEnv, ScriptedPolicy, world_config
 
 TINY = world_config("tiny")
-SUCCESS_SEED = 3
+SUCCESS_SEED = 8
 """A tiny-world seed whose scripted episode lifts the target."""
-DECOY_SEED = 0
+DECOY_SEED = 22
 """A tiny-world seed where the script, aimed at another object than the target, lifts it."""
 
 
