@@ -52,6 +52,11 @@ class SRLConfig:
     """DataLoader worker processes (0: load in the training process)."""
     in_memory: bool = False
     """Load the level tensors into RAM once instead of reading the store every step."""
+    threads: int = 1
+    """Torch intra-op threads while training (0: torch's default, one per core). Not resumable:
+    the summation order, hence the weights, depend on it. 1 on the workstation presets: on 2
+    cores shared with a loader worker or any other busy process, two OpenMP threads wait on
+    each other at every op and run several times slower than one (``bench/srl_step.py``)."""
     grid_samples: int = 4
     """Validation samples shown in each reconstruction grid PNG."""
     seed: int = 0
@@ -76,6 +81,7 @@ class SRLConfig:
         for name in ("log_every", "eval_every", "checkpoint_every", "val_batches", "grid_samples"):
             require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
         require(self.num_workers >= 0, f"num_workers must be >= 0, got {self.num_workers}")
+        require(self.threads >= 0, f"threads must be >= 0, got {self.threads}")
         require(self.seed >= 0, f"seed must be >= 0, got {self.seed}")
         require(
             self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:"),
@@ -96,6 +102,7 @@ def srl_config(preset: str) -> SRLConfig:
             checkpoint_every=2_000,
             val_batches=16,
             num_workers=4,
+            threads=0,
             grid_samples=8,
         )
     if preset == "cpu":

@@ -102,6 +102,11 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
+def train_threads(cfg: SRLConfig) -> int:
+    """Torch threads for training: ``cfg.threads``, or torch's own count where it is 0."""
+    return cfg.threads if cfg.threads > 0 else torch.get_num_threads()
+
+
 def level_dataset(ds: DatasetLike, level: str, kind: str, episodes: list[int]) -> Dataset[Any]:
     """The reader's torch dataset for ``episodes``; an absent level is a DatasetError."""
     levels = getattr(ds, "levels", None)
@@ -293,17 +298,22 @@ def train(
 
     sampler = StepBatches(len(train_set), cfg.batch_size, cfg.seed, start, cfg.steps)  # type: ignore[arg-type]
     validate = _Validator(val_set, cfg, device, out)
-    return _loop(
-        model,
-        optimizer,
-        make_loader(train_set, sampler, cfg.num_workers),
-        validate,
-        cfg,
-        out,
-        start,
-        device,
-        callback,
-    )
+    before = torch.get_num_threads()
+    torch.set_num_threads(train_threads(cfg))
+    try:
+        return _loop(
+            model,
+            optimizer,
+            make_loader(train_set, sampler, cfg.num_workers),
+            validate,
+            cfg,
+            out,
+            start,
+            device,
+            callback,
+        )
+    finally:
+        torch.set_num_threads(before)
 
 
 def _loop(

@@ -113,3 +113,20 @@ def test_split_and_batches_are_seeded_functions() -> None:
     assert list(StepBatches(10, 3, seed=1, start=4, steps=7)) == full[4:]
     epoch0 = sum(full[:3], [])
     assert len(set(epoch0)) == 9  # one epoch = 3 disjoint batches, the remainder dropped
+
+
+def test_training_threads_are_set_for_the_run_and_restored(
+    tiny_dataset: str, tmp_path: Path
+) -> None:
+    seen: list[int] = []
+    before = torch.get_num_threads()
+    train(
+        fast_config("ae", steps=2, threads=1),
+        tiny_dataset,
+        tmp_path / "run",
+        callback=lambda p: seen.append(torch.get_num_threads()),
+    )
+    assert seen == [1, 1] and torch.get_num_threads() == before
+    assert SRLConfig().threads == 1
+    with pytest.raises(ConfigError, match="threads must be >= 0"):
+        SRLConfig(threads=-1)
