@@ -17,9 +17,9 @@ OUT="${1:-runs/learn}"
 STAGE="${2:-all}"
 EPISODES="${EPISODES:-1000}"          # scripted train-object episodes (prefill + SRL data)
 TEST_EPISODES="${TEST_EPISODES:-100}" # test-object episodes (SRL probes)
-SRL_STEPS="${SRL_STEPS:-6000}"
+SRL_STEPS="${SRL_STEPS:-3000}"
 SRL_NETWORK="${SRL_NETWORK:-tiny}"
-RL_STEPS="${RL_STEPS:-12000}"
+RL_STEPS="${RL_STEPS:-10000}"
 EVAL_EPISODES="${EVAL_EPISODES:-100}"
 mkdir -p "$OUT"
 export OMP_NUM_THREADS=1
@@ -41,6 +41,10 @@ network: $SRL_NETWORK
 batch_size: 16
 lr: 0.001
 num_workers: 0
+in_memory: true
+threads: 1
+eval_every: 500
+checkpoint_every: 500
 YAML
   for level in L3 L0; do
     run="$OUT/srl_fm_ae_$level"

@@ -31,6 +31,9 @@ def train_cmd(
     workers: int = typer.Option(None, "--workers", help="DataLoader worker processes."),
     in_memory: bool = typer.Option(None, "--in-memory/--stream", help="Load the level into RAM."),
     device: str = typer.Option(None, "--device", help="auto, cpu, cuda or cuda:N."),
+    threads: int = typer.Option(
+        None, "--threads", help="torch threads of the run (0: torch's default; cpu preset: 1)."
+    ),
     seed: int = typer.Option(None, "--seed", help="Seed of init, split, batches, noise."),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out."),
@@ -52,6 +55,7 @@ def train_cmd(
             "beta": beta,
             "num_workers": workers,
             "in_memory": in_memory,
+            "threads": threads,
             "device": device,
             "seed": seed,
         },

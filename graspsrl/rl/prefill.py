@@ -44,9 +44,23 @@ class PrefillEpisode:
     """Success under the run's rule (target, or any object when relabelled)."""
 
 
-def check_world(dataset_world: Mapping[str, Any], world: WorldConfig, url: str) -> None:
-    """Refuse a dataset recorded in another world than the run's (one line naming a field)."""
-    theirs = to_dict(from_dict(WorldConfig, dict(dataset_world)))
+def check_world(
+    dataset_world: Mapping[str, Any],
+    world: WorldConfig,
+    url: str,
+    format_version: tuple[int, int] = (1, 1),
+) -> None:
+    """Refuse a dataset recorded in another world than the run's (one line naming a field).
+
+    Datasets of format 1.0 predate ``solver_iterations`` and were all simulated with the
+    legacy world's settings, so a missing field is read as the legacy value, not today's.
+    """
+    from graspsrl.collect.config import LEGACY
+
+    recorded = dict(dataset_world)
+    if format_version < (1, 1):
+        recorded = {**LEGACY, **recorded}
+    theirs = to_dict(from_dict(WorldConfig, recorded))
     ours = to_dict(world)
     for key in ours:
         if key in _FREE_FIELDS:
@@ -91,7 +105,7 @@ def prefill_episodes(
 
     Frames of several episodes are encoded together, ``batch_size`` at a time.
     """
-    check_world(dataset.config.get("world", {}), world, dataset.url)
+    check_world(dataset.config.get("world", {}), world, dataset.url, dataset.format_version)
     truth = kind(encoder_desc) == "truth"
     if not truth and level not in dataset.levels:
         have = ", ".join(dataset.levels) or "none"

@@ -1,4 +1,4 @@
-"""The dataset format version: 1.1 written, 1.0 read, a newer minor warned, another major refused."""
+"""Dataset format version: 1.1 written, 1.0 read, newer minor warned, other major refused."""
 
 from __future__ import annotations
 
