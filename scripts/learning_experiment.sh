@@ -3,7 +3,7 @@
 #
 #   bash scripts/learning_experiment.sh [OUT=runs/learn] [STAGE=all]
 #
-# STAGE: data | srl | rl | eval | plot | all. Every stage resumes (re-running skips what is done),
+# STAGE: data | rl (SRL and RL jobs, two at a time) | eval | plot | all. Every stage resumes (re-running skips what is done),
 # and every artifact is reproducible from the seeds below.
 #
 # Layout: a cpu-preset dataset of scripted episodes on train objects (the SRL data *and* the
@@ -35,7 +35,7 @@ if stage data; then
   graspsrl inspect "$OUT/data" --json > "$OUT/data.json"
 fi
 
-if stage srl; then
+write_configs() {
   cat > "$OUT/srl.yaml" <<YAML
 network: $SRL_NETWORK
 batch_size: 16
@@ -46,29 +46,6 @@ threads: 1
 eval_every: 500
 checkpoint_every: 500
 YAML
-  for level in L3 L0; do
-    run="$OUT/srl_fm_ae_$level"
-    graspsrl srl train "$OUT/data" --model fm_ae --level "$level" --out "$run" --preset cpu \
-      --config "$OUT/srl.yaml" --steps "$SRL_STEPS" --resume &
-  done
-  wait
-  for level in L3 L0; do
-    run="$OUT/srl_fm_ae_$level"
-    graspsrl srl eval "$run" "$OUT/test" --json > "$run/eval_test.json"
-  done
-fi
-
-# One D4PG run: NAME ENCODER LEVEL SEED [extra flags]
-rl_run() {
-  local name="$1" encoder="$2" level="$3" seed="$4"
-  shift 4
-  graspsrl rl train --encoder "$encoder" --level "$level" --algo d4pg --out "$OUT/$name" \
-    --preset cpu --config "$OUT/rl.yaml" --robots 1 --backend serial --learner-threads 1 \
-    --prefill "$OUT/data" --seed "$seed" --steps "$RL_STEPS" --resume "$@" \
-    > "$OUT/$name.log" 2>&1
-}
-
-if stage rl; then
   # The cpu preset with: warm-up from the prefill, scripted probability decaying over the
   # first 2/3 of the updates, the paper's protocol (10 trials per 50 attempts).
   cat > "$OUT/rl.yaml" <<YAML
@@ -77,11 +54,52 @@ scripted_horizon: $((RL_STEPS * 2 / 3))
 checkpoint_every: 2000
 log_every: 250
 YAML
-  net=(--network "$SRL_NETWORK")
-  rl_run truth_s0 truth L3 0 & rl_run truth_s1 truth L3 1 & wait
-  rl_run fm_ae_L3_s0 "$OUT/srl_fm_ae_L3" L3 0 & rl_run fm_ae_L3_s1 "$OUT/srl_fm_ae_L3" L3 1 & wait
-  rl_run fm_ae_L0_s0 "$OUT/srl_fm_ae_L0" L0 0 & rl_run random_L3_s0 random L3 0 "${net[@]}" & wait
-  rl_run truth_n5_s0 truth L3 0 --n-step 5
+}
+
+srl_job() {  # LEVEL: FM+AE on the train dataset, then its probes on the test objects
+  local run="$OUT/srl_fm_ae_$1"
+  rm -f "$run.failed"
+  if graspsrl srl train "$OUT/data" --model fm_ae --level "$1" --out "$run" --preset cpu \
+      --config "$OUT/srl.yaml" --steps "$SRL_STEPS" --resume > "$run.log" 2>&1 &&
+    graspsrl srl eval "$run" "$OUT/test" --json > "$run/eval_test.json"; then
+    touch "$run.done"
+  else
+    touch "$run.failed"
+  fi
+}
+
+rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
+  local name="$1" encoder="$2" level="$3" seed="$4"
+  shift 4
+  if [[ "$encoder" == "$OUT"/srl_* ]]; then
+    while [[ ! -f "$encoder.done" ]]; do  # its encoder is still training
+      [[ -f "$encoder.failed" ]] && { echo "skip $name: $encoder failed" >&2; return 1; }
+      sleep 10
+    done
+  fi
+  graspsrl rl train --encoder "$encoder" --level "$level" --algo d4pg --out "$OUT/$name" \
+    --preset cpu --config "$OUT/rl.yaml" --robots 1 --backend serial --learner-threads 1 \
+    --prefill "$OUT/data" --seed "$seed" --steps "$RL_STEPS" --resume "$@" \
+    > "$OUT/$name.log" 2>&1
+}
+
+if stage srl || stage rl; then
+  write_configs
+  # Two slots (the two cores), jobs in an order that never waits long on an encoder.
+  jobs=(
+    "srl_job L3"
+    "rl_job truth_s0 truth L3 0"
+    "srl_job L0"
+    "rl_job truth_s1 truth L3 1"
+    "rl_job fm_ae_L3_s0 $OUT/srl_fm_ae_L3 L3 0"
+    "rl_job fm_ae_L3_s1 $OUT/srl_fm_ae_L3 L3 1"
+    "rl_job fm_ae_L0_s0 $OUT/srl_fm_ae_L0 L0 0"
+    "rl_job random_L3_s0 random L3 0 --network $SRL_NETWORK"
+    "rl_job truth_n5_s0 truth L3 0 --n-step 5"
+  )
+  export -f srl_job rl_job
+  export OUT SRL_STEPS RL_STEPS
+  printf '%s\n' "${jobs[@]}" | xargs -P 2 -I{} bash -c '{}'
 fi
 
 if stage eval; then
