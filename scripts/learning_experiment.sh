@@ -19,7 +19,7 @@ EPISODES="${EPISODES:-1000}"          # scripted train-object episodes (prefill 
 TEST_EPISODES="${TEST_EPISODES:-100}" # test-object episodes (SRL probes)
 SRL_STEPS="${SRL_STEPS:-3000}"
 SRL_NETWORK="${SRL_NETWORK:-tiny}"
-RL_STEPS="${RL_STEPS:-10000}"
+RL_STEPS="${RL_STEPS:-8000}"
 EVAL_EPISODES="${EVAL_EPISODES:-100}"
 mkdir -p "$OUT"
 export OMP_NUM_THREADS=1
@@ -46,10 +46,11 @@ threads: 1
 eval_every: 500
 checkpoint_every: 500
 YAML
-  # The cpu preset with: warm-up from the prefill, scripted probability decaying over the
+  # The cpu preset with: a warm-up of 4000 transitions (the prefill holds ~6k, so the learner
+  # starts with ~2k updates on stored data), scripted probability decaying over the
   # first 2/3 of the updates, the paper's protocol (10 trials per 50 attempts).
   cat > "$OUT/rl.yaml" <<YAML
-warmup: 1000
+warmup: 4000
 scripted_horizon: $((RL_STEPS * 2 / 3))
 checkpoint_every: 2000
 log_every: 250

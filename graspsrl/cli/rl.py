@@ -207,5 +207,23 @@ def plot_cmd(
     console.print(f"[green]wrote[/] {path}")
 
 
+@rl_app.command("diagnose")
+def diagnose_cmd(
+    run: Path = typer.Argument(..., help="RL run directory (variant frozen) with a checkpoint."),
+    max_rows: int = typer.Option(5000, "--max-rows", help="Newest rows per replay group."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
+) -> None:
+    """The critic's Q on successful, failed and other replay transitions, and the actor's."""
+    from graspsrl.rl.diagnose import critic_diagnostics
+
+    result = critic_diagnostics(run, max_rows=max_rows)
+    if as_json:
+        print_json(result)
+        return
+    for name, g in result["groups"].items():
+        q = "–" if g["q_mean"] is None else f"{g['q_mean']:+.3f} ± {g['q_std']:.3f}"
+        console.print(f"{name:16s} {g['count']:7d} transitions, Q {q}", highlight=False)
+
+
 def register(app: typer.Typer) -> None:
     app.add_typer(rl_app, name="rl")
