@@ -213,6 +213,10 @@ def collect(
         for k, q in enumerate(quotas)
         if q > 0
     ]
+    from graspsrl.datasets.card import write_card
+    from graspsrl.datasets.writer import name_shards
+
+    name_shards(path, [schema.shard_name(int(p["worker"])) for p in payloads])  # before writers
     t0 = time.perf_counter()
     successes = steps = done = 0
     if payloads:
@@ -223,6 +227,7 @@ def collect(
                 steps += int(msg["steps"])
                 if on_episode is not None:
                     on_episode(msg)
+    write_card(path)
     return CollectResult(
         path=str(path),
         episodes=before + done,

@@ -10,6 +10,11 @@ from graspsrl.datasets.reader import GraspDataset, open_dataset
 
 
 def _disk_bytes(ds: GraspDataset, names: tuple[str, ...]) -> int:
+    """From the shards' own records (format 1.2: no listing, the same over HTTP or in a
+    pack); older shards are measured on disk."""
+    recorded = [ds.shard_bytes(shard, names) for shard in ds.shards]
+    if all(b is not None for b in recorded):
+        return sum(int(b or 0) for b in recorded)
     import fsspec
 
     url = ds.url if "://" in ds.url else f"file://{__import__('os').path.abspath(ds.url)}"

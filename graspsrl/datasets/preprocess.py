@@ -222,6 +222,9 @@ def preprocess(
                 frames += sum(lengths[(shard, e)] + 1 for e in range(lo, hi))
                 if on_block is not None:
                     on_block(done_eps, total)
+    from graspsrl.datasets.card import write_card
+
+    write_card(data)  # the levels present changed
     return PreprocessResult(done_eps, frames, time.perf_counter() - t0, cfg.levels)
 
 

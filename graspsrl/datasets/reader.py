@@ -58,13 +58,18 @@ class Transition(NamedTuple):
 
 def _open_root(url: str | Path) -> zarr.Group:
     text = str(url)
-    if "://" not in text:
+    if "://" not in text and text.endswith(".zip") and Path(text).is_file():
+        try:  # a one-file pack (graspsrl pack): read in place through Zarr's zip store
+            store: Any = zarr.storage.ZipStore(text, mode="r", read_only=True)
+        except Exception as exc:  # noqa: BLE001 - not a zip: one line
+            raise DatasetError(f"{text} is not a graspsrl pack ({type(exc).__name__})") from None
+    elif "://" not in text:
         p = Path(text)
         if not p.exists():
             raise DatasetError(f"dataset not found: {p}")
         if not (p / "zarr.json").is_file():
             raise DatasetError(f"{p} is not a graspsrl dataset (no zarr.json)")
-        store: Any = zarr.storage.LocalStore(str(p), read_only=True)
+        store = zarr.storage.LocalStore(str(p), read_only=True)
     else:
         try:
             store = zarr.storage.FsspecStore.from_url(text, read_only=True)
@@ -106,8 +111,11 @@ class GraspDataset:
             raise DatasetError(f"{self.url} has no shards group") from None
         assert isinstance(shards_group, zarr.Group)
         self._shards: dict[str, zarr.Group] = {}
-        for name in sorted(k for k, _ in shards_group.groups()):
-            g = shards_group[name]
+        for name in self._shard_names(shards_group):
+            try:
+                g = shards_group[name]
+            except KeyError:
+                continue  # named in the manifest, but its writer never created it
             assert isinstance(g, zarr.Group)
             if schema.SHARD_KEY not in g.attrs:
                 continue  # a group whose writer died while creating it: nothing committed
@@ -115,6 +123,45 @@ class GraspDataset:
         self.episodes: list[EpisodeRecord] = self._load_episodes()
         self._starts = [e.start for e in self.episodes]
         self.num_frames = sum(e.length + 1 for e in self.episodes)
+
+    def _shard_names(self, shards_group: zarr.Group) -> list[str]:
+        """The manifest's shard names (1.2), else a directory listing (older formats)."""
+        names = self.meta.get(schema.MANIFEST)
+        if isinstance(names, list):
+            return sorted(str(n) for n in names)
+        try:
+            return sorted(k for k, _ in shards_group.groups())
+        except Exception as exc:  # noqa: BLE001 - e.g. HTTP servers refuse listings
+            raise DatasetError(
+                f"{self.url} has no shard manifest (format < 1.2) and its shards cannot be "
+                f"listed ({type(exc).__name__}); open a local copy"
+            ) from None
+
+    def read_file(self, key: str) -> bytes | None:
+        """The bytes of store object ``key`` (e.g. ``README.md``), None when absent."""
+        from zarr.core.buffer import default_buffer_prototype
+        from zarr.core.sync import sync
+
+        try:
+            buf = sync(self.root.store.get(key, prototype=default_buffer_prototype()))
+        except Exception:  # noqa: BLE001 - unreachable counts as absent
+            return None
+        return None if buf is None else buf.to_bytes()
+
+    def shard_bytes(self, shard: str, names: Sequence[str]) -> int | None:
+        """Bytes on disk of ``names`` over the shard's committed slots, from its record
+        (None for shards written before 1.2, which did not record them)."""
+        record = self.shard_info(shard).get("bytes")
+        if not isinstance(record, dict):
+            return None
+        return sum(int(record.get(n, 0)) for n in names)
+
+    def level_info(self, name: str) -> dict[str, Any]:
+        """``levels/<name>``'s recorded parameters (level, size, margin) of the first shard."""
+        self._require_level(name)
+        arr = next(iter(self._shards.values()))[f"levels/{name}"]
+        info = dict(arr.attrs.get(schema.LEVEL_KEY, {}))  # type: ignore[arg-type]
+        return {k: info.get(k) for k in ("level", "size", "margin")}
 
     # -- metadata ---------------------------------------------------------------------
     @property
@@ -184,17 +231,20 @@ class GraspDataset:
     @cached_property
     def levels(self) -> tuple[str, ...]:
         """Levels materialized for every committed episode of every shard."""
+        from graspsrl.datasets.disentangle import LEVELS
+
         names: set[str] | None = None
         for name, g in self._shards.items():
             have: set[str] = set()
             n = self.shard_info(name)["committed"]
-            if "levels" in g:
-                lv = g["levels"]
-                assert isinstance(lv, zarr.Group)
-                for k, arr in lv.arrays():
-                    info = arr.attrs.get(schema.LEVEL_KEY, {})
-                    if isinstance(info, dict) and int(info.get("episodes", 0)) >= n:
-                        have.add(k)
+            for k in LEVELS:  # looked up by name: no directory listing
+                try:
+                    arr = g[f"levels/{k}"]
+                except KeyError:
+                    continue
+                info = arr.attrs.get(schema.LEVEL_KEY, {})
+                if isinstance(info, dict) and int(info.get("episodes", 0)) >= n:
+                    have.add(k)
             names = have if names is None else names & have
         return tuple(sorted(names or ()))
 

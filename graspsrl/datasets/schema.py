@@ -1,10 +1,13 @@
-"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.1``.
+"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.2``.
 
 ```
 DATA/                                   root group; attrs["graspsrl"] = DatasetMeta (JSON)
+│                                       meta["shards"] = ["w000", …]: the manifest (1.2)
+├── README.md, sheet.png                the dataset card and its contact sheet (1.2)
 └── shards/
     └── w000/                           one group per writer, written by that writer only
-        │  attrs["graspsrl_shard"] = {"worker", "seed", "committed": E, "slot_frames": S}
+        │  attrs["graspsrl_shard"] = {"worker", "seed", "committed": E, "slot_frames": S,
+        │                             "bytes": {array: bytes of its E committed slots}}
         ├── rgb        (N,H,W,3) uint8  chunks (1,H,W,3), shards (S,H,W,3)   N = slots·S
         ├── mask       (N,H,W)   int16  body id per pixel (-1 background)
         ├── state      (N,2)  float32   (gripper open flag, gripper height [m])
@@ -41,6 +44,13 @@ only and are format 1.0.
 - 1.0: the first layout.
 - 1.1: ``truth/held_id`` (which body the gripper holds on every frame), so that level-0
   runs can relabel stored episodes with the paper's any-object success.
+- 1.2: what a reader needs without directory listings (static HTTP servers, hubs): the
+  root's ``shards`` manifest names the shard groups (written by the driver before any
+  writer starts, so it never races a writer), and each shard's own record carries the
+  ``bytes`` on disk of its committed slots (updated in the same atomic commit write);
+  level arrays are found by name (``levels/L0..L3``). A ``README.md`` dataset card and its
+  ``sheet.png`` sit at the root, generated from the store (:mod:`graspsrl.datasets.card`).
+  Older datasets are read by listing their shard groups (local paths only).
 """
 
 from __future__ import annotations
@@ -50,12 +60,16 @@ from typing import Any
 SCHEMA_VERSION = 1
 """The format's major version (the root attrs' ``schema_version``, kept for 1.0 readers)."""
 FORMAT_NAME = "graspsrl.dataset"
-FORMAT_VERSION = (1, 1)
+FORMAT_VERSION = (1, 2)
 FORMAT = f"{FORMAT_NAME}/{FORMAT_VERSION[0]}.{FORMAT_VERSION[1]}"
 META_KEY = "graspsrl"
 SHARD_KEY = "graspsrl_shard"
 LEVEL_KEY = "graspsrl_level"
 SHARDS = "shards"
+MANIFEST = "shards"
+"""Root-meta key of the shard manifest (a sorted list of shard group names), since 1.2."""
+CARD = "README.md"
+SHEET = "sheet.png"
 
 # Frame arrays: name -> (dtype, trailing shape builder, dimension names)
 FRAME_ARRAYS = ("rgb", "mask", "state", "action", "reward", "done", "target")
@@ -121,6 +135,13 @@ def frame_layout(
 
 def shard_name(worker: int) -> str:
     return f"w{worker:03d}"
+
+
+def slot_key(arr: Any, slot: int) -> str:
+    """Store key of the object holding episode slot ``slot`` of frame/level array ``arr``
+    (one Zarr shard, or one chunk for the small arrays), e.g. ``shards/w000/rgb/c/3/0/0/0``."""
+    coords = (slot,) + (0,) * (len(arr.shape) - 1)
+    return f"{arr.path}/{arr.metadata.encode_chunk_key(coords)}"
 
 
 def array(group: Any, key: str) -> Any:

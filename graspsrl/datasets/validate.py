@@ -115,6 +115,9 @@ def validate(url: str) -> dict[str, Any]:
             problems.append(f"root attrs: missing {key!r}")
     for name in ds.shards:
         _check_shard(ds, name, problems)
+    from graspsrl.datasets.card import check_card
+
+    problems += check_card(ds)
     return {
         "ok": not problems,
         "episodes": len(ds.episodes),

@@ -131,6 +131,24 @@ def create_dataset(path: str | Path, meta: dict[str, Any], *, overwrite: bool = 
     os.replace(tmp, p)
 
 
+def name_shards(path: str | Path, names: list[str]) -> None:
+    """Add ``names`` to the root's shard manifest (and any group already on disk).
+
+    Only a driver calls this, before it starts the writers of those shards: the root attrs
+    have one writer, each shard's record has its own. A named shard that was never created
+    (its writer died first) is skipped by readers.
+    """
+    root = zarr.open_group(zarr.storage.LocalStore(str(path)), mode="r+")
+    meta = schema.attrs(root, schema.META_KEY)
+    shards = root[schema.SHARDS]
+    assert isinstance(shards, zarr.Group)
+    have = set(meta.get(schema.MANIFEST) or ()) | {k for k, _ in shards.groups()}
+    want = sorted(have | set(names))
+    if meta.get(schema.MANIFEST) != want:
+        meta[schema.MANIFEST] = want
+        root.attrs[schema.META_KEY] = meta
+
+
 class ShardWriter:
     """Appends committed episodes to ``shards/wKKK`` of a local dataset.
 
@@ -152,6 +170,7 @@ class ShardWriter:
     ) -> None:
         self.slot_frames = slot_frames
         self.max_objects = max_objects
+        self.path = Path(path)
         root = zarr.open_group(zarr.storage.LocalStore(str(path)), mode="r+")
         shards = root[schema.SHARDS]
         assert isinstance(shards, zarr.Group)
@@ -176,6 +195,7 @@ class ShardWriter:
                 "seed": seed,
                 "committed": 0,
                 "slot_frames": slot_frames,
+                "bytes": {k: 0 for k in schema.ALL_FRAME_ARRAYS},
             }
         self.name = name
         missing = [k for k in schema.ALL_FRAME_ARRAYS if k not in self.group]
@@ -189,6 +209,19 @@ class ShardWriter:
             k: schema.array(self.group, f"episodes/{k}")
             for k in (*schema.EPISODE_FIELDS, "objects")
         }
+        info = schema.attrs(self.group, schema.SHARD_KEY)
+        self._bytes = info.get("bytes") or self._slot_bytes(range(self.committed))
+
+    def _slot_bytes(self, slots: range) -> dict[str, int]:
+        """Bytes on disk of the frame arrays' objects of ``slots`` (absent objects: 0)."""
+        out = {}
+        for name, arr in self._arrays.items():
+            total = 0
+            for e in slots:
+                f = self.path / schema.slot_key(arr, e)
+                total += f.stat().st_size if f.is_file() else 0
+            out[name] = total
+        return out
 
     def _create_arrays(self, height: int, width: int, clevel: int) -> None:
         s = self.slot_frames
@@ -268,7 +301,10 @@ class ShardWriter:
             self._table[name][e] = value
         self._table["objects"][e] = objects
         self.committed = e + 1
+        added = self._slot_bytes(range(e, e + 1))
+        self._bytes = {k: int(self._bytes.get(k, 0)) + v for k, v in added.items()}
         info = schema.attrs(self.group, schema.SHARD_KEY)
         info["committed"] = self.committed
+        info["bytes"] = self._bytes
         self.group.attrs[schema.SHARD_KEY] = info  # the commit record: one atomic file write
         return e
