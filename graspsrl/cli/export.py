@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import typer
@@ -12,6 +15,28 @@ export_app = typer.Typer(
     help="Write episodes in formats other tools read: LeRobot, robomimic HDF5.",
     no_args_is_help=True,
 )
+
+
+@contextlib.contextmanager
+def _subset(src: str, episodes: str | None, success_only: bool) -> Iterator[str]:
+    """``src``, or (with ``--episodes``/``--success-only``) a temporary subset of it made by
+    :func:`graspsrl.datasets.merge.merge` (slots copied, provenance in its root attrs)."""
+    if episodes is None and not success_only:
+        yield src
+        return
+    from graspsrl.datasets.export_lerobot import open_source
+    from graspsrl.datasets.merge import merge, parse_range
+
+    rng = parse_range(episodes)
+    url = open_source(src).url
+    with tempfile.TemporaryDirectory(prefix="graspsrl-subset-") as tmp:
+        out = Path(tmp) / "subset"
+        merge([url], out, episodes=rng, success_only=success_only)
+        yield str(out)
+
+
+_EPISODES_HELP = "LO:HI: export only these episodes (e.g. 0:100)."
+_SUCCESS_HELP = "Export only successful episodes."
 
 
 def _levels(text: str | None) -> tuple[str, ...]:
@@ -35,6 +60,8 @@ def lerobot_cmd(
     terminal_frame: bool = typer.Option(
         False, "--terminal-frame", help="Also emit each episode's final observation x_T."
     ),
+    episodes: str = typer.Option(None, "--episodes", help=_EPISODES_HELP),
+    success_only: bool = typer.Option(False, "--success-only", help=_SUCCESS_HELP),
 ) -> None:
     """Export a dataset (or an RL run's episodes) as a LeRobot dataset, written by lerobot."""
     from graspsrl.datasets.export_lerobot import LeRobotExportConfig, export_lerobot
@@ -53,7 +80,8 @@ def lerobot_cmd(
         def on_episode(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        r = export_lerobot(cfg, src, out, on_episode=on_episode)
+        with _subset(src, episodes, success_only) as chosen:
+            r = export_lerobot(cfg, chosen, out, on_episode=on_episode)
     rate = r.frames / r.seconds if r.seconds > 0 else 0.0
     console.print(
         f"[green]exported[/] {r.episodes} episodes, {r.frames} frames ({rate:.1f} frames/s) "
@@ -69,6 +97,8 @@ def hdf5_cmd(
     levels: str = typer.Option(None, "--levels", help="Levels to include (default: all made)."),
     compression: str = typer.Option("gzip", "--compression", help="gzip, lzf or none."),
     valid_fraction: float = typer.Option(0.1, "--valid-fraction", help="Share in mask/valid."),
+    episodes: str = typer.Option(None, "--episodes", help=_EPISODES_HELP),
+    success_only: bool = typer.Option(False, "--success-only", help=_SUCCESS_HELP),
 ) -> None:
     """Export a dataset in robomimic's HDF5 layout (data/demo_i, mask/train|valid)."""
     from graspsrl.datasets.export_hdf5 import HDF5ExportConfig, export_hdf5
@@ -84,7 +114,8 @@ def hdf5_cmd(
         def on_episode(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        r = export_hdf5(cfg, data, out, on_episode=on_episode)
+        with _subset(data, episodes, success_only) as chosen:
+            r = export_hdf5(cfg, chosen, out, on_episode=on_episode)
     rate = r.samples / r.seconds if r.seconds > 0 else 0.0
     console.print(
         f"[green]exported[/] {r.demos} demos, {r.samples} samples ({rate:.1f} samples/s), "

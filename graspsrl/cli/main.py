@@ -24,6 +24,7 @@ STAGES = (
     "graspsrl.cli.srl",
     "graspsrl.cli.rl",
     "graspsrl.cli.export",
+    "graspsrl.cli.share",
     "graspsrl.cli.pipeline",
 )
 

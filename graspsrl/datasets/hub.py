@@ -1,0 +1,135 @@
+"""``push(data, repo_id)``: upload a dataset, or its one-file pack, to a Hugging Face dataset
+repository with ``huggingface_hub``'s ``upload_folder`` / ``upload_file``.
+
+- The store as is (default): the directory's files at the repository root, so the card
+  (``README.md``) is the repository's card and the dataset opens in place through fsspec:
+  ``open_dataset("hf://datasets/USER/NAME")`` (huggingface_hub's ``HfFileSystem``; no
+  directory listing is needed, the root's shard manifest names the shards).
+- ``pack=True`` (or a ``.zip`` given as ``data``): ``NAME.zip`` and ``NAME.zip.sha256``,
+  with the card and its sheet beside them at the root (the card cannot hold the pack's
+  hash, the sidecar does). One file per dataset: the answer to hubs' files-per-folder
+  limits. Download it (``hf_hub_download``) and ``open_dataset("NAME.zip")``.
+
+``dry_run=True`` lists what would be uploaded and touches no network.
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from graspsrl.datasets import schema
+from graspsrl.errors import DatasetError, GraspSRLError
+
+_REPO_ID = re.compile(r"^[A-Za-z0-9][\w.-]*/[\w.-]+$")
+
+
+@dataclass
+class PushPlan:
+    repo_id: str
+    files: list[tuple[str, int]]  # (path in repo, bytes)
+    mode: str  # "folder" or "pack"
+    uploaded: bool = False
+    url: str | None = None
+
+    @property
+    def bytes(self) -> int:
+        return sum(n for _, n in self.files)
+
+
+def _folder_files(src: Path) -> list[tuple[str, int]]:
+    from graspsrl.datasets.pack import _members
+
+    return [(f.relative_to(src).as_posix(), f.stat().st_size) for f in _members(src)]
+
+
+def _card_from_pack(zpath: Path, into: Path) -> list[Path]:
+    out = []
+    with zipfile.ZipFile(zpath) as z:
+        for name in (schema.CARD, schema.SHEET):
+            if name in z.namelist():
+                (into / name).write_bytes(z.read(name))
+                out.append(into / name)
+    return out
+
+
+def push(
+    data: str | Path,
+    repo_id: str,
+    *,
+    pack: bool = False,
+    dry_run: bool = False,
+    private: bool = False,
+    token: str | None = None,
+) -> PushPlan:
+    """Upload local dataset (or pack) ``data`` to dataset repo ``repo_id`` (see module doc)."""
+    from graspsrl.datasets.reader import open_dataset
+
+    if not _REPO_ID.match(repo_id):
+        raise DatasetError(f"--repo-id must look like user/name, got {repo_id!r}")
+    src = Path(data)
+    if "://" in str(data) or not src.exists():
+        raise DatasetError(f"push needs a local dataset directory or .zip pack, got {data}")
+    open_dataset(src)  # a dataset we can read, card and all
+    is_pack = src.is_file() and src.suffix == ".zip"
+    if not is_pack and not pack:
+        plan = PushPlan(repo_id, _folder_files(src), "folder")
+        return plan if dry_run else _upload(plan, src, None, private, token)
+    with tempfile.TemporaryDirectory(prefix="graspsrl-push-") as tmp:
+        if is_pack:
+            from graspsrl.datasets.pack import verify
+
+            verify(src)  # the sidecar must be there and match
+            zpath = src
+        elif dry_run:
+            files = [(f"{src.name}.zip", sum(n for _, n in _folder_files(src))),
+                     (f"{src.name}.zip.sha256", 64 + 3 + len(src.name) + 4)]  # fmt: skip
+            card = [(n, (src / n).stat().st_size) for n in (schema.CARD, schema.SHEET)
+                    if (src / n).is_file()]  # fmt: skip
+            return PushPlan(repo_id, card + files, "pack")
+        else:
+            from graspsrl.datasets.pack import pack as make_pack
+
+            zpath = make_pack(src, Path(tmp) / f"{src.name}.zip").out
+        side = zpath.with_name(zpath.name + ".sha256")
+        extra = _card_from_pack(zpath, Path(tmp))
+        files = [(p.name, p.stat().st_size) for p in (*extra, zpath, side)]
+        plan = PushPlan(repo_id, files, "pack")
+        if dry_run:
+            return plan
+        return _upload(plan, None, [*extra, zpath, side], private, token)
+
+
+def _upload(
+    plan: PushPlan, folder: Path | None, files: list[Path] | None, private: bool, token: str | None
+) -> PushPlan:
+    try:
+        from huggingface_hub import HfApi
+
+        api = HfApi(token=token)
+        api.create_repo(plan.repo_id, repo_type="dataset", exist_ok=True, private=private)
+        msg = f"graspsrl push ({plan.mode})"
+        if folder is not None:
+            info = api.upload_folder(
+                folder_path=str(folder), repo_id=plan.repo_id, repo_type="dataset",
+                commit_message=msg, ignore_patterns=[".*", "**/.*"],
+            )  # fmt: skip
+        else:
+            for f in files or []:
+                info = api.upload_file(
+                    path_or_fileobj=str(f), path_in_repo=f.name, repo_id=plan.repo_id,
+                    repo_type="dataset", commit_message=msg,
+                )  # fmt: skip
+    except GraspSRLError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - offline, auth, quota: one line
+        first = (str(exc).splitlines() or [""])[0]
+        raise DatasetError(
+            f"push to {plan.repo_id} failed: {type(exc).__name__}: {first}"
+        ) from None
+    plan.uploaded = True
+    plan.url = str(info)
+    return plan
