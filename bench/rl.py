@@ -4,13 +4,13 @@
 dims), runs a few warm-up updates, then times ``updates`` updates per algorithm — batch
 sampling included, since the learner pays for it too.
 
-**Robot** (``--robot-steps N``, 0 to skip): one :class:`~graspsrl.rl.robot.RLRobot` in the
+**Robot** (``--robot-steps N``, 0 to skip): one :class:`~graspsrl.rl.actors.RLRobot` in the
 world of ``--world-preset`` plays scripted episodes (learner step 0: every episode is
 scripted) and its wall time per step (resets included) is split into physics (substeps),
 render, ``disentangle``, ``encode``, acting and the rest. ``encode`` runs the frozen encoder
 of ``--encoder RUN``, or a freshly initialised one of ``--srl-preset`` (the same cost).
 **Variants** (``--variant-updates N``, 0 to skip): the learners that train the conv
-(:class:`~graspsrl.rl.pixels.PixelLearner`) on an image replay of random uint8 level
+(:class:`~graspsrl.rl.pixel_variants.PixelLearner`) on an image replay of random uint8 level
 tensors — ``interleaved`` (``--variant-model``, default fm_ae: FM+AE+D4PG) and ``pure`` —
 at each conv preset of ``--variant-nets`` (default tiny,cpu), batch ``--variant-batch``
 (default 32), the RL heads of ``--preset``, the default ``actor_trains_encoder``.
@@ -43,8 +43,8 @@ import torch
 
 from graspsrl.collect import ClutterGraspEnv, world_config
 from graspsrl.rl import ALGOS, ImageReplay, Replay, make_learner, rl_config
+from graspsrl.rl.actors import RLRobot
 from graspsrl.rl.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
-from graspsrl.rl.robot import RLRobot
 
 
 def random_replay(n: int, seed: int) -> Replay:
@@ -112,7 +112,7 @@ def variant_throughput(
 ) -> dict[str, object]:
     """Updates/s of the interleaved and pure learners (d4pg) at each conv preset."""
     from graspsrl.datasets import LEVEL_CHANNELS
-    from graspsrl.rl.pixels import EncoderSpec, PixelLearner
+    from graspsrl.rl.pixel_variants import EncoderSpec, PixelLearner
 
     channels = LEVEL_CHANNELS[level]
     replay = random_image_replay(max(2 * batch_size, 64), channels, seed=0)

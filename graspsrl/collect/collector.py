@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from graspsrl.collect.config import WorldConfig, world_config
-from graspsrl.collect.pool import BACKENDS, Pool
 from graspsrl.config import from_dict, require, to_dict
+from graspsrl.core.pool import BACKENDS, Pool
 from graspsrl.datasets import schema
 from graspsrl.datasets.recorder import EpisodeRecorder
 from graspsrl.datasets.writer import EpisodeData, ShardWriter, create_dataset, is_dataset

@@ -43,8 +43,8 @@ import pybullet as p
 from gymnasium import spaces
 
 from graspsrl.collect import world
+from graspsrl.collect.arm import FINGER_MAX_OPENING, HOME_JOINTS, PEDESTAL_HEIGHT, Robot
 from graspsrl.collect.config import WorldConfig, world_config
-from graspsrl.collect.robot import FINGER_MAX_OPENING, HOME_JOINTS, PEDESTAL_HEIGHT, Robot
 
 TIME_STEP = 1.0 / 240.0
 """Physics substep [s]."""

@@ -7,7 +7,6 @@ reproducible from ``seed``.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -16,6 +15,7 @@ from graspsrl.collect.config import WorldConfig
 from graspsrl.collect.env import ClutterGraspEnv
 from graspsrl.collect.scripted import ScriptedPolicy
 from graspsrl.config import require
+from graspsrl.core.stats import wilson_interval as wilson_interval  # re-export
 
 POLICIES = ("scripted",)
 
@@ -75,17 +75,6 @@ class RolloutStats:
             "collisions": self.collisions,
             "respawns": self.respawns,
         }
-
-
-def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (95 % for the default ``z``)."""
-    if trials <= 0:
-        return (0.0, 1.0)
-    phat = successes / trials
-    denom = 1.0 + z * z / trials
-    centre = (phat + z * z / (2 * trials)) / denom
-    half = z * math.sqrt(phat * (1 - phat) / trials + z * z / (4 * trials * trials)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def rollout(

@@ -68,10 +68,8 @@ from typing import NamedTuple, TypeGuard
 import cv2
 import numpy as np
 
+from graspsrl.core.levels import LEVELS as LEVELS  # re-export: one definition
 from graspsrl.errors import ConfigError
-
-LEVELS = ("L0", "L1", "L2", "L3")
-"""The level names, least to most disentangled."""
 
 LEVEL_CHANNELS = {"L0": 3, "L1": 3, "L2": 6, "L3": 12}
 """Channels of each level's ``(C,size,size)`` tensor."""

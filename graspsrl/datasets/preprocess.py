@@ -25,8 +25,8 @@ import numpy as np
 import zarr
 from zarr.codecs import BloscCodec
 
-from graspsrl.collect.pool import Pool
 from graspsrl.config import require
+from graspsrl.core.pool import Pool
 from graspsrl.datasets import schema
 from graspsrl.datasets.disentangle import LEVEL_CHANNELS, LEVELS, disentangle_many
 from graspsrl.errors import DatasetError

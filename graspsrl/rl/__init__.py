@@ -5,12 +5,14 @@ critics), :mod:`~graspsrl.rl.distributional` (the categorical projection),
 :mod:`~graspsrl.rl.learning` (one SGD step, targets, checkpoints),
 :mod:`~graspsrl.rl.replay` (ring buffers of latent or image transitions),
 :mod:`~graspsrl.rl.acting` (actor policy, noise, scripted-policy schedule) and
-:mod:`~graspsrl.rl.pixels` (``--variant interleaved|pure``: the conv trained online with
+:mod:`~graspsrl.rl.pixel_variants` (``--variant interleaved|pure``: the conv trained online with
 the RL losses, plus L_SRL when interleaved; lazy, it imports the SRL stage). The loop wires
-them: :mod:`~graspsrl.rl.robot` (one robot's worker function), :func:`train` (K robots, one
-replay, one learner, the paper's evaluation protocol), :func:`evaluate` (test objects) and
-:func:`plot_runs` (success curves). Those three import the pybullet world, so they load
-lazily: ``import graspsrl.rl`` stays light.
+them along Acme's seams: :mod:`~graspsrl.rl.actors` (one robot's worker function),
+:mod:`~graspsrl.rl.adder` (episode → replay), :mod:`~graspsrl.rl.learner_loop` (updates,
+logs, checkpoints), :mod:`~graspsrl.rl.driver` (:func:`train`: K robots, one replay, one
+learner, the paper's evaluation protocol; re-exported by :mod:`graspsrl.rl.train`),
+:func:`evaluate` (test objects) and :func:`plot_runs` (success curves). Those three import
+the pybullet world, so they load lazily: ``import graspsrl.rl`` stays light.
 """
 
 from __future__ import annotations
@@ -74,11 +76,11 @@ _LAZY = {
     "evaluate": "graspsrl.rl.evaluate",
     "EvalResult": "graspsrl.rl.evaluate",
     "plot_runs": "graspsrl.rl.plot",
-    "EncoderSpec": "graspsrl.rl.pixels",
-    "PixelLearner": "graspsrl.rl.pixels",
-    "PixelPolicy": "graspsrl.rl.pixels",
-    "load_pixel_learner": "graspsrl.rl.pixels",
-    "make_pixel_learner": "graspsrl.rl.pixels",
+    "EncoderSpec": "graspsrl.rl.pixel_variants",
+    "PixelLearner": "graspsrl.rl.pixel_variants",
+    "PixelPolicy": "graspsrl.rl.pixel_variants",
+    "load_pixel_learner": "graspsrl.rl.pixel_variants",
+    "make_pixel_learner": "graspsrl.rl.pixel_variants",
 }
 
 

@@ -1,9 +1,9 @@
 """One RL robot: env → ``disentangle`` → frozen encoder → latent → transitions.
 
 In the variants that train the encoder (``interleaved``, ``pure``; see
-:mod:`graspsrl.rl.pixels`) the robot sends the level images themselves — transitions
+:mod:`graspsrl.rl.pixel_variants`) the robot sends the level images themselves — transitions
 ``(obs, state, action, reward, discount, next_obs, next_state)`` with uint8 ``obs`` — and
-acts with a :class:`~graspsrl.rl.pixels.PixelPolicy` (the learner's conv + actor, both
+acts with a :class:`~graspsrl.rl.pixel_variants.PixelPolicy` (the learner's conv + actor, both
 refreshed with every weight message).
 
 A robot owns a training world (train objects, the bin persists across episodes as in the
@@ -15,7 +15,7 @@ step becomes one replay transition; the terminal step (grasp attempt, collision,
 has discount 0.
 
 :func:`run_robot` is the worker function a backend runs
-(``target(index, payload, outbox, inbox)``, see :mod:`graspsrl.collect.pool`): it plays
+(``target(index, payload, outbox, inbox)``, see :mod:`graspsrl.core.pool`): it plays
 episodes until it reads ``{"event": "stop"}``. Messages it sends::
 
     {"event": "want_weights", "worker"}                       ask for the newest actor
@@ -56,7 +56,7 @@ from graspsrl.errors import ConfigError
 from graspsrl.rl.acting import ActorPolicy, use_scripted
 from graspsrl.rl.config import RLConfig
 from graspsrl.rl.encoders import Observer, Timings, TruthObserver, make_observer
-from graspsrl.rl.pixels import EncoderSpec, PixelPolicy
+from graspsrl.rl.pixel_variants import EncoderSpec, PixelPolicy
 
 Obs = dict[str, np.ndarray]
 Info = dict[str, Any]
@@ -326,11 +326,11 @@ def load_policy(
 
     ``frozen`` checkpoints give an :class:`ActorPolicy` and the frozen encoder of
     ``encoder_run`` (for :class:`Observer`); pixel-variant checkpoints a
-    :class:`~graspsrl.rl.pixels.PixelPolicy` holding the trained conv, and ``None`` (the
+    :class:`~graspsrl.rl.pixel_variants.PixelPolicy` holding the trained conv, and ``None`` (the
     observer then passes the level image through).
     """
     from graspsrl.rl.learning import PIXEL_FORMAT, load_learner, read_checkpoint
-    from graspsrl.rl.pixels import load_pixel_learner
+    from graspsrl.rl.pixel_variants import load_pixel_learner
 
     path = Path(checkpoint)
     _, meta = read_checkpoint(path)

@@ -15,6 +15,7 @@ n-step TD target — without any change to the learner.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -50,3 +51,21 @@ def n_step_transitions(
         if key.startswith("next_"):
             out[key] = out[key][last]
     return out
+
+
+class NStepAdder:
+    """Episode → replay (Acme's ``Adder``): :func:`n_step_transitions`, then ``extend``."""
+
+    def __init__(self, replay: Any, *, n_step: int, gamma: float) -> None:
+        if n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {n_step}")
+        self.replay = replay
+        """Anything with ``extend(fields)``: :class:`~graspsrl.rl.replay.RingReplay`."""
+        self.n_step = n_step
+        self.gamma = gamma
+
+    def add_episode(self, transitions: Mapping[str, np.ndarray]) -> int:
+        """Insert one episode's one-step transitions (N rows, in order); returns N."""
+        rows = n_step_transitions(transitions, self.n_step, self.gamma)
+        self.replay.extend(rows)
+        return len(rows["reward"]) if rows else 0

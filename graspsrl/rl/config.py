@@ -33,7 +33,7 @@ Choices where the paper is silent (each also in the field's docstring):
 - **Schedule horizon.** ``paper``: the scripted probability reaches 0.05 after 100k of
   the 300k updates (a third of the run); ``cpu``: 10k of 20k.
 
-The two variants that train the encoder (:mod:`graspsrl.rl.pixels`, paper Eq. 10 and
+The two variants that train the encoder (:mod:`graspsrl.rl.pixel_variants`, paper Eq. 10 and
 Fig. 5(f)) replay level images instead of latents. Their fields:
 
 - ``srl_weight_actor`` / ``srl_weight_critic``: the paper's w_a = w_c = 1.
@@ -56,10 +56,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from graspsrl.config import PRESETS, check_preset, require
+from graspsrl.core.levels import LEVELS as LEVELS  # re-export: one definition
 
 ALGOS = ("d4pg", "ddpg")
 VARIANTS = ("frozen", "interleaved", "pure")
-LEVELS = ("L0", "L1", "L2", "L3")
 
 #: The task's reward and horizon (the paper's MDP paragraph).
 STEP_REWARD = -0.05

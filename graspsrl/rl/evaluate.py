@@ -33,8 +33,8 @@ from graspsrl.collect.scripted import NOISE_STD
 from graspsrl.config import from_dict, require
 from graspsrl.datasets.recorder import EpisodeRecorder
 from graspsrl.datasets.writer import ShardWriter, create_dataset
+from graspsrl.rl.actors import play_episode
 from graspsrl.rl.encoders import Timings
-from graspsrl.rl.robot import play_episode
 from graspsrl.rl.train import CHECKPOINT_DIR, read_run_config
 
 POLICIES = ("actor", "scripted", "scripted-clean")
@@ -67,7 +67,7 @@ class EvalResult:
     seed: int = 0
 
     def to_json(self) -> dict[str, Any]:
-        from graspsrl.collect.rollout import wilson_interval
+        from graspsrl.core.stats import wilson_interval
 
         n = self.stats.episodes
         return {
@@ -125,7 +125,7 @@ def evaluate(
     ``graspsrl export lerobot RUN`` and ``graspsrl view`` read. See the module doc for
     ``paired``.
     """
-    from graspsrl.rl.robot import load_acting, outcomes
+    from graspsrl.rl.actors import load_acting, outcomes
 
     require(episodes >= 1, f"episodes must be >= 1, got {episodes}")
     require(policy in POLICIES, f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")

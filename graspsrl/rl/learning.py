@@ -31,10 +31,16 @@ from typing import Any, ClassVar, Protocol
 
 import torch
 import torch.nn.functional as F
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 from torch import nn
 
 from graspsrl.config import from_dict, to_dict
+from graspsrl.core.checkpoint import (
+    load_optimizer_state,
+    optimizer_state,
+    save_safetensors_atomic,
+)
+from graspsrl.core.files import write_json_atomic
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl.config import RLConfig
 from graspsrl.rl.distributional import project_distribution
@@ -53,7 +59,7 @@ WEIGHTS_FILE = "learner.safetensors"
 META_FILE = "learner.json"
 LEARNER_FORMAT = "graspsrl.learner/1"
 PIXEL_FORMAT = "graspsrl.pixel_learner/1"
-"""Format of the checkpoints of :mod:`graspsrl.rl.pixels` (written with the same files)."""
+"""Format of the checkpoints of :mod:`graspsrl.rl.pixel_variants` (written with the same files)."""
 _NETWORKS = ("actor", "critic", "target_actor", "target_critic")
 _OPTIMIZERS = ("actor_opt", "critic_opt")
 
@@ -149,7 +155,7 @@ class ActorCriticLearner:
         metrics = {"critic_loss": critic_loss, "actor_loss": actor_loss, **metrics}
         return {k: float(v) for k, v in metrics.items()}
 
-    # The three parts of an update, also driven by the pixel learners (graspsrl.rl.pixels),
+    # The three parts of an update, also driven by the pixel learners (graspsrl.rl.pixel_variants),
     # which compute ``batch.latent`` with a trained encoder and add an auxiliary loss.
 
     def critic_step(
@@ -236,16 +242,9 @@ class ActorCriticLearner:
         for name in _NETWORKS:
             for k, v in getattr(self, name).state_dict().items():
                 tensors[f"{name}.{k}"] = v.detach().to("cpu").contiguous().clone()
-        for name in _OPTIMIZERS:
-            state = getattr(self, name).state_dict()
-            extra: dict[str, dict[str, Any]] = {}
-            for idx, slots in state["state"].items():
-                for slot, value in slots.items():
-                    if torch.is_tensor(value):
-                        tensors[f"{name}.{idx}.{slot}"] = value.detach().to("cpu").contiguous()
-                    else:
-                        extra.setdefault(str(idx), {})[slot] = value
-            meta[name] = {"param_groups": state["param_groups"], "extra": extra}
+        for name in _OPTIMIZERS:  # "<name>/<param>/<slot>": graspsrl.core.checkpoint's scheme
+            optim_tensors, meta[name] = optimizer_state(getattr(self, name), name)
+            tensors.update(optim_tensors)
         return tensors, meta
 
     def load_state_dict(self, tensors: dict[str, torch.Tensor], meta: dict[str, Any]) -> None:
@@ -262,16 +261,8 @@ class ActorCriticLearner:
                 sub = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
                 getattr(self, name).load_state_dict(sub, strict=True)
             for name in _OPTIMIZERS:
-                state: dict[int, dict[str, Any]] = {}
-                for key, value in tensors.items():
-                    owner, _, rest = key.partition(".")
-                    if owner == name:
-                        idx, slot = rest.split(".", 1)
-                        state.setdefault(int(idx), {})[slot] = value
-                for idx, slots in meta[name]["extra"].items():
-                    state.setdefault(int(idx), {}).update(slots)
-                opt_state = {"state": state, "param_groups": meta[name]["param_groups"]}
-                getattr(self, name).load_state_dict(opt_state)
+                saved, opt_tensors = _optimizer_entry(name, tensors, meta[name])
+                load_optimizer_state(getattr(self, name), opt_tensors, saved, name)
         except (RuntimeError, KeyError, ValueError) as exc:
             first = str(exc).strip().splitlines()[0]
             raise ArtifactError(f"checkpoint does not fit this learner: {first}") from None
@@ -306,14 +297,28 @@ def write_checkpoint(
     """``learner.safetensors`` (``tensors``) + ``learner.json`` (``meta``), each atomically."""
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
-    for name, write in (
-        (WEIGHTS_FILE, lambda p: save_file(tensors, str(p))),
-        (META_FILE, lambda p: p.write_text(json.dumps(meta, indent=2))),
-    ):
-        tmp = out / f"{name}.tmp"
-        write(tmp)
-        tmp.replace(out / name)
+    save_safetensors_atomic(out / WEIGHTS_FILE, tensors)
+    write_json_atomic(out / META_FILE, meta)
     return out
+
+
+def _optimizer_entry(
+    name: str, tensors: dict[str, torch.Tensor], saved: dict[str, Any]
+) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    """``(meta, tensors)`` of optimizer ``name`` in the core scheme.
+
+    Checkpoints before the shared scheme keyed ``<name>.<param>.<slot>`` with ``"extra"``
+    scalars; they are translated, so they still resume.
+    """
+    if "extra" not in saved:
+        return saved, tensors
+    head = f"{name}."
+    legacy = {
+        f"{name}/{k[len(head) :].replace('.', '/', 1)}": v
+        for k, v in tensors.items()
+        if k.startswith(head)
+    }
+    return {"param_groups": saved["param_groups"], "scalars": saved["extra"]}, legacy
 
 
 def read_checkpoint(directory: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
@@ -426,7 +431,7 @@ def load_learner(
     if meta.get("format") == PIXEL_FORMAT:
         raise ArtifactError(
             f"{path} holds a {meta.get('variant')!r} learner with its own encoder; "
-            "load it with graspsrl.rl.pixels.load_pixel_learner"
+            "load it with graspsrl.rl.pixel_variants.load_pixel_learner"
         )
     try:
         config = from_dict(RLConfig, meta["config"])

@@ -18,23 +18,41 @@ the observation fields.
 ``discount`` is the environment's: 0.0 on a terminal step (the grasp attempt, or step
 15), 1.0 otherwise; the learner multiplies it by γ.
 
-Persistence: one safetensors file holding the filled rows of every array plus, in its
-metadata, a JSON record of the format, capacity, write cursor, size and the sampling
-generator's state — so a resumed run samples exactly what the uninterrupted one would.
-No pickle: the file format has no code path for it.
+Persistence, incremental (:meth:`RingReplay.save_segments`): the rows are cut into
+fixed-size segments (:data:`SEGMENT_BYTES` of rows each, the last one partial while the
+ring fills), one safetensors file per segment, plus ``index.json`` (format, capacity,
+cursor, size, inserted, the sampling generator's state, the segment size and each
+segment's file, and a random id of the save) written atomically last::
+
+    DIR/
+      index.json                 the commit record: without it, DIR holds no replay
+      seg_000000.safetensors     rows [0, S), every field
+      seg_000001.safetensors     rows [S, 2S) ...
+
+A save writes only the segments whose rows changed since the replay's last save (or
+load); a ring that wraps dirties the segments it overwrites. The unchanged ones are
+hard-linked from the previous checkpoint directory (``previous=``) when its index is the
+one this replay last wrote, so a checkpoint costs the rows added since the last one, and
+each checkpoint directory stays complete on its own. The older single-file format
+(:meth:`RingReplay.save`: every filled row in one safetensors file, the same record in its
+metadata) is still written and read. Either way a resumed run samples exactly what the
+uninterrupted one would. No pickle: neither format has a code path for it.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import uuid
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, ClassVar, NamedTuple, Self
+from typing import Any, ClassVar, Generic, NamedTuple, Self, TypeVar
 
 import numpy as np
 import torch
 from safetensors.numpy import load_file, save_file
 
+from graspsrl.core.files import write_json_atomic
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
 
@@ -42,6 +60,9 @@ _FORMAT = "graspsrl.replay/1"
 _IMAGE_FORMAT = "graspsrl.image_replay/1"
 IMAGE_SIZE = 128
 """Side of a level image (the disentangle contract: (C, 128, 128))."""
+SEGMENT_BYTES = 16 * 2**20
+"""Bytes of rows per segment file (≈ 8000 latent transitions, ≈ 42 L3 image transitions)."""
+INDEX_FILE = "index.json"
 
 
 class Batch(NamedTuple):
@@ -82,11 +103,30 @@ class ImageBatch(NamedTuple):
     """(B, S) gripper state of s_{t+1}."""
 
 
+B = TypeVar("B", bound=tuple[torch.Tensor, ...])
+"""The batch type a replay samples."""
+
 Field = tuple[tuple[int, ...], type]
 """A field's per-transition shape and numpy dtype."""
 
 
-class RingReplay:
+def transition_fields(
+    obs: str, obs_field: Field, *, state_dim: int, action_dim: int
+) -> dict[str, Field]:
+    """The seven fields of a transition whose observation is called ``obs``, in order."""
+    f32 = np.float32
+    return {
+        obs: obs_field,
+        "state": ((state_dim,), f32),
+        "action": ((action_dim,), f32),
+        "reward": ((), f32),
+        "discount": ((), f32),
+        f"next_{obs}": obs_field,
+        "next_state": ((state_dim,), f32),
+    }
+
+
+class RingReplay(Generic[B]):
     """Ring buffer of ``capacity`` transitions with uniform sampling from its own generator.
 
     Subclasses name their fields (``batch_type``) and give each a shape and dtype.
@@ -114,6 +154,10 @@ class RingReplay:
         self._size = 0
         self.inserted = 0
         """Transitions ever inserted (overwritten ones included)."""
+        self.segment_rows = max(1, SEGMENT_BYTES // self.nbytes_per_transition)
+        """Rows per segment file of :meth:`save_segments`."""
+        self._dirty: set[int] = set()  # segments changed since the last save/load
+        self._saved_index: dict[str, Any] | None = None  # the index of that save/load
 
     def __len__(self) -> int:
         return self._size
@@ -162,9 +206,19 @@ class RingReplay:
             arrays = {k: a[-self.capacity :] for k, a in arrays.items()}
         for k, a in arrays.items():
             self._data[k][rows] = a
+        self._dirty.update(np.unique(rows // self.segment_rows).tolist())
         self._cursor = (self._cursor + n) % self.capacity
         self._size = min(self._size + n, self.capacity)
         self.inserted += n
+
+    def add(self, *values: Any, **named: Any) -> None:
+        """:meth:`extend` with the fields as arguments: in ``batch_type``'s order, or by name.
+
+        One transition (each field's shape) or N of them (N, ...).
+        """
+        if len(values) > len(self._fields):
+            raise TypeError(f"replay.add takes {len(self._fields)} fields, got {len(values)}")
+        self.extend({**dict(zip(self._fields, values, strict=False)), **named})
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The filled rows of every field, in storage order: read-only views ``(len, ...)``."""
@@ -175,16 +229,17 @@ class RingReplay:
             out[key] = view
         return out
 
-    def sample(self, batch_size: int) -> Any:
+    def sample(self, batch_size: int) -> B:
         """``batch_size`` transitions drawn uniformly with replacement, as torch tensors."""
         if self._size == 0:
             raise ValueError("replay.sample: the replay is empty")
         idx = self.rng.integers(0, self._size, size=batch_size)  # (B,)
-        return self.batch_type(*(torch.from_numpy(self._data[k][idx]) for k in self._fields))
+        batch: B = self.batch_type(*(torch.from_numpy(self._data[k][idx]) for k in self._fields))
+        return batch
 
-    def save(self, path: str | Path) -> None:
-        """Write the filled rows and the sampling state to one safetensors file."""
-        meta: dict[str, Any] = {
+    def _record(self) -> dict[str, Any]:
+        """The JSON record of both formats: shape of the ring, cursor and sampling state."""
+        return {
             "format": self.format,
             "capacity": self.capacity,
             "warmup": self.warmup,
@@ -193,6 +248,113 @@ class RingReplay:
             "inserted": self.inserted,
             "rng": self.rng.bit_generator.state,
         }
+
+    def _segment_tensors(self, seg: int) -> dict[str, np.ndarray]:
+        lo = seg * self.segment_rows
+        hi = min(lo + self.segment_rows, self._size)
+        return {k: np.ascontiguousarray(a[lo:hi]) for k, a in self._data.items()}
+
+    def save_segments(self, directory: str | Path, *, previous: str | Path | None = None) -> int:
+        """Write the replay into ``directory`` as segments + ``index.json``; see module doc.
+
+        Segments unchanged since this replay's last save are hard-linked from
+        ``previous`` (the directory of that save) when its index is the one this replay
+        wrote; otherwise, or where linking fails, they are written. Returns how many
+        segment files were written (not linked).
+        """
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        segments = -(-self._size // self.segment_rows)  # ceil
+        reusable: dict[int, Path] = {}
+        if previous is not None and self._saved_index is not None:
+            prev = Path(previous)
+            try:
+                prev_index = json.loads((prev / INDEX_FILE).read_text())
+            except (OSError, json.JSONDecodeError):
+                prev_index = None
+            if prev_index == self._saved_index:
+                for seg, name in enumerate(prev_index["segments"]):
+                    if seg not in self._dirty:
+                        reusable[seg] = prev / name
+        names, written = [], 0
+        for seg in range(segments):
+            name = f"seg_{seg:06d}.safetensors"
+            names.append(name)
+            target = out / name
+            target.unlink(missing_ok=True)
+            if seg in reusable:
+                try:
+                    os.link(reusable[seg], target)
+                    continue
+                except OSError:
+                    pass  # another filesystem, no hard links: write it
+            save_file(self._segment_tensors(seg), str(target))
+            written += 1
+        index = {
+            **self._record(),
+            "segment_rows": self.segment_rows,
+            "segments": names,
+            "save_id": uuid.uuid4().hex,  # which save wrote it: equal records, other rows
+        }
+        write_json_atomic(out / INDEX_FILE, index)
+        self._dirty.clear()
+        self._saved_index = json.loads(json.dumps(index))  # as it reads back
+        return written
+
+    @classmethod
+    def load_segments(cls, directory: str | Path) -> Self:
+        """Rebuild a replay written by :meth:`save_segments`; else an ArtifactError."""
+        d = Path(directory)
+        try:
+            index = json.loads((d / INDEX_FILE).read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ArtifactError(f"cannot read replay index {d / INDEX_FILE}: {exc}") from None
+        if not isinstance(index, dict) or index.get("format") != cls.format:
+            raise ArtifactError(f"{d} is not {cls._kind()} directory ({cls.format})")
+        parts: dict[str, list[np.ndarray]] = {}
+        for name in index["segments"]:
+            try:
+                seg = load_file(str(d / name))
+            except Exception as exc:  # noqa: BLE001 - any read error becomes one line
+                raise ArtifactError(f"cannot read replay segment {d / name}: {exc}") from None
+            for k, a in seg.items():
+                parts.setdefault(k, []).append(a)
+        arrays = {k: np.concatenate(v) for k, v in parts.items()}
+        replay = cls._restore(d, arrays, index)
+        replay.segment_rows = int(index["segment_rows"])
+        replay._saved_index = index
+        return replay
+
+    @classmethod
+    def _kind(cls) -> str:
+        return "an image replay" if cls.format == _IMAGE_FORMAT else "a latent replay"
+
+    @classmethod
+    def _restore(cls, source: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Self:
+        """A replay holding ``arrays`` (the filled rows) and the record ``meta``."""
+        if set(arrays) != set(cls.batch_type._fields):
+            raise ArtifactError(f"{source} is not {cls._kind()} ({cls.format})")
+        replay = cls._like(arrays, meta["capacity"], meta["warmup"])
+        size = meta["size"]
+        for k, a in arrays.items():
+            if a.shape[0] != size:
+                raise ArtifactError(
+                    f"replay {source}: {k} has {a.shape[0]} rows, expected {size}"
+                )
+            replay._data[k][:size] = a
+        replay._size, replay._cursor, replay.inserted = size, meta["cursor"], meta["inserted"]
+        replay.rng.bit_generator.state = meta["rng"]
+        replay._dirty.clear()
+        return replay
+
+    @classmethod
+    def load_any(cls, path: str | Path) -> Self:
+        """A segment directory (:meth:`save_segments`) or an older single file (:meth:`save`)."""
+        return cls.load_segments(path) if Path(path).is_dir() else cls.load(path)
+
+    def save(self, path: str | Path) -> None:
+        """Write the filled rows and the sampling state to one safetensors file."""
+        meta = self._record()
         tensors = {k: np.ascontiguousarray(a[: self._size]) for k, a in self._data.items()}
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(f"{path}.tmp")
@@ -219,20 +381,11 @@ class RingReplay:
         except Exception as exc:  # noqa: BLE001 - any read error becomes one line
             raise ArtifactError(f"cannot read replay file {p}: {exc}") from None
         if meta.get("format") != cls.format or set(arrays) != set(cls.batch_type._fields):
-            kind = "an image replay" if cls.format == _IMAGE_FORMAT else "a latent replay"
-            raise ArtifactError(f"{p} is not {kind} file ({cls.format})")
-        replay = cls._like(arrays, meta["capacity"], meta["warmup"])
-        size = meta["size"]
-        for k, a in arrays.items():
-            if a.shape[0] != size:
-                raise ArtifactError(f"replay file {p}: {k} has {a.shape[0]} rows, expected {size}")
-            replay._data[k][:size] = a
-        replay._size, replay._cursor, replay.inserted = size, meta["cursor"], meta["inserted"]
-        replay.rng.bit_generator.state = meta["rng"]
-        return replay
+            raise ArtifactError(f"{p} is not {cls._kind()} file ({cls.format})")
+        return cls._restore(p, arrays, meta)
 
 
-class Replay(RingReplay):
+class Replay(RingReplay[Batch]):
     """The latent replay of ``--variant frozen``: float32 fields of :class:`Batch`."""
 
     batch_type = Batch
@@ -248,45 +401,11 @@ class Replay(RingReplay):
         state_dim: int = STATE_DIM,
         action_dim: int = ACTION_DIM,
     ) -> None:
-        f32 = np.float32
-        fields: dict[str, Field] = {
-            "latent": ((latent_dim,), f32),
-            "state": ((state_dim,), f32),
-            "action": ((action_dim,), f32),
-            "reward": ((), f32),
-            "discount": ((), f32),
-            "next_latent": ((latent_dim,), f32),
-            "next_state": ((state_dim,), f32),
-        }
+        latent = ((latent_dim,), np.float32)
+        fields = transition_fields("latent", latent, state_dim=state_dim, action_dim=action_dim)
         super().__init__(capacity, warmup=warmup, seed=seed, fields=fields)
 
-    def add(
-        self,
-        latent: np.ndarray,
-        state: np.ndarray,
-        action: np.ndarray,
-        reward: float | np.ndarray,
-        discount: float | np.ndarray,
-        next_latent: np.ndarray,
-        next_state: np.ndarray,
-    ) -> None:
-        """Insert one transition (shapes as in :class:`Batch` without B) or N of them (N, ...)."""
-        self.extend(
-            {
-                "latent": latent,
-                "state": state,
-                "action": action,
-                "reward": reward,
-                "discount": discount,
-                "next_latent": next_latent,
-                "next_state": next_state,
-            }
-        )
 
-    def sample(self, batch_size: int) -> Batch:
-        """``batch_size`` transitions drawn uniformly with replacement, as float32 tensors."""
-        batch: Batch = super().sample(batch_size)
-        return batch
 
     @classmethod
     def _like(cls, arrays: dict[str, np.ndarray], capacity: int, warmup: int) -> Replay:
@@ -299,7 +418,7 @@ class Replay(RingReplay):
         )
 
 
-class ImageReplay(RingReplay):
+class ImageReplay(RingReplay[ImageBatch]):
     """The image replay of ``interleaved`` and ``pure``: uint8 level tensors, see module doc."""
 
     batch_type = ImageBatch
@@ -318,46 +437,12 @@ class ImageReplay(RingReplay):
     ) -> None:
         if channels < 1:
             raise ConfigError(f"image replay channels must be >= 1, got {channels}")
-        f32, image = np.float32, (channels, image_size, image_size)
-        fields: dict[str, Field] = {
-            "obs": (image, np.uint8),
-            "state": ((state_dim,), f32),
-            "action": ((action_dim,), f32),
-            "reward": ((), f32),
-            "discount": ((), f32),
-            "next_obs": (image, np.uint8),
-            "next_state": ((state_dim,), f32),
-        }
+        image = ((channels, image_size, image_size), np.uint8)
+        fields = transition_fields("obs", image, state_dim=state_dim, action_dim=action_dim)
         self.channels = channels
         super().__init__(capacity, warmup=warmup, seed=seed, fields=fields)
 
-    def add(
-        self,
-        obs: np.ndarray,
-        state: np.ndarray,
-        action: np.ndarray,
-        reward: float | np.ndarray,
-        discount: float | np.ndarray,
-        next_obs: np.ndarray,
-        next_state: np.ndarray,
-    ) -> None:
-        """Insert one transition (shapes of :class:`ImageBatch` without B) or N (N, ...)."""
-        self.extend(
-            {
-                "obs": obs,
-                "state": state,
-                "action": action,
-                "reward": reward,
-                "discount": discount,
-                "next_obs": next_obs,
-                "next_state": next_state,
-            }
-        )
 
-    def sample(self, batch_size: int) -> ImageBatch:
-        """``batch_size`` transitions drawn uniformly with replacement (uint8 images)."""
-        batch: ImageBatch = super().sample(batch_size)
-        return batch
 
     @classmethod
     def _like(cls, arrays: dict[str, np.ndarray], capacity: int, warmup: int) -> ImageReplay:

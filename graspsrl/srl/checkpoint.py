@@ -20,17 +20,19 @@ run resumes from the last complete one.
 from __future__ import annotations
 
 import json
-import os
 import struct
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import torch
 from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 from torch import Tensor, nn
 
 from graspsrl.config import from_dict
+from graspsrl.core.checkpoint import load_optimizer_state as core_load_optimizer_state
+from graspsrl.core.checkpoint import optimizer_state, save_safetensors_atomic
+from graspsrl.core.files import write_json_atomic as write_json_atomic  # re-export
 from graspsrl.errors import ArtifactError, DatasetError
 from graspsrl.srl.config import SRLConfig
 from graspsrl.srl.data import scale_images
@@ -43,6 +45,8 @@ CONFIG_FILE = "config.json"
 CHECKPOINT_FILE = "checkpoint.safetensors"
 METRICS_FILE = "metrics.jsonl"
 RECON_DIR = "recon"
+OPTIM_PREFIX = "optim"
+"""Key prefix of the Adam state (:mod:`graspsrl.core.checkpoint`'s scheme)."""
 
 
 class RunInfo(NamedTuple):
@@ -53,12 +57,6 @@ class RunInfo(NamedTuple):
     dataset: dict[str, Any]
     split: dict[str, list[int]]
     meta: dict[str, Any]
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
 
 
 def read_run_info(run: str | Path) -> RunInfo:
@@ -122,18 +120,9 @@ def save_checkpoint(
     tensors = {f"model/{k}": v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     meta: dict[str, Any] = {"step": int(step), "optimizer": None}
     if optimizer is not None:
-        state = optimizer.state_dict()
-        scalars: dict[str, dict[str, Any]] = {}
-        for pid, entry in state["state"].items():
-            for name, value in entry.items():
-                if isinstance(value, Tensor):
-                    tensors[f"optim/{pid}/{name}"] = value.detach().cpu().contiguous()
-                else:
-                    scalars.setdefault(str(pid), {})[name] = value
-        meta["optimizer"] = {"param_groups": state["param_groups"], "scalars": scalars}
-    tmp = p.with_name(p.name + ".tmp")
-    save_file(tensors, str(tmp), metadata={"format": CKPT_FORMAT, "meta": json.dumps(meta)})
-    os.replace(tmp, p)
+        optim_tensors, meta["optimizer"] = optimizer_state(optimizer, OPTIM_PREFIX)
+        tensors.update(optim_tensors)
+    save_safetensors_atomic(p, tensors, {"format": CKPT_FORMAT, "meta": json.dumps(meta)})
 
 
 def load_model_state(model: nn.Module, tensors: dict[str, Tensor], source: Path) -> None:
@@ -152,14 +141,7 @@ def load_optimizer_state(
     saved = meta.get("optimizer")
     if saved is None:
         raise ArtifactError("checkpoint holds no optimizer state; cannot resume")
-    state: dict[int, dict[str, Any]] = {}
-    for key, value in tensors.items():
-        if key.startswith("optim/"):
-            _, pid, name = key.split("/", 2)
-            state.setdefault(int(pid), {})[name] = value
-    for pid, entry in saved["scalars"].items():
-        state.setdefault(int(pid), {}).update(entry)
-    optimizer.load_state_dict({"state": state, "param_groups": saved["param_groups"]})
+    core_load_optimizer_state(optimizer, tensors, saved, OPTIM_PREFIX)
 
 
 def load_model(

@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from graspsrl.config import check_preset, require
+from graspsrl.core.levels import LEVELS as LEVELS  # re-export: one definition
 
-LEVELS = ("L0", "L1", "L2", "L3")
 MODELS = ("ae", "vae", "beta_vae", "sae", "fm", "fm_ae", "fm_beta_vae")
 
 

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from graspsrl.core.device import resolve_device
 from graspsrl.srl.checkpoint import load_model
 from graspsrl.srl.data import (
     DatasetLike,
@@ -48,7 +49,7 @@ from graspsrl.srl.data import (
     split_episodes,
 )
 from graspsrl.srl.models import SRLModel
-from graspsrl.srl.train import level_dataset, resolve_device
+from graspsrl.srl.train import level_dataset
 
 KNN_K = 5
 RIDGE_GRID = tuple(10.0**e for e in range(-3, 5))

@@ -25,6 +25,8 @@ import torch
 from torch.utils.data import Dataset
 
 from graspsrl.config import to_dict
+from graspsrl.core.device import resolve_device as resolve_device  # re-export (older callers)
+from graspsrl.core.files import trim_jsonl, write_json_atomic
 from graspsrl.errors import ArtifactError, ConfigError, DatasetError
 from graspsrl.srl.checkpoint import (
     CHECKPOINT_FILE,
@@ -37,7 +39,6 @@ from graspsrl.srl.checkpoint import (
     read_checkpoint,
     read_run_info,
     save_checkpoint,
-    write_json_atomic,
 )
 from graspsrl.srl.config import SRLConfig
 from graspsrl.srl.data import (
@@ -92,14 +93,6 @@ class TrainResult(NamedTuple):
     """Last train metrics row."""
     val: dict[str, Any] | None
     """Last validation metrics row."""
-
-
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise ConfigError(f"device {name!r} requested but CUDA is not available")
-    return torch.device(name)
 
 
 def train_threads(cfg: SRLConfig) -> int:
@@ -185,17 +178,8 @@ def _write_config(
             "split": split,
             "versions": package_versions(),
         },
+        sort_keys=True,
     )
-
-
-def _truncate_metrics(path: Path, step: int) -> None:
-    """Drop rows logged after the checkpoint being resumed (they will be logged again)."""
-    if not path.is_file():
-        return
-    keep = [
-        line for line in path.read_text().splitlines() if line and json.loads(line)["step"] <= step
-    ]
-    path.write_text("".join(line + "\n" for line in keep))
 
 
 def _to_device(batch: SRLBatch, device: torch.device) -> SRLBatch:
@@ -292,7 +276,7 @@ def train(
         start = int(meta["step"])
         if start > cfg.steps:
             raise ConfigError(f"run {out} is at step {start}, beyond steps={cfg.steps}")
-    _truncate_metrics(out / METRICS_FILE, start)
+    trim_jsonl(out / METRICS_FILE, start)  # rows after the checkpoint are logged again
     out.mkdir(parents=True, exist_ok=True)
     _write_config(out, cfg, channels, source, run.split)
 

@@ -8,8 +8,9 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from graspsrl.collect import robot, world
-from graspsrl.collect.robot import DH_A, DH_ALPHA, DH_D, PEDESTAL_HEIGHT, Robot
+from graspsrl.collect import arm as robot
+from graspsrl.collect import world
+from graspsrl.collect.arm import DH_A, DH_ALPHA, DH_D, PEDESTAL_HEIGHT, Robot
 
 
 def _dh_flange(q: np.ndarray) -> np.ndarray:

@@ -20,7 +20,7 @@ import pytest
 import torch
 
 from graspsrl.rl.config import rl_config
-from graspsrl.rl.pixels import EncoderSpec, PixelLearner
+from graspsrl.rl.pixel_variants import EncoderSpec, PixelLearner
 from graspsrl.rl.replay import ImageBatch
 from tests.contracts.equations import (
     c51_projection,

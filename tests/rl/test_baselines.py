@@ -26,7 +26,7 @@ from graspsrl.rl.encoders import (
 )
 from graspsrl.rl.evaluate import episode_seed, evaluate
 from graspsrl.rl.prefill import any_object_rewards, check_world, prefill_episodes
-from graspsrl.rl.train import CHECKPOINT_DIR, CONFIG_FILE, REPLAY_FILE, STATE_FILE, train
+from graspsrl.rl.train import CHECKPOINT_DIR, CONFIG_FILE, REPLAY_DIR, STATE_FILE, train
 
 WORLD = world_config("tiny")
 
@@ -134,7 +134,7 @@ def test_prefill_counts_alignment_reward_and_done(truth_prefill_run: Path, tiny_
     assert record["successes"] == sum(e.success for e in ds.episodes)
     # The prefill is in the first checkpoint, row for row (robots append after it).
     episodes = list(prefill_episodes(ds, meta["encoder"], "L3", WORLD, any_object=False))
-    arrays = Replay.load(truth_prefill_run / CHECKPOINT_DIR / REPLAY_FILE).arrays()
+    arrays = Replay.load_any(truth_prefill_run / CHECKPOINT_DIR / REPLAY_DIR).arrays()
     lo = 0
     for ep, pe in zip(ds.episodes, episodes, strict=True):
         n = ep.length

@@ -129,3 +129,82 @@ def test_arrays_are_the_filled_rows_read_only() -> None:
     assert arrays["latent"].shape == (4, 4)
     with pytest.raises(ValueError, match="read-only"):
         arrays["reward"][0] = 0.0
+
+
+def _segmented(capacity: int = 10, rows: int = 4) -> Replay:
+    replay = small(capacity, seed=3)
+    replay.segment_rows = rows  # small segments: several per replay
+    return replay
+
+
+def _same(a: Replay, b: Replay) -> None:
+    assert (len(a), a.inserted, a._cursor) == (len(b), b.inserted, b._cursor)
+    for k, v in a.arrays().items():
+        assert np.array_equal(v, b.arrays()[k]), k
+    assert torch.equal(a.sample(16).latent, b.sample(16).latent)  # same sampling state
+
+
+def test_segments_round_trip_and_continue_the_same_samples(tmp_path: Path) -> None:
+    replay = _segmented()
+    replay.extend(transitions(0, 7))
+    replay.sample(3)
+    assert replay.save_segments(tmp_path / "a") == 2  # rows 0-3, 4-6
+    _same(Replay.load_segments(tmp_path / "a"), replay)
+    assert Replay.load_any(tmp_path / "a").segment_rows == 4
+
+
+def test_a_checkpoint_writes_only_the_segments_that_changed(tmp_path: Path) -> None:
+    replay = _segmented(capacity=12)
+    replay.extend(transitions(0, 9))  # segments 0, 1, 2 (row 8)
+    assert replay.save_segments(tmp_path / "c1") == 3
+    replay.extend(transitions(9, 2))  # rows 9, 10: segment 2 only
+    assert replay.save_segments(tmp_path / "c2", previous=tmp_path / "c1") == 1
+    for seg in ("seg_000000.safetensors", "seg_000001.safetensors"):  # linked, not copied
+        assert (tmp_path / "c2" / seg).stat().st_ino == (tmp_path / "c1" / seg).stat().st_ino
+    _same(Replay.load_segments(tmp_path / "c2"), replay)
+    # nothing new: only the index (the sampling state) is written
+    assert replay.save_segments(tmp_path / "c3", previous=tmp_path / "c2") == 0
+    _same(Replay.load_segments(tmp_path / "c3"), replay)
+
+
+def test_a_ring_that_wraps_rewrites_the_segments_it_overwrote(tmp_path: Path) -> None:
+    replay = _segmented(capacity=10)
+    replay.extend(transitions(0, 10))  # full: segments 0 (0-3), 1 (4-7), 2 (8-9)
+    replay.save_segments(tmp_path / "c1")
+    replay.extend(transitions(10, 3))  # overwrites rows 0, 1, 2: segment 0
+    assert replay.save_segments(tmp_path / "c2", previous=tmp_path / "c1") == 1
+    replay.extend(transitions(13, 6))  # rows 3..8: segments 0, 1, 2
+    assert replay.save_segments(tmp_path / "c3", previous=tmp_path / "c2") == 3
+    loaded = Replay.load_segments(tmp_path / "c3")
+    _same(loaded, replay)
+    assert sorted(loaded.arrays()["reward"].tolist()) == list(range(9, 19))
+
+
+def test_a_foreign_previous_directory_is_not_trusted(tmp_path: Path) -> None:
+    other = _segmented()
+    other.extend(transitions(100, 8))
+    other.save_segments(tmp_path / "other")
+    replay = _segmented()
+    replay.extend(transitions(0, 8))
+    replay.save_segments(tmp_path / "c1")
+    # previous is another replay's checkpoint: every segment is written, none linked
+    assert replay.save_segments(tmp_path / "c2", previous=tmp_path / "other") == 2
+    _same(Replay.load_segments(tmp_path / "c2"), replay)
+
+
+def test_old_single_file_checkpoints_still_load(tmp_path: Path) -> None:
+    replay = _segmented()
+    replay.extend(transitions(0, 6))
+    replay.save(tmp_path / "replay.safetensors")
+    loaded = Replay.load_any(tmp_path / "replay.safetensors")
+    _same(loaded, replay)
+    assert loaded.save_segments(tmp_path / "c1", previous=tmp_path) == 1  # all written
+
+
+def test_a_replay_directory_without_its_index_is_refused(tmp_path: Path) -> None:
+    replay = _segmented()
+    replay.extend(transitions(0, 6))
+    replay.save_segments(tmp_path / "c1")
+    (tmp_path / "c1" / "index.json").unlink()
+    with pytest.raises(ArtifactError, match="index"):
+        Replay.load_segments(tmp_path / "c1")

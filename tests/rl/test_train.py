@@ -16,7 +16,7 @@ from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl import Replay, RLConfig, rl_config
 from graspsrl.rl.evaluate import evaluate
 from graspsrl.rl.plot import eval_curve, plot_runs
-from graspsrl.rl.train import CHECKPOINT_DIR, METRICS_FILE, REPLAY_FILE, STATE_FILE, train
+from graspsrl.rl.train import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE, train
 
 WORLD = world_config("tiny")
 
@@ -50,7 +50,7 @@ def serial_run(encoder_run: Path, tmp_path_factory: pytest.TempPathFactory) -> P
 def test_serial_run_fills_the_replay_with_the_robots_episodes(serial_run: Path) -> None:
     ckpt = serial_run / CHECKPOINT_DIR
     state = json.loads((ckpt / STATE_FILE).read_text())
-    replay = Replay.load(ckpt / REPLAY_FILE)
+    replay = Replay.load_any(ckpt / REPLAY_DIR)
     assert state["step"] == 40
     assert sum(state["attempts"]) == state["episodes"] > 0
     batch = replay.sample(4096)
@@ -98,7 +98,7 @@ def test_same_seed_same_run(encoder_run: Path, tmp_path: Path) -> None:
     cfg = small_config(steps=4, warmup=16, eval_trials=0)
     for name in ("a", "b"):
         train(cfg, encoder_run, tmp_path / name, world=WORLD, backend="serial")
-    a, b = (Replay.load(tmp_path / n / CHECKPOINT_DIR / REPLAY_FILE) for n in ("a", "b"))
+    a, b = (Replay.load_any(tmp_path / n / CHECKPOINT_DIR / REPLAY_DIR) for n in ("a", "b"))
     assert len(a) == len(b)
     for key in ("latent", "action", "reward", "next_state"):
         np.testing.assert_array_equal(a.arrays()[key], b.arrays()[key])

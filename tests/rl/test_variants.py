@@ -15,8 +15,9 @@ from graspsrl.cli.main import main
 from graspsrl.collect import world_config
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl import ImageBatch, ImageReplay, Replay, RLConfig, load_learner, rl_config
+from graspsrl.rl.actors import load_policy
 from graspsrl.rl.learning import PIXEL_FORMAT
-from graspsrl.rl.pixels import (
+from graspsrl.rl.pixel_variants import (
     EncoderSpec,
     PixelLearner,
     PixelPolicy,
@@ -24,8 +25,7 @@ from graspsrl.rl.pixels import (
     load_pixel_learner,
     make_pixel_learner,
 )
-from graspsrl.rl.robot import load_policy
-from graspsrl.rl.train import CHECKPOINT_DIR, METRICS_FILE, REPLAY_FILE, STATE_FILE, train
+from graspsrl.rl.train import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE, train
 
 C = 3  # L0/L1 images keep the synthetic unit tests cheap; the end-to-end runs use L3
 
@@ -311,7 +311,7 @@ def test_cli_trains_interleaved_then_resumes(encoder_run: Path, tmp_path: Path) 
     assert evals and all(r["trials"] == 1 for r in evals)  # the robot's conv+actor on test objects
     assert all(float(r["srl_loss"]) > 0 and np.isfinite(r["srl_recon"]) for r in rows)
     ckpt = run / CHECKPOINT_DIR
-    replay = ImageReplay.load(ckpt / REPLAY_FILE)
+    replay = ImageReplay.load_any(ckpt / REPLAY_DIR)
     images = replay.arrays()["obs"]
     assert images.dtype == np.uint8 and images.shape[1:] == (12, 128, 128)
     assert len(replay) == replay.inserted >= 8 and int(images.max()) > 0  # real L3 levels
@@ -324,7 +324,8 @@ def test_cli_trains_interleaved_then_resumes(encoder_run: Path, tmp_path: Path) 
     assert state["step"] == 4 and state["generation"] == 1
     assert [r["step"] for r in learner_rows(run)] == [1, 2, 3, 4]
     resumed = load_pixel_learner(ckpt)
-    assert resumed.steps == 4 and ImageReplay.load(ckpt / REPLAY_FILE).inserted >= replay.inserted
+    reloaded = ImageReplay.load_any(ckpt / REPLAY_DIR)
+    assert resumed.steps == 4 and reloaded.inserted >= replay.inserted
     conv = "rows.conv0.0.weight"
     assert not torch.equal(resumed.encoder.state_dict()[conv], weights[conv])  # φ kept training
 
@@ -354,7 +355,7 @@ def test_pure_trains_without_an_srl_run_with_robot_processes(tmp_path: Path) -> 
     assert [r["step"] for r in rows] == [1, 2] and "srl_loss" not in rows[0]
     learner = load_pixel_learner(tmp_path / "pure" / CHECKPOINT_DIR)
     assert learner.config.variant == "pure" and learner.srl is None
-    replay = ImageReplay.load(tmp_path / "pure" / CHECKPOINT_DIR / REPLAY_FILE)
+    replay = ImageReplay.load_any(tmp_path / "pure" / CHECKPOINT_DIR / REPLAY_DIR)
     assert replay.arrays()["obs"].shape[1:] == (3, 128, 128)
     # One terminal transition per episode the robot played.
     assert int((replay.arrays()["discount"] == 0).sum()) == result.episodes

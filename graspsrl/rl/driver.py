@@ -1,0 +1,297 @@
+"""The driver: ``train(config, encoder, out)`` — K robots, one replay, one learner.
+
+Acme's seams, one file each: the robots are :mod:`graspsrl.rl.actors` (the worker
+function), episodes reach the replay through :mod:`graspsrl.rl.adder`, the learner loop is
+:class:`~graspsrl.rl.learner_loop.LearnerLoop`, the run directory and its checkpoint are
+:mod:`graspsrl.rl.run_dir`. This module wires them: robots run
+:func:`~graspsrl.rl.actors.run_robot` as spawn processes (``backend="process"``, the
+default; a reader thread moves their messages onto a local queue so the loop takes
+learner updates between messages) or one after another in this process
+(``backend="serial"``: deterministic, for tests and debugging).
+
+``config.variant`` picks the learner: ``frozen`` trains D4PG/DDPG on the encoder's latents
+(:class:`~graspsrl.rl.replay.Replay`); ``interleaved`` and ``pure`` train the conv too,
+from level images (:class:`~graspsrl.rl.replay.ImageReplay`,
+:class:`~graspsrl.rl.pixel_variants.PixelLearner`). ``pure`` may run without an SRL run
+when ``config.encoder_network`` names the conv's preset.
+
+``resume=True`` continues from the run's checkpoint: the saved config is kept (a larger
+``steps`` extends the run; ``device`` is taken from the caller), the replay and learner
+come back exactly, robots continue their attempt counts with fresh seeds
+(``generation`` + 1), and metrics rows after the checkpoint's step are dropped. A learner
+killed at any instant (SIGKILL included) resumes from its last checkpoint: it loses at
+most ``checkpoint_every`` updates.
+"""
+
+from __future__ import annotations
+
+import queue as queue_mod
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import torch
+
+from graspsrl.collect import WorldConfig
+from graspsrl.core.device import resolve_device
+from graspsrl.core.files import trim_jsonl, write_json_atomic
+from graspsrl.core.pool import Pool, WorkerError
+from graspsrl.errors import ConfigError
+from graspsrl.rl import encoders
+from graspsrl.rl.actors import RLRobot, robot_payload, run_robot
+from graspsrl.rl.adder import NStepAdder
+from graspsrl.rl.config import RLConfig, learner_threads
+from graspsrl.rl.learner_loop import LearnerLoop, TrainProgress
+from graspsrl.rl.replay import RingReplay
+from graspsrl.rl.run_dir import (
+    CONFIG_FILE,
+    METRICS_FILE,
+    RunSpec,
+    new_learner,
+    new_state,
+    prepare_run,
+    read_checkpoint,
+)
+
+BACKENDS = ("process", "serial")
+
+
+class TrainResult(NamedTuple):
+    run_dir: Path
+    steps: int
+    transitions: int
+    episodes: int
+    mean_success_rate: float | None
+    elapsed_s: float
+    robot_timings: list[dict[str, float]]
+    """Per robot: seconds in env (physics + render), disentangle, encode, act, and steps."""
+
+
+def train(
+    config: RLConfig,
+    encoder: str | Path | None,
+    out: str | Path,
+    *,
+    world: WorldConfig | None = None,
+    resume: bool = False,
+    backend: str = "process",
+    callback: Callable[[TrainProgress], None] | None = None,
+    prefill: str | Path | None = None,
+    network: str = "tiny",
+) -> TrainResult:
+    """Train ``config.algo`` (``config.variant``) with SRL run ``encoder`` into ``out``.
+
+    ``encoder`` is the frozen encoder (``frozen``), the SRL model whose loss is added
+    (``interleaved``), or the source of the conv's preset (``pure``; None when
+    ``config.encoder_network`` names one). ``world`` is the robots' world (default: the
+    ``tiny`` world); its ``split`` is set per use (train objects for training, test
+    objects for evaluation). ``encoder`` may also be ``"truth"`` or ``"random"`` (the
+    baselines of :mod:`graspsrl.rl.encoders`; ``network`` is the random encoder's preset).
+    ``prefill`` is a dataset of scripted episodes inserted into the replay before any robot
+    acts (:mod:`graspsrl.rl.prefill`; a new run only). See the module doc for the run
+    directory, resuming and the backends.
+    """
+    if backend not in BACKENDS:
+        raise ConfigError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    run_dir = Path(out)
+    if prefill is not None and not (run_dir / CONFIG_FILE).is_file():
+        from graspsrl.datasets import open_dataset
+
+        prefill_ds = open_dataset(prefill)  # a bad dataset fails before the run exists
+    run = prepare_run(config, encoder, run_dir, world, resume, network)
+    config = run.config
+    device = resolve_device(config.device)
+    threads_before = torch.get_num_threads()
+    robots_in_process = 0 if backend == "serial" else config.robots
+    torch.set_num_threads(learner_threads(config, robots=robots_in_process))
+    if run.has_checkpoint:
+        learner, replay, state = read_checkpoint(run, run_dir, device)
+        trim_jsonl(run_dir / METRICS_FILE, learner.steps)  # logged again after the checkpoint
+    else:
+        learner, replay = new_learner(run, device)
+        state = new_state(config.robots)
+        if prefill is not None and not run.has_checkpoint and run.spec is None:
+            state["prefill"] = _prefill(replay, run, prefill_ds, run_dir)
+        elif prefill is not None:
+            raise ConfigError("--prefill fills a latent replay: use it with --variant frozen")
+    state["learner_threads"] = torch.get_num_threads()
+    driver = LearnerLoop(config, run_dir, learner, replay, state, callback)
+    if state.get("prefill") and learner.steps == 0 and not run.has_checkpoint:
+        record = state["prefill"]  # prefilled episodes are scripted experience in the mix
+        driver.seed_window(record["episodes"], record["successes"])
+        driver.checkpoint()  # a resume never encodes the dataset again
+    try:
+        if not driver.finished:
+            if backend == "serial":
+                timings = _serial_loop(driver, run)
+            else:
+                timings = _process_loop(driver, run)
+            driver.timings.update(timings)
+            for worker in sorted(driver.timings):  # where the robots' time went
+                row = {"event": "robot_timings", "worker": worker, "step": learner.steps}
+                driver.write({**row, **driver.timings[worker]})
+        driver.checkpoint()
+    except KeyboardInterrupt:
+        driver.checkpoint()
+        raise
+    finally:
+        driver.close()
+        torch.set_num_threads(threads_before)
+    return TrainResult(
+        run_dir=run_dir,
+        steps=learner.steps,
+        transitions=replay.inserted,
+        episodes=state["episodes"],
+        mean_success_rate=driver.mean_success_rate(),
+        elapsed_s=driver.elapsed(),
+        robot_timings=[driver.timings[i] for i in sorted(driver.timings)],
+    )
+
+
+def _prefill(replay: RingReplay, run: RunSpec, dataset: Any, run_dir: Path) -> dict[str, Any]:
+    """Insert ``dataset``'s episodes (through the adder) and record what went in."""
+    from graspsrl.rl.prefill import prefill_episodes
+
+    cfg = run.config
+    episodes = successes = 0
+    adder = NStepAdder(replay, n_step=cfg.n_step, gamma=cfg.gamma)
+    t0 = time.perf_counter()
+    for ep in prefill_episodes(
+        dataset,
+        run.encoder,
+        cfg.level,
+        run.world,
+        any_object=bool(cfg.any_object_success),
+    ):
+        adder.add_episode(ep.transitions)
+        episodes += 1
+        successes += int(ep.success)
+    record = {
+        "dataset_id": dataset.id,
+        "url": str(dataset.url),
+        "episodes": episodes,
+        "transitions": replay.inserted,
+        "successes": successes,
+        "any_object_relabelled": bool(cfg.any_object_success),
+        "seconds": round(time.perf_counter() - t0, 3),
+    }
+    meta = dict(run.meta)
+    meta["prefill"] = record
+    write_json_atomic(run_dir / CONFIG_FILE, meta)
+    return record
+
+
+def _serial_loop(driver: LearnerLoop, run: RunSpec) -> dict[int, dict[str, float]]:
+    """Robots take turns in this process: one episode each, then the updates it allows."""
+
+    cfg, state = driver.config, driver.state
+    robots: list[RLRobot] = []
+    try:
+        for i in range(cfg.robots):
+            observer = None
+            if run.spec is None:
+                observer = encoders.make_observer(run.encoder, cfg.level)
+            robot = RLRobot(
+                cfg,
+                run.world,
+                None,
+                robot_id=i,
+                generation=state["generation"],
+                attempts=state["attempts"][i],
+                spec=run.spec,
+                latent_dim=encoders.latent_dim(run.encoder),
+                observer=observer,
+            )
+            robots.append(robot)
+            robot.receive(driver.weights_message())
+        while not driver.finished:
+            for robot in robots:
+                for message in robot.work():
+                    for worker, reply in driver.handle(message):
+                        robots[worker].receive(reply)
+                while driver.can_update():
+                    driver.update()
+                if driver.finished:
+                    break
+        return {r.robot_id: r.timings.as_dict() for r in robots}
+    finally:
+        for robot in robots:
+            robot.close()
+
+
+class _Reader:
+    """Moves a pool's messages onto a local queue from a thread (the driver never blocks on
+    the pool, so it can take learner updates between messages)."""
+
+    def __init__(self, pool: Pool) -> None:
+        self.queue: queue_mod.Queue[dict[str, Any]] = queue_mod.Queue()
+        self.pool = pool
+        self.thread = threading.Thread(target=self._pump, name="graspsrl-rl-reader", daemon=True)
+        self.thread.start()
+
+    def _pump(self) -> None:
+        try:
+            for message in self.pool.messages():
+                self.queue.put(message)
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the driver's thread
+            self.queue.put({"event": "_failed", "error": exc})
+        else:
+            self.queue.put({"event": "_all_done"})
+
+    def get(self, timeout: float | None = None) -> dict[str, Any] | None:
+        """The next message (None if none within ``timeout``; ``timeout=None``: no wait)."""
+        try:
+            if timeout is None:
+                message = self.queue.get_nowait()
+            else:
+                message = self.queue.get(timeout=timeout)
+        except queue_mod.Empty:
+            return None
+        if message["event"] == "_failed":
+            raise message["error"]
+        return message
+
+
+def _process_loop(driver: LearnerLoop, run: RunSpec) -> dict[int, dict[str, float]]:
+    """Robots in spawn processes; the driver alternates messages and learner updates."""
+    cfg, state = driver.config, driver.state
+    payloads = [
+        robot_payload(
+            cfg,
+            run.world,
+            run.encoder if run.spec is None else None,
+            generation=state["generation"],
+            attempts=state["attempts"][i],
+            spec=run.spec,
+        )
+        for i in range(cfg.robots)
+    ]
+    with Pool(run_robot, payloads, backend="process") as pool:
+        reader = _Reader(pool)
+
+        def dispatch(message: dict[str, Any]) -> None:
+            if message["event"] == "_all_done":
+                raise WorkerError("every robot stopped before the learner finished")
+            for worker, reply in driver.handle(message):
+                pool.send(worker, reply)
+
+        try:
+            while not driver.finished:
+                handled = False
+                while (message := reader.get()) is not None:
+                    dispatch(message)
+                    handled = True
+                if driver.can_update():
+                    driver.update()
+                elif not handled and (message := reader.get(timeout=0.5)) is not None:
+                    dispatch(message)
+        finally:
+            pool.broadcast({"event": "stop"})
+        deadline = time.monotonic() + 120.0  # robots finish their episode, then stop
+        while reader.thread.is_alive() and time.monotonic() < deadline:
+            message = reader.get(timeout=0.5)
+            if message is not None and message["event"] == "timings":
+                driver.handle(message)
+    return {}

@@ -1,0 +1,222 @@
+"""The learner loop: robot messages in, learner updates, metrics rows, checkpoints.
+
+:class:`LearnerLoop` owns the learner, the replay and the adder. It inserts every training
+episode's transitions (through :class:`~graspsrl.rl.adder.NStepAdder`), answers weight
+requests with the newest actor, and takes learner updates while
+``updates ≤ updates_per_transition × (transitions − warmup)``; it is finished at
+``config.steps`` updates. Which process the robots run in is the driver's business
+(:mod:`graspsrl.rl.driver`).
+
+``metrics.jsonl`` rows::
+
+    {"event": "learner", "step", "time_s", "transitions", "online_transitions",
+     "prefill_transitions", "episodes", "replay_size", "train_success_rate",
+     "scripted_fraction", "updates_per_s", "transitions_per_s", "time_split",
+     "critic_loss", "actor_loss", "q", "target_q"}                      every log_every
+    {"event": "eval", "step" (learner step of the weights), "worker", "attempt",
+     "successes", "target_successes", "any_successes", "trials", "online_transitions",
+     "success_rate", "mean_success_rate" (mean of each robot's latest), "time_s"}
+    {"event": "robot_timings", "worker", "step", ...seconds per part}  at the end
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from graspsrl.rl.adder import NStepAdder
+from graspsrl.rl.config import RLConfig
+from graspsrl.rl.learning import Learner
+from graspsrl.rl.replay import RingReplay
+from graspsrl.rl.run_dir import METRICS_FILE, write_checkpoint
+
+
+class TrainProgress(NamedTuple):
+    """What the callback sees after each learner update or evaluation."""
+
+    step: int
+    total: int
+    transitions: int
+    episodes: int
+    mean_success_rate: float | None
+    """Mean over robots of their latest evaluation success rate (None before any)."""
+    row: dict[str, Any] | None
+    """The metrics row just written, if any."""
+
+
+
+class LearnerLoop:
+    """Learner + replay + adder + bookkeeping: robot messages in, updates, logs, checkpoints."""
+
+    def __init__(
+        self,
+        config: RLConfig,
+        run_dir: Path,
+        learner: Learner,
+        replay: RingReplay,
+        state: dict[str, Any],
+        callback: Callable[[TrainProgress], None] | None,
+    ) -> None:
+        self.config = config
+        self.run_dir = run_dir
+        self.learner = learner
+        self.replay = replay
+        self.adder = NStepAdder(replay, n_step=config.n_step, gamma=config.gamma)
+        self.state = state
+        self.callback = callback
+        self.metrics = (run_dir / METRICS_FILE).open("a")
+        self.start = time.perf_counter() - float(state["elapsed_s"])
+        self._window = {"episodes": 0, "successes": 0, "scripted": 0}
+        self.timings: dict[int, dict[str, float]] = {}
+        self.split = dict.fromkeys(("update", "handle", "wait", "checkpoint"), 0.0)
+        """Seconds of the driver's time per part since the last learner row."""
+        self._mark = (time.perf_counter(), self.learner.steps, self.online_transitions)
+
+    @property
+    def prefill_transitions(self) -> int:
+        return int((self.state.get("prefill") or {}).get("transitions", 0))
+
+    @property
+    def online_transitions(self) -> int:
+        """Transitions the robots inserted (the curves' x-axis); prefill excluded."""
+        return self.replay.inserted - self.prefill_transitions
+
+    def insert(self, transitions: dict[str, Any]) -> None:
+        """One episode's one-step transitions through the adder into the replay."""
+        self.adder.add_episode(transitions)
+
+    def seed_window(self, episodes: int, successes: int) -> None:
+        """Count ``episodes`` scripted episodes (a prefill) in the next learner row's mix."""
+        self._window = {"episodes": episodes, "successes": successes, "scripted": episodes}
+
+    @property
+    def finished(self) -> bool:
+        return self.learner.steps >= self.config.steps
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.start
+
+    def mean_success_rate(self) -> float | None:
+        latest = [r for r in self.state["latest_eval"] if r is not None]
+        return float(np.mean(latest)) if latest else None
+
+    def weights_message(self) -> dict[str, Any]:
+        weights = {k: v.numpy() for k, v in self.learner.get_policy_weights().items()}
+        return {"event": "weights", "step": self.learner.steps, "weights": weights}
+
+    def handle(self, msg: dict[str, Any]) -> list[tuple[int, dict[str, Any]]]:
+        """Apply one robot message; return ``(worker, reply)`` pairs to send."""
+        event, worker = msg.get("event"), int(msg.get("worker", -1))
+        if event == "want_weights":
+            return [(worker, self.weights_message())]
+        if event == "episode":
+            self.insert(msg["transitions"])
+            self.state["episodes"] += 1
+            self.state["attempts"][worker] = int(msg["attempt"])
+            self._window["episodes"] += 1
+            self._window["successes"] += int(msg["success"])
+            self._window["scripted"] += int(msg["scripted"])
+        elif event == "eval":
+            rate = msg["successes"] / msg["trials"]
+            self.state["latest_eval"][worker] = rate
+            row = {
+                "event": "eval",
+                "step": int(msg["learner_step"]),
+                "worker": worker,
+                "attempt": int(msg["attempt"]),
+                "successes": int(msg["successes"]),
+                "target_successes": int(msg.get("target_successes", msg["successes"])),
+                "any_successes": int(msg.get("any_successes", msg["successes"])),
+                "trials": int(msg["trials"]),
+                "online_transitions": self.online_transitions,
+                "success_rate": rate,
+                "mean_success_rate": self.mean_success_rate(),
+                "time_s": round(self.elapsed(), 3),
+            }
+            self.write(row)
+        elif event == "timings":
+            self.timings[worker] = {k: v for k, v in msg.items() if k not in ("event", "worker")}
+        return []
+
+    def can_update(self) -> bool:
+        if self.finished or not self.replay.ready:
+            return False
+        fresh = self.replay.inserted - self.config.warmup
+        return self.learner.steps < self.config.updates_per_transition * fresh
+
+    def update(self) -> None:
+        t0 = time.perf_counter()
+        metrics = self.learner.sgd_step(self.replay.sample(self.config.batch_size))
+        self.split["update"] += time.perf_counter() - t0
+        step = self.learner.steps
+        row = None
+        if step % self.config.log_every == 0 or step == self.config.steps:
+            row = self._learner_row(step, metrics)
+            self.write(row)
+        if step % self.config.checkpoint_every == 0 or step == self.config.steps:
+            t1 = time.perf_counter()
+            self.checkpoint()
+            self.split["checkpoint"] += time.perf_counter() - t1
+        if self.callback is not None:
+            self.callback(self._progress(row))
+
+    def _learner_row(self, step: int, metrics: dict[str, float]) -> dict[str, Any]:
+        """A ``learner`` row: losses, Q, the mix, rates and where the driver's time went."""
+        w = self._window
+        now = time.perf_counter()
+        t_mark, step_mark, online_mark = self._mark
+        window_s = max(now - t_mark, 1e-9)
+        busy = sum(self.split.values())
+        split = {k: round(v / window_s, 4) for k, v in self.split.items()}
+        split["other"] = round(max(0.0, 1.0 - busy / window_s), 4)
+        row = {
+            "event": "learner",
+            "step": step,
+            "time_s": round(self.elapsed(), 3),
+            "transitions": self.replay.inserted,
+            "online_transitions": self.online_transitions,
+            "prefill_transitions": self.prefill_transitions,
+            "episodes": self.state["episodes"],
+            "replay_size": len(self.replay),
+            "train_success_rate": w["successes"] / w["episodes"] if w["episodes"] else None,
+            "scripted_fraction": w["scripted"] / w["episodes"] if w["episodes"] else None,
+            "updates_per_s": round((step - step_mark) / window_s, 3),
+            "transitions_per_s": round((self.online_transitions - online_mark) / window_s, 3),
+            "time_split": split,
+            **metrics,
+        }
+        self._window = {"episodes": 0, "successes": 0, "scripted": 0}
+        self.split = dict.fromkeys(self.split, 0.0)
+        self._mark = (now, step, self.online_transitions)
+        return row
+
+    def _progress(self, row: dict[str, Any] | None) -> TrainProgress:
+        return TrainProgress(
+            self.learner.steps,
+            self.config.steps,
+            self.replay.inserted,
+            self.state["episodes"],
+            self.mean_success_rate(),
+            row,
+        )
+
+    def write(self, row: dict[str, Any]) -> None:
+        """Append ``row`` to ``metrics.jsonl`` (flushed); an eval row reaches the callback."""
+        self.metrics.write(json.dumps(row) + "\n")
+        self.metrics.flush()
+        if row["event"] == "eval" and self.callback is not None:
+            self.callback(self._progress(row))
+
+    def checkpoint(self) -> None:
+        """Learner, replay and state, swapped in whole (:func:`.run_dir.write_checkpoint`)."""
+        self.state["step"] = self.learner.steps
+        self.state["elapsed_s"] = round(self.elapsed(), 3)
+        write_checkpoint(self.run_dir, self.learner, self.replay, self.state)
+
+    def close(self) -> None:
+        self.metrics.close()
