@@ -54,9 +54,12 @@ def _imports(path: Path) -> Iterator[tuple[str, list[str], int]]:
             for alias in node.names:
                 if alias.name.startswith("graspsrl"):
                     yield alias.name, [], node.lineno
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            if node.module.startswith("graspsrl"):
-                yield node.module, [a.name for a in node.names], node.lineno
+        elif (
+            isinstance(node, ast.ImportFrom)
+            and node.level == 0
+            and (node.module or "").startswith("graspsrl")
+        ):
+            yield str(node.module), [a.name for a in node.names], node.lineno
 
 
 def _edges() -> list[tuple[str, str, str, list[str], int]]:
@@ -82,15 +85,16 @@ def test_every_stage_has_a_layer() -> None:
     assert len(EDGES) > 20  # the scan sees the real imports
 
 
+SAME_LAYER = {("core", "errors"), ("core", "config"), ("config", "errors"), ("cli", "pipeline")}
+"""The imports allowed within one layer (collect and srl, for one, never import each other)."""
+
+
 def test_no_import_runs_upward() -> None:
     upward = [
         f"{file}:{line} ({src} → {dst})"
         for src, dst, file, _, line in EDGES
-        if LAYER[dst] >= LAYER[src] and not (src == "__init__" or dst in ("config", "errors"))
+        if LAYER[dst] > LAYER[src] or (LAYER[dst] == LAYER[src] and (src, dst) not in SAME_LAYER)
     ]
-    # stages of one layer may not import each other either (collect ↔ srl, pipeline ↔ cli
-    # is one way only: cli → pipeline)
-    upward = [u for u in upward if "(cli → pipeline)" not in u]
     assert upward == []
 
 

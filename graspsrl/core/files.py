@@ -4,7 +4,8 @@
 - :func:`swap_dir` / :func:`recover_swap`: a directory written as ``NAME.tmp/`` replaces
   ``NAME/`` whole (the previous one is kept as ``NAME.old/`` during the swap, so a kill at
   any instant leaves one complete directory, which :func:`recover_swap` puts back).
-- :func:`trim_jsonl`: drop the rows of a metrics log written after a resumed checkpoint.
+- :func:`trim_jsonl`: drop the rows of a metrics log written after a resumed checkpoint;
+- :func:`read_run_json`: a run directory's ``config.json``, checked for its format.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import os
 import shutil
 from pathlib import Path
 from typing import Any
+
+from graspsrl.errors import ArtifactError
 
 
 def tmp_path(path: Path) -> Path:
@@ -61,3 +64,20 @@ def trim_jsonl(path: Path, step: int) -> None:
     rows = [line for line in path.read_text().splitlines() if line.strip()]
     kept = [line for line in rows if json.loads(line).get("step", 0) <= step]
     write_text_atomic(path, "".join(f"{line}\n" for line in kept))
+
+
+def read_run_json(run: str | Path, name: str, fmt: str, kind: str) -> dict[str, Any]:
+    """``RUN/name`` of a ``kind`` run (e.g. ``"RL"``) whose ``"format"`` is ``fmt``.
+
+    Missing, unreadable or foreign: an :class:`~graspsrl.errors.ArtifactError` in one line.
+    """
+    path = Path(run) / name
+    if not path.is_file():
+        raise ArtifactError(f"not an {kind} run (no {name}): {run}")
+    try:
+        meta = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ArtifactError(f"unreadable {path}: {exc.msg}") from None
+    if not isinstance(meta, dict) or meta.get("format") != fmt:
+        raise ArtifactError(f"{path} is not a graspsrl {kind} run config ({fmt})")
+    return meta

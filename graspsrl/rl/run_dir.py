@@ -32,7 +32,7 @@ import torch
 
 from graspsrl.collect import WorldConfig, world_config
 from graspsrl.config import from_dict, to_dict
-from graspsrl.core.files import recover_swap, swap_dir, write_json_atomic
+from graspsrl.core.files import read_run_json, recover_swap, swap_dir, write_json_atomic
 from graspsrl.datasets import LEVEL_CHANNELS
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl import encoders
@@ -60,16 +60,7 @@ STATE_FILE = "state.json"
 
 def read_run_config(run: str | Path) -> dict[str, Any]:
     """``RUN/config.json`` of an RL run; anything else is an :class:`ArtifactError`."""
-    path = Path(run) / CONFIG_FILE
-    if not path.is_file():
-        raise ArtifactError(f"not an RL run (no {CONFIG_FILE}): {run}")
-    try:
-        meta = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ArtifactError(f"unreadable {path}: {exc.msg}") from None
-    if not isinstance(meta, dict) or meta.get("format") != RUN_FORMAT:
-        raise ArtifactError(f"{path} is not a graspsrl RL run config ({RUN_FORMAT})")
-    return meta
+    return read_run_json(run, CONFIG_FILE, RUN_FORMAT, "RL")
 
 
 def describe_encoder(encoder_run: str | Path, level: str) -> dict[str, Any]:

@@ -32,6 +32,7 @@ from torch import Tensor, nn
 from graspsrl.config import from_dict
 from graspsrl.core.checkpoint import load_optimizer_state as core_load_optimizer_state
 from graspsrl.core.checkpoint import optimizer_state, save_safetensors_atomic
+from graspsrl.core.files import read_run_json
 from graspsrl.core.files import write_json_atomic as write_json_atomic  # re-export
 from graspsrl.errors import ArtifactError, DatasetError
 from graspsrl.srl.config import SRLConfig
@@ -61,15 +62,7 @@ class RunInfo(NamedTuple):
 
 def read_run_info(run: str | Path) -> RunInfo:
     """Parse ``RUN/config.json``; a missing or foreign run is an :class:`ArtifactError`."""
-    path = Path(run) / CONFIG_FILE
-    if not path.is_file():
-        raise ArtifactError(f"not an SRL run (no {CONFIG_FILE}): {run}")
-    try:
-        meta = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ArtifactError(f"unreadable {path}: {exc.msg}") from None
-    if not isinstance(meta, dict) or meta.get("format") != RUN_FORMAT:
-        raise ArtifactError(f"{path} is not a graspsrl SRL run config ({RUN_FORMAT})")
+    meta = read_run_json(run, CONFIG_FILE, RUN_FORMAT, "SRL")
     return RunInfo(
         config=from_dict(SRLConfig, meta["srl"]),
         in_channels=int(meta["in_channels"]),
