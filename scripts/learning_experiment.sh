@@ -19,7 +19,7 @@ EPISODES="${EPISODES:-1000}"          # scripted train-object episodes (prefill 
 TEST_EPISODES="${TEST_EPISODES:-100}" # test-object episodes (SRL probes)
 SRL_STEPS="${SRL_STEPS:-3000}"
 SRL_NETWORK="${SRL_NETWORK:-tiny}"
-RL_STEPS="${RL_STEPS:-8000}"
+RL_STEPS="${RL_STEPS:-6000}"
 EVAL_EPISODES="${EVAL_EPISODES:-100}"
 mkdir -p "$OUT"
 export OMP_NUM_THREADS=1
@@ -46,12 +46,15 @@ threads: 1
 eval_every: 500
 checkpoint_every: 500
 YAML
-  # The cpu preset with: a warm-up of 4000 transitions (the prefill holds ~6k, so the learner
-  # starts with ~2k updates on stored data), scripted probability decaying over the
-  # first 2/3 of the updates, the paper's protocol (10 trials per 50 attempts).
+  # The cpu preset with: a warm-up of 6000 transitions, i.e. nearly all of the ~6.35k the
+  # prefill holds (so the learner takes ~350 updates on stored data alone and then one per
+  # online transition), the scripted probability decaying over 4500 updates, the paper's
+  # protocol (10 trials per 50 attempts). A first run with warmup 4000 (~2.35k updates on
+  # stored data before any robot acted) overestimated Q and never learned to terminate; see
+  # docs/results.md.
   cat > "$OUT/rl.yaml" <<YAML
-warmup: 4000
-scripted_horizon: $((RL_STEPS * 2 / 3))
+warmup: 6000
+scripted_horizon: 4500
 checkpoint_every: 2000
 log_every: 250
 YAML
@@ -89,35 +92,36 @@ if stage srl || stage rl; then
   # Two slots (the two cores), jobs in an order that never waits long on an encoder.
   jobs=(
     "srl_job L3"
-    "rl_job truth_s0 truth L3 0"
+    "rl_job truth2_s0 truth L3 0"
     "srl_job L0"
-    "rl_job truth_s1 truth L3 1"
-    "rl_job fm_ae_L3_s0 $OUT/srl_fm_ae_L3 L3 0"
-    "rl_job fm_ae_L3_s1 $OUT/srl_fm_ae_L3 L3 1"
-    "rl_job fm_ae_L0_s0 $OUT/srl_fm_ae_L0 L0 0"
-    "rl_job random_L3_s0 random L3 0 --network $SRL_NETWORK"
-    "rl_job truth_n5_s0 truth L3 0 --n-step 5"
+    "rl_job truth2_s1 truth L3 1"
+    "rl_job fm_ae2_L3_s0 $OUT/srl_fm_ae_L3 L3 0"
+    "rl_job fm_ae2_L3_s1 $OUT/srl_fm_ae_L3 L3 1"
+    "rl_job fm_ae2_L0_s0 $OUT/srl_fm_ae_L0 L0 0"
+    "rl_job random2_L3_s0 random L3 0 --network $SRL_NETWORK"
+    "rl_job truth2_n5_s0 truth L3 0 --n-step 5"
   )
   export -f srl_job rl_job
   export OUT SRL_STEPS RL_STEPS
-  printf '%s\n' "${jobs[@]}" | xargs -P 2 -I{} bash -c '{}'
+  # SKIP="regex" leaves out jobs already running elsewhere (e.g. SKIP="srl_job L3").
+  printf '%s\n' "${jobs[@]}" | grep -Ev "^(${SKIP:-__none__})\$" | xargs -P 2 -I{} bash -c '{}'
 fi
 
 if stage eval; then
-  for name in truth_s0 truth_s1 fm_ae_L3_s0 fm_ae_L3_s1 fm_ae_L0_s0 random_L3_s0 truth_n5_s0; do
+  for name in truth2_s0 truth2_s1 fm_ae2_L3_s0 fm_ae2_L3_s1 fm_ae2_L0_s0 random2_L3_s0 truth2_n5_s0; do
     [[ -f "$OUT/$name/eval_actor.json" ]] || graspsrl rl eval "$OUT/$name" \
       --episodes "$EVAL_EPISODES" --seed 7 --json > "$OUT/$name/eval_actor.json"
   done
   for policy in scripted scripted-clean; do  # the same 100 bins (paired by seed 7)
-    [[ -f "$OUT/eval_$policy.json" ]] || graspsrl rl eval "$OUT/truth_s0" --policy "$policy" \
+    [[ -f "$OUT/eval_$policy.json" ]] || graspsrl rl eval "$OUT/truth2_s0" --policy "$policy" \
       --episodes "$EVAL_EPISODES" --seed 7 --json > "$OUT/eval_$policy.json"
   done
 fi
 
 if stage plot; then
   rate() { python -c "import json,sys;print(json.load(open(sys.argv[1]))['success_rate'])" "$1"; }
-  graspsrl rl plot "$OUT"/truth_s0 "$OUT"/truth_s1 "$OUT"/fm_ae_L3_s0 "$OUT"/fm_ae_L3_s1 \
-    "$OUT"/fm_ae_L0_s0 "$OUT"/random_L3_s0 --x transitions --out docs/learning_curves.png \
+  graspsrl rl plot "$OUT"/truth2_s0 "$OUT"/truth2_s1 "$OUT"/fm_ae2_L3_s0 "$OUT"/fm_ae2_L3_s1 \
+    "$OUT"/fm_ae2_L0_s0 "$OUT"/random2_L3_s0 --x transitions --out docs/learning_curves.png \
     --line "scripted=$(rate "$OUT/eval_scripted.json")" \
     --line "scripted-clean=$(rate "$OUT/eval_scripted-clean.json")" \
     --title "D4PG, 1 robot, replay prefilled with $EPISODES scripted episodes"

@@ -10,7 +10,7 @@
   mode, so its running statistics stay 0 / 1). Its weights are written into the RL run
   (``RUN/random_encoder.safetensors``) so every robot, ``rl eval`` and the prefill use
   exactly the same function.
-- ``truth``: no pixels at all. The (11,) ground-truth state from ``info`` (never from the
+- ``truth``: no pixels at all. The (12,) ground-truth state from ``info`` (never from the
   image), see :func:`truth_state`. It is the upper reference: what RL does when the state
   representation is perfect.
 
@@ -37,7 +37,7 @@ from graspsrl.datasets import LEVEL_CHANNELS, disentangle
 from graspsrl.errors import ArtifactError, ConfigError
 
 KINDS = ("srl", "random", "truth")
-TRUTH_DIM = 11
+TRUTH_DIM = 12
 """Size of :func:`truth_state`."""
 RANDOM_ENCODER_FILE = "random_encoder.safetensors"
 
@@ -46,19 +46,24 @@ Info = dict[str, Any]
 
 
 def truth_state(
-    gripper_pose: np.ndarray, target_pose: np.ndarray, open_flag: np.ndarray | float
+    gripper_pose: np.ndarray,
+    target_pose: np.ndarray,
+    open_flag: np.ndarray | float,
+    held: np.ndarray | float = 0.0,
 ) -> np.ndarray:
-    """The ground-truth state of the ``truth`` baseline: ``(..., 11)`` float32.
+    """The ground-truth state of the ``truth`` baseline: ``(..., 12)`` float32.
 
     Inputs (from ``info`` online, from ``truth/*`` and ``state`` in a dataset):
     ``gripper_pose`` (..., 4) = tool point (x, y, z) [m] and wrist yaw [rad];
     ``target_pose`` (..., 7) = target base (x, y, z) [m] and quaternion (qx, qy, qz, qw);
-    ``open_flag`` (...) = 1 when the gripper is open.
+    ``open_flag`` (...) = 1 when the gripper is open; ``held`` (...) = 1 when the pads
+    hold a body (``info["held_id"] >= 0``, ``truth/held_id >= 0``).
 
     Output, in order: the target's position relative to the tool point (3, [m]); the
     target's yaw relative to the wrist as ``sin 2Δ, cos 2Δ`` (2; a parallel gripper is
     symmetric under a half turn); the tool point (3, [m]); ``sin, cos`` of the wrist yaw
-    (2); the open flag (1).
+    (2); the open flag (1); the held flag (1) — what the camera shows of a grasp, so the
+    truth state is not poorer than the image in the one fact that decides termination.
     """
     g = np.asarray(gripper_pose, np.float64)
     t = np.asarray(target_pose, np.float64)
@@ -73,6 +78,7 @@ def truth_state(
         np.sin(g[..., 3])[..., None],
         np.cos(g[..., 3])[..., None],
         np.asarray(open_flag, np.float64)[..., None] * np.ones_like(g[..., :1]),
+        np.asarray(held, np.float64)[..., None] * np.ones_like(g[..., :1]),
     ]
     return np.concatenate(parts, axis=-1).astype(np.float32)
 
@@ -247,10 +253,10 @@ class Observer:
 
 
 class TruthObserver:
-    """``(obs, info) -> (truth_state (11,), state (2,))``: the ``truth`` baseline's observer.
+    """``(obs, info) -> (truth_state (12,), state (2,))``: the ``truth`` baseline's observer.
 
-    Reads ``info["gripper_pose"]``, ``info["target_pose"]`` and the open flag of
-    ``obs["state"]``; never the pixels.
+    Reads ``info["gripper_pose"]``, ``info["target_pose"]``, ``info["held_id"]`` and the
+    open flag of ``obs["state"]``; never the pixels.
     """
 
     def __init__(self, timings: Timings | None = None) -> None:
@@ -259,7 +265,8 @@ class TruthObserver:
     def __call__(self, obs: Obs, info: Info) -> tuple[np.ndarray, np.ndarray]:
         t0 = time.perf_counter()
         state = np.asarray(obs["state"], dtype=np.float32)
-        latent = truth_state(info["gripper_pose"], info["target_pose"], state[0])
+        held = float(int(info.get("held_id", -1)) >= 0)
+        latent = truth_state(info["gripper_pose"], info["target_pose"], state[0], held)
         self.timings.encode += time.perf_counter() - t0
         return latent, state
 
@@ -283,12 +290,13 @@ def encode_frames(
     """Latents of stored frames: ``(N, L)`` float32, the same function robots apply online.
 
     ``arrays`` holds the frames' ``levels/<level>`` (N, C, 128, 128) uint8 for an image
-    encoder, or ``truth/gripper_pose``, ``truth/target_pose`` and ``state`` for ``truth``
-    (``encoder=None``). Images are encoded ``batch_size`` at a time.
+    encoder, or ``truth/gripper_pose``, ``truth/target_pose``, ``truth/held_id`` and
+    ``state`` for ``truth`` (``encoder=None``). Images are encoded ``batch_size`` at a time.
     """
     if encoder is None:
+        held = (np.asarray(arrays["truth/held_id"]) >= 0).astype(np.float64)
         return truth_state(
-            arrays["truth/gripper_pose"], arrays["truth/target_pose"], arrays["state"][:, 0]
+            arrays["truth/gripper_pose"], arrays["truth/target_pose"], arrays["state"][:, 0], held
         )
     images = arrays[f"levels/{level}"]
     out = []

@@ -113,16 +113,16 @@ def prefill_episodes(
             f"--prefill {dataset.url} has no level {level} (have: {have}); "
             f"run `graspsrl preprocess {dataset.url} --levels {level}`"
         )
-    if any_object and "truth/held_id" not in dataset.frame_arrays:
+    if (any_object or truth) and "truth/held_id" not in dataset.frame_arrays:
         major, minor = dataset.format_version
         raise DatasetError(
             f"--prefill {dataset.url} is format {major}.{minor} without truth/held_id: the "
-            "any-object (L0) reward cannot be relabelled; collect it again with this graspsrl"
+            "any-object (L0) reward and the truth state need it; collect it again"
         )
     encoder = None if truth else load_frozen(encoder_desc)
     names = ["state", "action", "reward", "done"]
     names += ["truth/gripper_pose", "truth/target_pose"] if truth else [f"levels/{level}"]
-    if any_object:
+    if any_object or truth:
         names.append("truth/held_id")
     pending: list[tuple[Any, dict[str, np.ndarray]]] = []
     frames = 0

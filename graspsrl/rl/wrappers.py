@@ -8,7 +8,7 @@ computed by the same functions:
   (:func:`graspsrl.datasets.disentangle`; C = 3, 3, 6, 12 for L0..L3) plus ``state``.
 - :class:`EncoderObservation` — a frozen SRL encoder's latent mean ``latent`` (256,)
   float32 of that level tensor, plus ``state``.
-- :class:`TruthObservation` — the truth baseline's ground-truth vector ``truth`` (11,)
+- :class:`TruthObservation` — the truth baseline's ground-truth vector ``truth`` (12,)
   float32 (:func:`graspsrl.rl.encoders.truth_state`, from ``info``, never pixels), plus
   ``state``.
 
@@ -129,7 +129,7 @@ class EncoderObservation(LevelObservation):
 
 
 class TruthObservation(_InfoObservation):
-    """``{"truth": (11,) float32, "state": (2,) float32}``: the ground-truth baseline's state."""
+    """``{"truth": (12,) float32, "state": (2,) float32}``: the ground-truth baseline's state."""
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
@@ -143,7 +143,8 @@ class TruthObservation(_InfoObservation):
     def observation(self, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         state = np.asarray(observation["state"], np.float32)
         info = self._info
-        truth = truth_state(info["gripper_pose"], info["target_pose"], state[0])
+        held = float(int(info.get("held_id", -1)) >= 0)
+        truth = truth_state(info["gripper_pose"], info["target_pose"], state[0], held)
         return {"truth": truth, "state": state}
 
 

@@ -53,20 +53,20 @@ def test_truth_state_by_hand() -> None:
     quat = [0.0, 0.0, np.sin(yaw_t / 2), np.cos(yaw_t / 2)]
     gripper = np.array([0.10, -0.05, 0.30, 0.2], np.float32)
     target = np.array([0.13, 0.05, 0.04, *quat], np.float32)
-    s = truth_state(gripper, target, 1.0)
+    s = truth_state(gripper, target, 1.0, 1.0)
     delta = yaw_t - 0.2
     expected = [
         0.03, 0.10, -0.26,
         np.sin(2 * delta), np.cos(2 * delta),
         0.10, -0.05, 0.30,
         np.sin(0.2), np.cos(0.2),
-        1.0,
+        1.0, 1.0,
     ]  # fmt: skip
     assert s.shape == (TRUTH_DIM,) and s.dtype == np.float32
     np.testing.assert_allclose(s, expected, atol=1e-6)
     # batched over frames, as the prefill uses it
     many = truth_state(np.stack([gripper] * 3), np.stack([target] * 3), np.array([1.0, 0, 1]))
-    assert many.shape == (3, TRUTH_DIM) and many[1, -1] == 0.0
+    assert many.shape == (3, TRUTH_DIM) and many[1, -2] == 0.0 and many[1, -1] == 0.0
 
 
 def test_truth_observer_reads_info_never_pixels() -> None:
@@ -141,7 +141,10 @@ def test_prefill_counts_alignment_reward_and_done(truth_prefill_run: Path, tiny_
         raw = ds.episode_arrays(ep.index)
         rows = {k: v[lo : lo + n] for k, v in arrays.items()}
         lo += n
-        z = truth_state(raw["truth/gripper_pose"], raw["truth/target_pose"], raw["state"][:, 0])
+        held = (raw["truth/held_id"] >= 0).astype(np.float32)
+        z = truth_state(
+            raw["truth/gripper_pose"], raw["truth/target_pose"], raw["state"][:, 0], held
+        )
         np.testing.assert_allclose(rows["latent"], z[:n], atol=1e-6)
         np.testing.assert_allclose(rows["next_latent"], z[1:], atol=1e-6)
         np.testing.assert_array_equal(rows["next_latent"][:-1], rows["latent"][1:])

@@ -50,11 +50,15 @@ def test_truth_wrapper_passes_check_env_and_reads_info() -> None:
     check_env(env, skip_render_check=True)
     obs, info = env.reset(seed=1)
     assert obs["truth"].shape == (TRUTH_DIM,)
-    expected = truth_state(info["gripper_pose"], info["target_pose"], obs["state"][0])
+    held = float(info["held_id"] >= 0)
+    expected = truth_state(info["gripper_pose"], info["target_pose"], obs["state"][0], held)
     np.testing.assert_array_equal(obs["truth"], expected)
     obs, *_, info = env.step(env.action_space.sample())
     np.testing.assert_array_equal(
-        obs["truth"], truth_state(info["gripper_pose"], info["target_pose"], obs["state"][0])
+        obs["truth"],
+        truth_state(
+            info["gripper_pose"], info["target_pose"], obs["state"][0], float(info["held_id"] >= 0)
+        ),
     )
     env.close()
 
