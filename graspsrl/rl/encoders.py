@@ -259,14 +259,17 @@ class TruthObserver:
     open flag of ``obs["state"]``; never the pixels.
     """
 
-    def __init__(self, timings: Timings | None = None) -> None:
+    def __init__(self, timings: Timings | None = None, *, dim: int = TRUTH_DIM) -> None:
         self.timings = timings if timings is not None else Timings()
+        self.dim = dim
+        """12, or 11 for runs made before the held flag was added (it is left out)."""
 
     def __call__(self, obs: Obs, info: Info) -> tuple[np.ndarray, np.ndarray]:
         t0 = time.perf_counter()
         state = np.asarray(obs["state"], dtype=np.float32)
         held = float(int(info.get("held_id", -1)) >= 0)
         latent = truth_state(info["gripper_pose"], info["target_pose"], state[0], held)
+        latent = latent[: self.dim]
         self.timings.encode += time.perf_counter() - t0
         return latent, state
 
@@ -276,7 +279,7 @@ def make_observer(
 ) -> Observer | TruthObserver:
     """The observer of an encoder description (loads the frozen encoder when there is one)."""
     if kind(desc) == "truth":
-        return TruthObserver(timings)
+        return TruthObserver(timings, dim=latent_dim(desc))
     return Observer(load_frozen(desc), level, timings)
 
 
