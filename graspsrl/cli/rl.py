@@ -53,6 +53,9 @@ def train_cmd(
     variant: str = typer.Option(None, "--variant", help="frozen, interleaved or pure."),
     preset: str = typer.Option("tiny", "--preset", help="tiny, cpu or paper (RL and world)."),
     seed: int = typer.Option(None, "--seed", help="Seed of networks, replay and robots."),
+    log: str = typer.Option(
+        None, "--log", help="Mirror metrics.jsonl into RUN/tensorboard (tensorboard) or not (none)."
+    ),
     device: str = typer.Option(None, "--device", help="Learner device: auto, cpu, cuda[:N]."),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
     backend: str = typer.Option("process", "--backend", help="process or serial."),
@@ -82,6 +85,7 @@ def train_cmd(
             "n_step": n_step,
             "any_object_success": any_object,
             "learner_threads": learner_threads,
+            "log": log,
         },
     )
     if network is None:

@@ -35,6 +35,9 @@ def train_cmd(
         None, "--threads", help="torch threads of the run (0: torch's default; cpu preset: 1)."
     ),
     seed: int = typer.Option(None, "--seed", help="Seed of init, split, batches, noise."),
+    log: str = typer.Option(
+        None, "--log", help="Mirror metrics.jsonl into RUN/tensorboard (tensorboard) or not (none)."
+    ),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out."),
 ) -> None:
@@ -56,6 +59,7 @@ def train_cmd(
             "num_workers": workers,
             "in_memory": in_memory,
             "threads": threads,
+            "log": log,
             "device": device,
             "seed": seed,
         },

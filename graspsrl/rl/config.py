@@ -172,6 +172,9 @@ class RLConfig:
     """torch threads of the learner process; 0 = one per core the robots leave free
     (``max(1, cores − robots)``): robots run one thread each, and two threads fighting two
     robot processes measured 2.5 updates/s against ~70 with one."""
+    log: str = "tensorboard"
+    """Mirror of ``metrics.jsonl``: ``tensorboard`` (event files in ``RUN/tensorboard``) or
+    ``none``."""
     seed: int = 0
     """Seeds the networks' initialisation, the replay's sampling and every robot."""
     device: str = "cpu"
@@ -199,6 +202,10 @@ class RLConfig:
             require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
         require(self.num_atoms >= 2, f"num_atoms must be >= 2, got {self.num_atoms}")
         require(1 <= self.n_step <= 15, f"n_step must be in 1..15, got {self.n_step}")
+        require(
+            self.log in ("tensorboard", "none"),
+            f"unknown log {self.log!r}; known: tensorboard, none",
+        )
         require(
             self.learner_threads >= 0, f"learner_threads must be >= 0, got {self.learner_threads}"
         )

@@ -29,6 +29,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from graspsrl.core.stats import wilson_interval
+from graspsrl.core.tblog import MetricsLog
 from graspsrl.rl.adder import NStepAdder
 from graspsrl.rl.config import RLConfig
 from graspsrl.rl.learning import Learner
@@ -70,6 +72,7 @@ class LearnerLoop:
         self.state = state
         self.callback = callback
         self.metrics = (run_dir / METRICS_FILE).open("a")
+        self.tb = MetricsLog(run_dir, config.log)
         self.start = time.perf_counter() - float(state["elapsed_s"])
         self._window = {"episodes": 0, "successes": 0, "scripted": 0}
         self.timings: dict[int, dict[str, float]] = {}
@@ -209,6 +212,10 @@ class LearnerLoop:
         """Append ``row`` to ``metrics.jsonl`` (flushed); an eval row reaches the callback."""
         self.metrics.write(json.dumps(row) + "\n")
         self.metrics.flush()
+        if row["event"] == "eval":  # success with its Wilson 95 % interval
+            low, high = wilson_interval(int(row["successes"]), int(row["trials"]))
+            row = {**row, "success_ci95_low": low, "success_ci95_high": high}
+        self.tb.row(row, prefix=str(row["event"]))
         if row["event"] == "eval" and self.callback is not None:
             self.callback(self._progress(row))
 
@@ -220,3 +227,4 @@ class LearnerLoop:
 
     def close(self) -> None:
         self.metrics.close()
+        self.tb.close()

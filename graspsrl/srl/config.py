@@ -59,6 +59,9 @@ class SRLConfig:
     each other at every op and run several times slower than one (``bench/srl_step.py``)."""
     grid_samples: int = 4
     """Validation samples shown in each reconstruction grid PNG."""
+    log: str = "tensorboard"
+    """Mirror of ``metrics.jsonl``: ``tensorboard`` (``RUN/tensorboard``: losses, samples/s,
+    reconstruction grids) or ``none``."""
     seed: int = 0
     """Seeds initialisation, episode split, batch order and VAE noise."""
     device: str = "auto"
@@ -73,6 +76,10 @@ class SRLConfig:
             self.batch_size >= 2, f"batch_size must be >= 2 (batch norm), got {self.batch_size}"
         )
         require(self.lr > 0, f"lr must be > 0, got {self.lr}")
+        require(
+            self.log in ("tensorboard", "none"),
+            f"unknown log {self.log!r}; known: tensorboard, none",
+        )
         require(self.beta >= 0, f"beta must be >= 0, got {self.beta}")
         require(self.alpha >= 0, f"alpha must be >= 0, got {self.alpha}")
         require(

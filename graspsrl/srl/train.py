@@ -27,6 +27,7 @@ from torch.utils.data import Dataset
 from graspsrl.config import to_dict
 from graspsrl.core.device import resolve_device as resolve_device  # re-export (older callers)
 from graspsrl.core.files import trim_jsonl, write_json_atomic
+from graspsrl.core.tblog import MetricsLog
 from graspsrl.errors import ArtifactError, ConfigError, DatasetError
 from graspsrl.srl.checkpoint import (
     CHECKPOINT_FILE,
@@ -71,6 +72,7 @@ RESUMABLE_KEYS = (
     "num_workers",
     "in_memory",
     "device",
+    "log",
 )
 NOISE_TRAIN, NOISE_VAL = 1, 2
 
@@ -313,6 +315,7 @@ def _loop(
 ) -> TrainResult:
     model.train()
     metrics = (out / METRICS_FILE).open("a")
+    tb = MetricsLog(out, cfg.log)
     sums: dict[str, float] = {}
     count, tick = 0, time.perf_counter()
     last_train: dict[str, Any] | None = None
@@ -342,10 +345,13 @@ def _loop(
                     step, "train", sums, count, samples_per_s=count * cfg.batch_size / elapsed
                 )
                 metrics.write(json.dumps(row) + "\n")
+                tb.row(row, prefix="train")
                 last_train, sums, count, tick = row, {}, 0, time.perf_counter()
             if step % cfg.eval_every == 0 or final:
                 row = last_val = validate(model, step)
                 metrics.write(json.dumps(row) + "\n")
+                tb.row(row, prefix="val")
+                tb.image_file("val/reconstruction", out / RECON_DIR / f"step_{step:07d}.png", step)
                 tick = time.perf_counter()
             if step % cfg.checkpoint_every == 0 or final:
                 metrics.flush()
@@ -355,4 +361,5 @@ def _loop(
                 callback(Progress(step, cfg.steps, row))
     finally:
         metrics.close()
+        tb.close()
     return TrainResult(out, step, model, last_train, last_val)
