@@ -213,10 +213,12 @@ def collect(
         for k, q in enumerate(quotas)
         if q > 0
     ]
-    from graspsrl.datasets.card import write_card
+    from graspsrl.datasets.card import remove_card, write_card
     from graspsrl.datasets.writer import name_shards
 
     name_shards(path, [schema.shard_name(int(p["worker"])) for p in payloads])  # before writers
+    if payloads:
+        remove_card(path)  # rewritten at the end: a killed run leaves no stale card
     t0 = time.perf_counter()
     successes = steps = done = 0
     if payloads:

@@ -66,13 +66,13 @@ def content_digest(ds: GraspDataset) -> str:
 
 def _ranges(indices: list[int]) -> str:
     """``[1, 2, 3, 7]`` -> ``"1–3, 7"``."""
-    out: list[str] = []
+    spans: list[list[int]] = []
     for i in sorted(indices):
-        if out and out[-1][1] == i - 1:
-            out[-1] = (out[-1][0], i)  # type: ignore[assignment]
+        if spans and spans[-1][1] == i - 1:
+            spans[-1][1] = i
         else:
-            out.append((i, i))  # type: ignore[arg-type]
-    return ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in out)  # type: ignore[misc]
+            spans.append([i, i])
+    return ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in spans)
 
 
 def _object_index(path: str) -> int | None:
@@ -139,7 +139,7 @@ def _arrays_table(ds: GraspDataset) -> list[str]:
 
 
 def _stats_lines(ds: GraspDataset) -> list[str]:
-    from graspsrl.core.stats import wilson_interval
+    from graspsrl.collect.rollout import wilson_interval  # TODO(issue 11): graspsrl.core.stats
 
     n = len(ds.episodes)
     ok = sum(e.success for e in ds.episodes)
@@ -297,19 +297,25 @@ def _set_license(path: Path, license: str) -> None:
     root.attrs[schema.META_KEY] = meta
 
 
-def check_card(ds: GraspDataset) -> list[str]:
-    """Problems with the card of ``ds`` (empty: it agrees with the store). Datasets older
-    than format 1.2 had no card and are not checked; a missing card is a problem only for a
-    dataset whose driver wrote a shard manifest (collect, merge), not for, e.g., the
-    episodes an RL evaluation records."""
+def remove_card(data: str | Path) -> None:
+    """Remove the card of local dataset ``data`` before a run that changes the store: a run
+    killed midway then leaves no card (``validate`` warns) rather than a stale one."""
+    for name in (schema.CARD, schema.SHEET):
+        (Path(data) / name).unlink(missing_ok=True)
+
+
+def check_card(ds: GraspDataset) -> tuple[list[str], list[str]]:
+    """``(problems, warnings)`` of the card of ``ds``: a card that disagrees with the store
+    is a problem; a missing card (a killed collect, an RL run's recorded episodes) only a
+    warning. Datasets older than format 1.2 had no card and are not checked."""
     if ds.format_version < (1, 2):
-        return []
+        return [], []
     found = ds.read_file(schema.CARD)
     fix = f"run `graspsrl card {ds.url}`"
     if found is None:
-        return [f"{schema.CARD}: no dataset card; {fix}"] if schema.MANIFEST in ds.meta else []
+        return [], [f"{schema.CARD}: no dataset card; {fix}"]
     if found.decode(errors="replace") != render_card(ds):
-        return [f"{schema.CARD}: the dataset card disagrees with the store; {fix}"]
+        return [f"{schema.CARD}: the dataset card disagrees with the store; {fix}"], []
     if ds.num_frames and ds.read_file(schema.SHEET) is None:
-        return [f"{schema.SHEET}: the card's contact sheet is missing; {fix}"]
-    return []
+        return [f"{schema.SHEET}: the card's contact sheet is missing; {fix}"], []
+    return [], []

@@ -212,6 +212,9 @@ def preprocess(
     committed = {s: hi for s, _, hi in todo}
     done_eps = frames = 0
     if blocks:
+        from graspsrl.datasets.card import remove_card
+
+        remove_card(data)  # rewritten at the end: a killed run leaves no stale card
         backend = "inline" if workers == 1 else "process"
         with Pool(_worker, payloads, backend=backend) as pool:
             for msg in pool.messages():

@@ -117,10 +117,12 @@ def validate(url: str) -> dict[str, Any]:
         _check_shard(ds, name, problems)
     from graspsrl.datasets.card import check_card
 
-    problems += check_card(ds)
+    card_problems, warnings = check_card(ds)
+    problems += card_problems
     return {
         "ok": not problems,
         "episodes": len(ds.episodes),
         "frames": ds.num_frames,
         "problems": problems,
+        "warnings": warnings,
     }

@@ -49,7 +49,9 @@ def test_validate_catches_an_edited_card_and_card_restores_it(tiny_dataset, tmp_
     main(["card", str(path), "--license", "mit"])
     assert validate(str(path))["ok"]
     assert "license: mit" in (path / "README.md").read_text()
-    (path / "README.md").unlink()
-    assert "no dataset card" in validate(str(path))["problems"][0]
+    (path / "README.md").write_text("hand written\n")
     with pytest.raises(SystemExit):
         main(["validate", str(path)])
+    (path / "README.md").unlink()  # e.g. a killed collect: the data is fine, the card absent
+    report = validate(str(path))
+    assert report["ok"] and "no dataset card" in report["warnings"][0]

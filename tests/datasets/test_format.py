@@ -36,7 +36,7 @@ def _set_root_attrs(path: Path, **changes: object) -> None:
 def test_collected_datasets_are_format_1_1_with_held_id(tiny_dataset: str) -> None:
     ds = open_dataset(tiny_dataset)
     assert ds.meta["format"] == schema.FORMAT == "graspsrl.dataset/1.2"
-    assert ds.format_version == (1, 1)
+    assert ds.format_version == (1, 2)
     assert "truth/held_id" in ds.frame_arrays
     ep = ds.episodes[0]
     held = ds.episode_arrays(ep.index, ["truth/held_id"])["truth/held_id"]
