@@ -139,7 +139,7 @@ def _arrays_table(ds: GraspDataset) -> list[str]:
 
 
 def _stats_lines(ds: GraspDataset) -> list[str]:
-    from graspsrl.collect.rollout import wilson_interval  # TODO(issue 11): graspsrl.core.stats
+    from graspsrl.core.stats import wilson_interval
 
     n = len(ds.episodes)
     ok = sum(e.success for e in ds.episodes)
