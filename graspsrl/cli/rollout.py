@@ -10,35 +10,104 @@ from graspsrl.cli.common import print_json, progress
 
 
 def rollout_cmd(
-    policy: str = typer.Option("scripted", "--policy", help="Policy to play: scripted."),
+    policy: str = typer.Option(
+        "scripted",
+        "--policy",
+        help="scripted (sigma 0.05), scripted-clean (sigma 0), random, or an RL run directory.",
+    ),
     episodes: int = typer.Option(100, "--episodes", "-n", help="Episodes to play."),
     split: str = typer.Option(None, "--split", help="Object set: train or test."),
     preset: str = typer.Option("paper", "--preset", help="World preset: tiny, cpu or paper."),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
     seed: int = typer.Option(0, "--seed", help="Seed of the world and of the policy."),
+    paired: bool = typer.Option(
+        False,
+        "--paired/--persistent",
+        help="Episode k starts from its own seeded bin (as rl eval), or one persistent pile "
+        "seeded once (default).",
+    ),
+    record: Path = typer.Option(None, "--record", help="Write the episodes as a dataset here."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
-    """Play --episodes episodes; print success rate (Wilson 95 %), mean length and steps/s."""
-    from graspsrl.collect.config import world_config
-    from graspsrl.collect.rollout import rollout
-    from graspsrl.config import resolve
+    """Play --episodes episodes; print success rate (Wilson 95 %), mean length and steps/s.
 
-    cfg = resolve(world_config, preset, config, {"split": split})
+    The episode loop is `rl eval`'s. With an RL run as --policy the world is the run's own
+    (--preset/--config then only choose nothing but --split).
+    """
+    from graspsrl.collect.config import world_config
+    from graspsrl.config import resolve
+    from graspsrl.errors import ConfigError
+    from graspsrl.rl.evaluate import play_policy, scripted_acting
+
+    builtin = ("scripted", "scripted-clean", "random")
+    if policy in builtin:
+        cfg = resolve(world_config, preset, config, {"split": split})
+        act, observe = scripted_acting(policy, seed)
+        label = policy
+    else:
+        import dataclasses
+
+        from graspsrl.collect import WorldConfig
+        from graspsrl.config import from_dict
+        from graspsrl.rl.policy import load_policy
+        from graspsrl.rl.train import read_run_config
+
+        if not Path(policy).exists():
+            raise ConfigError(
+                f"unknown policy {policy!r}: not {', '.join(builtin)} nor an RL run directory"
+            )
+        meta = read_run_config(policy)
+        cfg = from_dict(WorldConfig, meta["world"])
+        cfg = dataclasses.replace(cfg, split=split or "test")
+        loaded = load_policy(policy)
+
+        def act(o, i, latent, state):  # type: ignore[no-untyped-def]
+            return loaded.actor.act(latent, state, noise=False)
+
+        observe = loaded.observe
+        label = f"{Path(policy).name} (step {loaded.learner_step})"
     with progress(transient=as_json) as bar:
-        task = bar.add_task(f"rollout {policy}", total=episodes, info="")
+        task = bar.add_task(f"rollout {label}", total=episodes, info="")
         wins = {"n": 0}
 
         def on_episode(index: int, success: bool) -> None:
             wins["n"] += int(success)
             bar.update(task, advance=1, info=f"success {wins['n']}/{index + 1}")
 
-        stats = rollout(cfg, episodes=episodes, policy=policy, seed=seed, on_episode=on_episode)
+        out = play_policy(
+            cfg,
+            act,
+            observe,  # type: ignore[arg-type]
+            episodes=episodes,
+            seed=seed,
+            paired=paired,
+            record_to=record,
+            record_config={"source": "rollout", "policy": policy},
+            on_episode=on_episode,
+        )
+    stats = out["stats"]
     if as_json:
-        print_json(stats.to_json())
+        from graspsrl.core.stats import wilson_interval
+
+        n = stats.episodes
+        print_json(
+            {
+                "policy": policy,
+                **stats.to_json(),
+                "target_success_rate": out["target"] / n,
+                "target_ci95": list(wilson_interval(out["target"], n)),
+                "any_success_rate": out["any"] / n,
+                "any_ci95": list(wilson_interval(out["any"], n)),
+                "termination_rate": out["terminate"] / n,
+                "close_rate": out["close"] / n,
+                "paired": paired,
+                "seed": seed,
+            }
+        )
         return
     lo, hi = stats.ci95
     typer.echo(
-        f"{policy} on {cfg.split} objects ({preset}): success {stats.success_rate:.1%} "
+        f"{label} on {cfg.split} objects ({preset}): success {stats.success_rate:.1%} "
         f"[{lo:.1%}, {hi:.1%}] (Wilson 95%) over {stats.episodes} episodes; "
         f"mean length {stats.mean_length:.2f} steps; {stats.steps_per_s:.2f} steps/s; "
         f"{stats.collisions} collisions; {stats.respawns} bin fills"

@@ -77,6 +77,8 @@ _LAZY = {
     "EvalResult": "graspsrl.rl.evaluate",
     "plot_runs": "graspsrl.rl.plot",
     "EncoderSpec": "graspsrl.rl.pixel_variants",
+    "load_policy": "graspsrl.rl.policy",
+    "LoadedPolicy": "graspsrl.rl.policy",
     "PixelLearner": "graspsrl.rl.pixel_variants",
     "PixelPolicy": "graspsrl.rl.pixel_variants",
     "load_pixel_learner": "graspsrl.rl.pixel_variants",

@@ -89,13 +89,11 @@ RECORDING_DIR = "episodes"
 
 
 def _recording(
-    run: Path, env: Any, world: WorldConfig, policy: str, seed: int, learner_step: int
+    path: Path, env: Any, world: WorldConfig, config: dict[str, Any], seed: int
 ) -> ShardWriter:
-    """A fresh dataset at ``RUN/episodes`` for this evaluation's episodes (one shard)."""
+    """A fresh one-shard dataset at ``path`` for the episodes played (replacing one there)."""
     from graspsrl.collect.collector import world_meta
 
-    config = {"source": "rl eval", "run": str(run), "policy": policy, "learner_step": learner_step}
-    path = run / RECORDING_DIR
     create_dataset(path, world_meta(env, world, config, seed), overwrite=True)
     return ShardWriter(
         path,
@@ -108,49 +106,53 @@ def _recording(
     )
 
 
-def evaluate(
-    run: str | Path,
-    *,
-    episodes: int = 100,
-    policy: str = "actor",
-    seed: int = 0,
-    record: bool = True,
-    paired: bool = True,
-    on_episode: Callable[[int, bool], None] | None = None,
-) -> EvalResult:
-    """Play ``episodes`` test episodes of ``policy`` in the world of RL run ``run``.
+Act = Callable[[Any, Any, np.ndarray, np.ndarray], np.ndarray]
+Observe = Callable[[Any, Any], tuple[np.ndarray, np.ndarray]]
 
-    With ``record`` the episodes (frames, masks, actions, rewards, truth) are written as a
-    graspsrl dataset at ``RUN/episodes`` (replacing an earlier recording), which
-    ``graspsrl export lerobot RUN`` and ``graspsrl view`` read. See the module doc for
-    ``paired``.
-    """
-    from graspsrl.rl.actors import load_acting, outcomes
 
-    require(episodes >= 1, f"episodes must be >= 1, got {episodes}")
-    require(policy in POLICIES, f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
-    meta = read_run_config(run)
-    world = dataclasses.replace(from_dict(WorldConfig, meta["world"]), split="test")
-    timings = Timings()
-    learner_step = 0
-    if policy == "actor":
-        actor, observe, learner_step = load_acting(
-            Path(run) / CHECKPOINT_DIR, meta.get("encoder"), meta["rl"]["level"], timings
-        )
+def scripted_acting(policy: str, seed: int) -> tuple[Act, Observe]:
+    """``act, observe`` of ``scripted`` (σ = 0.05), ``scripted-clean`` (σ = 0) or ``random``
+    (uniform actions in the box, seeded); none of them reads a latent."""
+    if policy == "random":
+        rng = np.random.default_rng(seed + 1)
 
         def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
-            return actor.act(latent, state, noise=False)
+            return rng.uniform(-1.0, 1.0, size=6).astype(np.float32)
 
     else:
         sigma = 0.0 if policy == "scripted-clean" else NOISE_STD
         scripted = ScriptedPolicy(seed=seed + 1, noise_std=sigma)
 
-        def observe(o: Any, i: Any) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[misc]
-            return np.zeros(0, np.float32), np.asarray(o["state"], np.float32)
-
         def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
             return scripted.act(o, i)
 
+    def observe(o: Any, i: Any) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(0, np.float32), np.asarray(o["state"], np.float32)
+
+    return act, observe
+
+
+def play_policy(
+    world: WorldConfig,
+    act: Act,
+    observe: Observe,
+    *,
+    episodes: int,
+    seed: int = 0,
+    paired: bool = True,
+    record_to: Path | None = None,
+    record_config: dict[str, Any] | None = None,
+    timings: Timings | None = None,
+    on_episode: Callable[[int, bool], None] | None = None,
+) -> dict[str, Any]:
+    """The one episode loop of ``rl eval`` and ``graspsrl rollout``: play ``episodes``.
+
+    Returns ``{"stats": RolloutStats, "target", "any", "terminate", "close"}`` (counts).
+    ``record_to`` writes the episodes as a graspsrl dataset there.
+    """
+    from graspsrl.rl.actors import outcomes
+
+    timings = timings if timings is not None else Timings()
     actions: list[np.ndarray] = []
 
     def acting(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
@@ -159,7 +161,9 @@ def evaluate(
         return a
 
     env = EpisodeRecorder(ClutterGraspEnv(config=world))
-    writer = _recording(Path(run), env, world, policy, seed, learner_step) if record else None
+    writer = None
+    if record_to is not None:
+        writer = _recording(Path(record_to), env, world, dict(record_config or {}), seed)
     counts = dict.fromkeys(
         ("success", "target", "any", "steps", "collision", "respawn", "terminate", "close"), 0
     )
@@ -188,23 +192,73 @@ def evaluate(
                 on_episode(index, bool(info["success"]))
     finally:
         env.close()
-    elapsed = time.perf_counter() - start
     stats = RolloutStats.from_counts(
         episodes=episodes,
         successes=counts["success"],
         steps=counts["steps"],
-        seconds=elapsed,
+        seconds=time.perf_counter() - start,
         collisions=counts["collision"],
         respawns=counts["respawn"],
+    )
+    return {"stats": stats, **{k: counts[k] for k in ("target", "any", "terminate", "close")}}
+
+
+def evaluate(
+    run: str | Path,
+    *,
+    episodes: int = 100,
+    policy: str = "actor",
+    seed: int = 0,
+    record: bool = True,
+    paired: bool = True,
+    on_episode: Callable[[int, bool], None] | None = None,
+) -> EvalResult:
+    """Play ``episodes`` test episodes of ``policy`` in the world of RL run ``run``.
+
+    With ``record`` the episodes (frames, masks, actions, rewards, truth) are written as a
+    graspsrl dataset at ``RUN/episodes`` (replacing an earlier recording), which
+    ``graspsrl export lerobot RUN`` and ``graspsrl view`` read. See the module doc for
+    ``paired``.
+    """
+    from graspsrl.rl.actors import load_acting
+
+    require(episodes >= 1, f"episodes must be >= 1, got {episodes}")
+    require(policy in POLICIES, f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
+    meta = read_run_config(run)
+    world = dataclasses.replace(from_dict(WorldConfig, meta["world"]), split="test")
+    timings = Timings()
+    learner_step = 0
+    if policy == "actor":
+        actor, observe, learner_step = load_acting(
+            Path(run) / CHECKPOINT_DIR, meta.get("encoder"), meta["rl"]["level"], timings
+        )
+
+        def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
+            return actor.act(latent, state, noise=False)
+
+    else:
+        act, observe = scripted_acting(policy, seed)  # type: ignore[assignment]
+    config = {"source": "rl eval", "run": str(run), "policy": policy, "learner_step": learner_step}
+    out = play_policy(
+        world,
+        act,
+        observe,  # type: ignore[arg-type]
+        episodes=episodes,
+        seed=seed,
+        paired=paired,
+        record_to=Path(run) / RECORDING_DIR if record else None,
+        record_config=config,
+        timings=timings,
+        on_episode=on_episode,
     )
     return EvalResult(
         policy,
         learner_step,
-        stats,
-        target_successes=counts["target"],
-        any_successes=counts["any"],
-        terminations=counts["terminate"],
-        closes=counts["close"],
+        out["stats"],
+        target_successes=out["target"],
+        any_successes=out["any"],
+        terminations=out["terminate"],
+        closes=out["close"],
         paired=paired,
         seed=seed,
     )
