@@ -37,8 +37,10 @@ Features (``H × W`` the source's render size; images channel-last uint8)::
 
 Images (``video=False``) are PNG inside the parquet files: lossless, pixel-equal on reload.
 Videos (``video=True``) are encoded by lerobot (``vcodec``, yuv420p, crf 30, GOP 2): lossy.
-Stated and tested: scene PSNR >= 29 dB mean, >= 27 dB every frame. Measured on the tiny
-preset (128²): 31.9 dB libsvtav1, 30.7 dB h264; on the cpu preset (360²): 33.3 / 32.7 dB.
+Stated and tested: scene PSNR >= 29 dB mean, >= 27 dB every frame with libsvtav1, and
+>= 28 / >= 26 dB with h264. Measured on the tiny preset (128², now the paper's 20 objects):
+h264 28.5 dB mean, 26.8 dB worst frame (30.7 dB in the older 6-object tiny world); on the
+cpu preset (360², 20 objects): 33.3 dB libsvtav1, 32.7 dB h264.
 Decoding videos needs lerobot's pyav backend here (``video_backend="pyav"``): its default,
 torchcodec, loads only against system FFmpeg libraries.
 

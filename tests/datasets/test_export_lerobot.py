@@ -167,7 +167,7 @@ def test_config_rejects_bad_values():
 
 
 def test_control_fps_follows_the_world(tiny_dataset, synthetic):
-    assert control_fps(open_dataset(tiny_dataset)) == 5  # 240 / (32 + 16)
+    assert control_fps(open_dataset(tiny_dataset)) == 3  # round(240 / (48 + 24))
     assert control_fps(open_dataset(synthetic)) == 5  # no substeps recorded: the default
 
 
@@ -230,7 +230,8 @@ def test_video_round_trip_within_stated_psnr(tiny_dataset, tmp_path, vcodec):
             assert float(item[REWARD_KEY]) == float(src["reward"][t])
             i += 1
     assert i == len(lr)
-    assert np.mean(psnr) >= 29.0 and min(psnr) >= 27.0, (np.mean(psnr), min(psnr))
+    mean_floor, frame_floor = (29.0, 27.0) if vcodec == "libsvtav1" else (28.0, 26.0)
+    assert np.mean(psnr) >= mean_floor and min(psnr) >= frame_floor, (np.mean(psnr), min(psnr))
 
 
 # -- the viewer's data path --------------------------------------------------------------------
