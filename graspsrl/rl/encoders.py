@@ -213,7 +213,7 @@ class Timings:
             "act_s": self.act,
             "eval_s": self.eval_s,
             "eval_steps": self.eval_steps,
-            "eval_share": self.eval_s / total if total > 0 else 0.0,
+            "eval_share": self.eval_s / (total + self.eval_s) if total + self.eval_s > 0 else 0.0,
         }
 
 
