@@ -177,6 +177,9 @@ def run_pipeline(
 
     # Paired: episode k of each policy starts from the same seeded test bin.
     actor = rl_evaluate(rl_run, episodes=n, seed=cfg.seed, on_episode=on_eval)
+    def baseline_progress(k: int) -> Callable[[int, bool], None]:
+        return lambda i, s: tick(((k + 1) * n + i + 1) / (3 * n))
+
     baselines = {
         policy: rl_evaluate(
             rl_run,
@@ -184,7 +187,7 @@ def run_pipeline(
             policy=policy,
             seed=cfg.seed,
             record=False,
-            on_episode=lambda i, s, k=k: tick(((k + 1) * n + i + 1) / (3 * n)),
+            on_episode=baseline_progress(k),
         ).to_json()
         for k, policy in enumerate(("scripted", "scripted-clean"))
     }

@@ -208,7 +208,7 @@ def collect(
     _, committed = _existing_committed(path)
     before = sum(committed.values())
     quotas = plan_quotas(cfg.episodes, cfg.workers, committed)
-    payloads = [
+    payloads: list[dict[str, Any]] = [
         {"config": to_dict(cfg), "path": str(path), "worker": k, "quota": q}
         for k, q in enumerate(quotas)
         if q > 0

@@ -15,13 +15,14 @@ same in both; ``bench/env_step.py`` times the two side by side.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 from graspsrl.config import check_preset, require
 
 RENDERERS = ("tiny", "egl")
 SPLITS = ("train", "test")
 
-LEGACY = {"solver_iterations": 50, "renderer": "tiny"}
+LEGACY: dict[str, Any] = {"solver_iterations": 50, "renderer": "tiny"}
 """The simulation settings of the world before it was made faster (pybullet's defaults)."""
 
 

@@ -155,8 +155,8 @@ def describe(
         )
     return {
         "kind": "srl",
-        "run": str(Path(encoder).resolve()),
-        "model": info.config.model,  # type: ignore[arg-type]
+        "run": str(Path(str(encoder)).resolve()),
+        "model": info.config.model,
         "level": info.config.level,
         "in_channels": info.in_channels,
         "latent_dim": 256,
