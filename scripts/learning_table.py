@@ -70,7 +70,7 @@ def main() -> None:
           "| paired success (rule) | target | any object | terminates | closes | length |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in names:
-        if (out / name / "config.json").is_file():
+        if (out / name / "metrics.jsonl").is_file():
             print(row(out, name))
     for policy in ("scripted", "scripted-clean"):
         print(baseline(out, policy))
