@@ -77,7 +77,8 @@ def _print_summary(info: dict) -> None:
     from rich.table import Table
 
     table = Table(show_header=False, box=None)
-    for key in ("url", "episodes", "frames", "shards", "success_rate", "mean_length"):
+    keys = ("url", "read_engine", "episodes", "frames", "shards", "success_rate", "mean_length")
+    for key in keys:
         val = info[key]
         table.add_row(key, f"{val:.3f}" if isinstance(val, float) else str(val))
     table.add_row("bytes_per_frame", f"{info['bytes_per_frame'] / 1024:.1f} KiB (rgb+mask)")

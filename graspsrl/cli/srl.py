@@ -1,4 +1,4 @@
-"""``graspsrl srl train`` and ``graspsrl srl eval``."""
+"""``graspsrl srl train``, ``graspsrl srl eval`` and ``graspsrl srl encode``."""
 
 from __future__ import annotations
 
@@ -103,6 +103,22 @@ def eval_cmd(
     for key, value in metrics.items():
         table.add_row(key, _fmt(value))
     console.print(table)
+
+
+@srl_app.command("encode")
+def encode_cmd(
+    run: Path = typer.Argument(..., help="Run directory written by `graspsrl srl train`."),
+    data: str = typer.Argument(..., help="Dataset path or fsspec URL (the run's level)."),
+    batch_size: int = typer.Option(256, "--batch-size", help="Frames per encoder call."),
+    device: str = typer.Option("cpu", "--device", help="cpu, cuda or cuda:N."),
+) -> None:
+    """Cache the frozen encoder's latents of every frame as latents/<run id>."""
+    from graspsrl.srl.encode import encode
+
+    result = encode(run, data, batch_size=batch_size, device=device)
+    console.print(
+        f"[green]latents/{result.run_id}[/]: {result.frames} frames encoded → {result.store}"
+    )
 
 
 def _fmt(value: Any) -> str:

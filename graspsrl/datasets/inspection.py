@@ -39,6 +39,7 @@ def summary(url: str) -> dict[str, Any]:
     rgb_mask = _disk_bytes(ds, ("rgb", "mask"))
     return {
         "url": ds.url,
+        "read_engine": ds.read_engine,
         "episodes": n,
         "frames": frames,
         "shards": len(ds.shards),

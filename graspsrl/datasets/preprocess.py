@@ -7,7 +7,11 @@ online. Its attrs ``graspsrl_level`` record the level, ``size``, ``margin``, how
 episodes of the shard are done (``episodes``) and the source commit they were made from
 (``source_committed`` and the checksums of the last episode).
 
-Work is split into blocks of episodes spread over worker processes; only the driver
+Each worker reads an episode's raw arrays as one slab per array (through
+:class:`~graspsrl.datasets.fastread.SlabReader`, TensorStore on a local dataset) and writes
+each level of an episode as one whole Zarr shard (one slot), through the ``zarrs`` codec
+pipeline when installed. Work is split into blocks of episodes, whole shards per worker
+when there are at least as many shards as workers; only the driver
 writes attrs, advancing ``episodes`` over the contiguous prefix of finished blocks. So a
 killed run loses at most unfinished blocks, a rerun continues after ``episodes``
 (idempotent), and when the dataset has grown only the new episodes are processed.
@@ -125,31 +129,55 @@ def _prepare_arrays(
     return todo
 
 
+def _open_level_writer(path: str, shard: str, level: str, engine: str) -> zarr.Array:
+    """``levels/<level>`` of a shard for writing: through the zarrs codec pipeline when the
+    engine is ``zarrs`` (local directories only), else zarr-python's own."""
+    key = f"{schema.SHARDS}/{shard}/levels/{level}"
+    store = zarr.storage.LocalStore(path)
+    if engine == "zarrs":
+        with zarr.config.set({"codec_pipeline.path": "zarrs.ZarrsCodecPipeline"}):
+            return zarr.open_array(store, path=key, mode="r+")
+    return zarr.open_array(store, path=key, mode="r+")
+
+
+def write_engine() -> str:
+    """``zarrs`` when the package is installed (measured faster), else ``zarr``."""
+    import importlib.util
+
+    return "zarrs" if importlib.util.find_spec("zarrs") is not None else "zarr"
+
+
 def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> None:
-    """Compute the levels of the payload's blocks and write them as whole shards."""
+    """Compute the levels of the payload's blocks; one slab read per raw array and episode,
+    one whole-slot (= one Zarr shard) write per level and episode."""
+    from graspsrl.datasets.fastread import SlabReader
     from graspsrl.datasets.reader import open_dataset
 
     ds = open_dataset(payload["path"])
-    root = zarr.open_group(zarr.storage.LocalStore(payload["path"]), mode="r+")
+    reader = SlabReader(ds, payload.get("engine", "auto"))
     levels = tuple(payload["levels"])
     size, margin = int(payload["size"]), int(payload["margin"])
     robot_ids = ds.robot_ids
     slot = ds.slot_frames
     by_shard = {(e.shard, e.slot): e for e in ds.episodes}
+    writers: dict[tuple[str, str], zarr.Array] = {}
     for shard, lo, hi in payload["blocks"]:
-        g = root[f"{schema.SHARDS}/{shard}"]
-        assert isinstance(g, zarr.Group)
+        for lv in levels:
+            if (shard, lv) not in writers:
+                writers[(shard, lv)] = _open_level_writer(
+                    payload["path"], shard, lv, payload.get("write_engine", "zarr")
+                )
         for e in range(lo, hi):
             ep = by_shard[(shard, e)]
-            raw = ds.episode_arrays(ep.index, ("rgb", "mask", "target"))
-            n = ep.length + 1
+            rgb, mask = reader.episode(ep, "rgb"), reader.episode(ep, "mask")
+            target = reader.episode(ep, "target")
             bufs = {lv: np.zeros((slot, LEVEL_CHANNELS[lv], size, size), np.uint8) for lv in levels}
-            for t in range(n):
+            for t in range(ep.length + 1):
                 out = disentangle_many(
-                    raw["rgb"][t],
-                    raw["mask"][t],
+                    rgb[t],
+                    mask[t],
                     robot_ids=robot_ids,
-                    target_id=int(raw["target"][t]),
+                    target_id=int(target[t]),
                     levels=levels,
                     size=size,
                     margin=margin,
@@ -157,8 +185,21 @@ def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> Non
                 for lv in levels:
                     bufs[lv][t] = out[lv]
             for lv in levels:
-                schema.array(g, f"levels/{lv}")[e * slot : (e + 1) * slot] = bufs[lv]
+                writers[(shard, lv)][e * slot : (e + 1) * slot] = bufs[lv]
         outbox.put({"event": "block", "shard": shard, "lo": lo, "hi": hi, "frames": 0})
+
+
+def deal_blocks(
+    blocks: list[tuple[str, int, int]], workers: int
+) -> list[list[tuple[str, int, int]]]:
+    """Blocks per worker: whole shards per worker when there are enough shards (each
+    worker then owns its shards' files), else blocks round-robin (distinct slots are
+    distinct Zarr shards, so two workers never write one file)."""
+    shards = list(dict.fromkeys(b[0] for b in blocks))
+    if len(shards) >= workers:
+        owner = {s: i % workers for i, s in enumerate(shards)}
+        return [[b for b in blocks if owner[b[0]] == k] for k in range(workers)]
+    return [blocks[k::workers] for k in range(workers)]
 
 
 @dataclass
@@ -203,9 +244,11 @@ def preprocess(
             "levels": list(cfg.levels),
             "size": cfg.size,
             "margin": cfg.margin,
-            "blocks": blocks[k::workers],
+            "blocks": dealt,
+            "engine": "auto",
+            "write_engine": write_engine(),
         }
-        for k in range(workers)
+        for dealt in deal_blocks(blocks, workers)
     ]
     finished: dict[str, set[tuple[int, int]]] = {s: set() for s, _, _ in todo}
     prefix = {s: done for s, done, _ in todo}

@@ -340,12 +340,31 @@ class GraspDataset:
                 )
 
     def torch_dataset(
-        self, level: str = "L3", kind: str = "frames", episodes: Sequence[int] | None = None
+        self,
+        level: str = "L3",
+        kind: str = "frames",
+        episodes: Sequence[int] | None = None,
+        engine: str = "auto",
     ) -> Any:
-        """A map-style ``torch.utils.data.Dataset`` of frames or transitions (see torchdata)."""
+        """A map-style ``torch.utils.data.Dataset`` of frames or transitions with exact
+        random access and batched ``__getitems__`` (see torchdata)."""
         from graspsrl.datasets.torchdata import LevelDataset
 
-        return LevelDataset(self, level=level, kind=kind, episodes=episodes)
+        return LevelDataset(self, level=level, kind=kind, episodes=episodes, engine=engine)
+
+    def torch_stream(self, level: str = "L3", kind: str = "frames", **options: Any) -> Any:
+        """A buffered-shuffle ``IterableDataset`` of uint8 batches (see torchdata.LevelStream;
+        options: episodes, batch_size, buffer, unit_frames, seed, drop_last, engine)."""
+        from graspsrl.datasets.torchdata import LevelStream
+
+        return LevelStream(self, level=level, kind=kind, **options)
+
+    @property
+    def read_engine(self) -> str:
+        """Which engine the fast path reads this dataset with, and why (``inspect`` shows it)."""
+        from graspsrl.datasets.fastread import pick_engine
+
+        return pick_engine(self.url)[1]
 
 
 def open_dataset(url: str | Path) -> GraspDataset:

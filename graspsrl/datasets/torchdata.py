@@ -4,17 +4,34 @@ Items are dicts of tensors (keys in ``docs/dev/interfaces.md``):
 frames: ``x`` uint8 (C,128,128) (or (H,W,3) rgb for ``level=None``), ``state`` (2,),
 ``gripper_pos`` (3,) [m], ``target_pos`` (3,) [m], ``episode``; transitions add
 ``action`` (6,), ``reward`` (), ``done`` (), ``x_next``, ``state_next`` (2,).
+
+Two ways to feed a model (both read slabs through :class:`~graspsrl.datasets.fastread.SlabReader`,
+never a frame past an episode's committed end):
+
+- :class:`LevelDataset` (``ds.torch_dataset``): exact random access. ``__getitems__``
+  serves a whole batch with one read per (shard, array), so a ``DataLoader`` with a batch
+  sampler gets batches of any order (``StepBatches`` keeps SRL runs resumable) at the
+  engine's random-row rate.
+- :class:`LevelStream` (``ds.torch_stream``): buffered shuffle for datasets larger than
+  RAM, as WebDataset and LeRobot's streaming dataset do: read units (runs of whole episodes
+  of one shard, one read each) in a seeded random order, shuffle their frames in a bounded
+  buffer, emit ready batches. Every frame comes exactly once per epoch.
+
+Images stay uint8 to the model's device; :func:`collate` stacks items, and
+:func:`loader` pins memory when CUDA exists, so the float conversion
+(:func:`graspsrl.srl.data.scale_images`) runs on the GPU after a non-blocking copy.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import DataLoader, Dataset, IterableDataset, get_worker_info
 
+from graspsrl.datasets.fastread import SlabReader, committed_rows
 from graspsrl.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -23,17 +40,58 @@ if TYPE_CHECKING:
 KINDS = ("frames", "transitions")
 
 
-class LevelDataset(Dataset):
-    """Frames or transitions of the chosen episodes; reopens the store lazily per process."""
+def collate(items: list[dict[str, torch.Tensor]] | dict[str, torch.Tensor]) -> dict[str, Any]:
+    """Items -> a batch dict (images stay uint8); an already batched dict passes through."""
+    if isinstance(items, dict):
+        return items
+    return {k: torch.stack([it[k] for it in items]) for k in items[0]}
 
-    def __init__(
-        self,
-        ds: GraspDataset,
-        *,
-        level: str | None,
-        kind: str = "frames",
-        episodes: Sequence[int] | None = None,
-    ) -> None:
+
+def loader(
+    dataset: Dataset[Any],
+    *,
+    batch_size: int = 64,
+    workers: int = 0,
+    shuffle: bool = True,
+    seed: int = 0,
+) -> DataLoader[Any]:
+    """A DataLoader of uint8 batches over a :class:`LevelDataset` (random batches, one
+    ``__getitems__`` per batch) or a :class:`LevelStream` (batches made in the workers);
+    memory pinned when CUDA exists."""
+    pin = torch.cuda.is_available()
+    extra = worker_options(workers)
+    if isinstance(dataset, IterableDataset):
+        return DataLoader(dataset, batch_size=None, num_workers=workers, pin_memory=pin, **extra)
+    gen = torch.Generator().manual_seed(seed)
+    sampler = torch.utils.data.BatchSampler(
+        torch.utils.data.RandomSampler(dataset, generator=gen)
+        if shuffle
+        else torch.utils.data.SequentialSampler(dataset),
+        batch_size,
+        drop_last=False,
+    )
+    return DataLoader(
+        dataset,
+        batch_sampler=sampler,
+        collate_fn=collate,
+        num_workers=workers,
+        pin_memory=pin,
+        **extra,
+    )
+
+
+def worker_options(workers: int) -> dict[str, Any]:
+    """DataLoader keywords for ``workers`` processes: *spawned*, because TensorStore aborts
+    a process forked after it has run threads (its readers reopen in each worker)."""
+    if workers <= 0:
+        return {}
+    return {"prefetch_factor": 4, "persistent_workers": False, "multiprocessing_context": "spawn"}
+
+
+class _Source:
+    """What map-style and streaming views share: the reader, reopened lazily per process."""
+
+    def _setup(self, ds: GraspDataset, level: str | None, kind: str, engine: str) -> None:
         if kind not in KINDS:
             raise ConfigError(f"unknown kind {kind!r}; known: {', '.join(KINDS)}")
         if level is not None:
@@ -41,32 +99,14 @@ class LevelDataset(Dataset):
         self.url = ds.url
         self.level = level
         self.kind = kind
+        self.engine = engine
         self._ds: GraspDataset | None = ds
-        chosen = range(len(ds.episodes)) if episodes is None else episodes
-        index: list[tuple[int, int]] = []  # (episode, t)
-        for k in chosen:
-            ep = ds.episodes[k]
-            n = ep.length if kind == "transitions" else ep.length + 1
-            index.extend((k, t) for t in range(n))
-        self.index = np.asarray(index, dtype=np.int64).reshape(-1, 2)
-        self._small: dict[str, dict[str, np.ndarray]] = {}
-
-    def _small_arrays(self, shard: str) -> dict[str, np.ndarray]:
-        """A shard's per-frame vectors (state, action, truth, …), read once per process.
-
-        They are a few dozen bytes per frame, so each item then costs one read: its image.
-        """
-        if shard not in self._small:
-            ds = self.ds
-            rows = ds.shard_info(shard)["committed"] * ds.slot_frames
-            names = ("state", "action", "reward", "done", "truth/gripper_pose", "truth/target_pose")
-            self._small[shard] = {n: ds._read(shard, n, slice(0, rows)) for n in names}
-        return self._small[shard]
+        self._reader: SlabReader | None = None
 
     def __getstate__(self) -> dict[str, Any]:  # DataLoader workers reopen the store
         state = self.__dict__.copy()
         state["_ds"] = None
-        state["_small"] = {}
+        state["_reader"] = None
         return state
 
     @property
@@ -77,30 +117,211 @@ class LevelDataset(Dataset):
             self._ds = open_dataset(self.url)
         return self._ds
 
+    @property
+    def reader(self) -> SlabReader:
+        if self._reader is None:
+            self._reader = SlabReader(self.ds, self.engine)
+        return self._reader
+
+    @property
+    def key(self) -> str:
+        return "rgb" if self.level is None else f"levels/{self.level}"
+
+    def _batch(
+        self, shard: str, rows: np.ndarray, episodes: np.ndarray, x: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
+        """Arrays of the items whose frames are shard ``rows`` (x read unless given)."""
+        r = self.reader
+        small = r.small_at(shard, rows)
+        out = {
+            "x": r.rows(shard, self.key, rows) if x is None else x,
+            "state": small["state"],
+            "gripper_pos": small["truth/gripper_pose"][:, :3],
+            "target_pos": small["truth/target_pose"][:, :3],
+            "episode": episodes,
+        }
+        if self.kind == "transitions":
+            nxt = rows + 1
+            out["action"] = small["action"]
+            out["reward"] = small["reward"].astype(np.float32)
+            out["done"] = small["done"].astype(bool)
+            out["x_next"] = r.rows(shard, self.key, nxt) if x is None else out["x"]
+            out["state_next"] = r.small_at(shard, nxt)["state"]
+        return out
+
+
+def _tensors(
+    parts: list[dict[str, np.ndarray]], order: np.ndarray | None = None
+) -> dict[str, torch.Tensor]:
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    if order is not None:
+        cat = {k: v[order] for k, v in cat.items()}
+    out = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in cat.items()}
+    out["episode"] = out["episode"].to(torch.int64)
+    return out
+
+
+class LevelDataset(_Source, Dataset):
+    """Frames or transitions of the chosen episodes, with exact random access."""
+
+    def __init__(
+        self,
+        ds: GraspDataset,
+        *,
+        level: str | None,
+        kind: str = "frames",
+        episodes: Sequence[int] | None = None,
+        engine: str = "auto",
+    ) -> None:
+        self._setup(ds, level, kind, engine)
+        chosen = range(len(ds.episodes)) if episodes is None else episodes
+        index: list[tuple[int, int]] = []  # (episode, t)
+        for k in chosen:
+            ep = ds.episodes[k]
+            n = ep.length if kind == "transitions" else ep.length + 1
+            index.extend((k, t) for t in range(n))
+        self.index = np.asarray(index, dtype=np.int64).reshape(-1, 2)
+
     def __len__(self) -> int:
         return int(self.index.shape[0])
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        k, t = (int(v) for v in self.index[i])
+        return {k: v[0] for k, v in self.__getitems__([i]).items()}
+
+    def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor]:
+        """A batch of items, one read per (shard, array): a dict of stacked tensors."""
+        idx = self.index[np.asarray(indices, dtype=np.int64)]
         ds = self.ds
-        ep = ds.episodes[k]
-        row = ep.slot * ds.slot_frames + t
-        key = "rgb" if self.level is None else f"levels/{self.level}"
-        rows = slice(row, row + 2) if self.kind == "transitions" else slice(row, row + 1)
-        x = ds._read(ep.shard, key, rows)
-        small = self._small_arrays(ep.shard)
-        state = small["state"][rows]
-        item = {
-            "x": torch.from_numpy(x[0]),
-            "state": torch.from_numpy(state[0].copy()),
-            "gripper_pos": torch.from_numpy(small["truth/gripper_pose"][row, :3].copy()),
-            "target_pos": torch.from_numpy(small["truth/target_pose"][row, :3].copy()),
-            "episode": torch.tensor(k, dtype=torch.int64),
-        }
-        if self.kind == "transitions":
-            item["action"] = torch.from_numpy(small["action"][row].copy())
-            item["reward"] = torch.tensor(float(small["reward"][row]))
-            item["done"] = torch.tensor(bool(small["done"][row]))
-            item["x_next"] = torch.from_numpy(x[1])
-            item["state_next"] = torch.from_numpy(state[1].copy())
-        return item
+        eps = ds.episodes
+        shards = np.array([eps[k].shard for k in idx[:, 0]])
+        rows = np.array([eps[k].slot * ds.slot_frames for k in idx[:, 0]], np.int64) + idx[:, 1]
+        parts, where = [], []
+        for shard in dict.fromkeys(shards.tolist()):
+            sel = np.flatnonzero(shards == shard)
+            parts.append(self._batch(shard, rows[sel], idx[sel, 0]))
+            where.append(sel)
+        order = np.argsort(np.concatenate(where), kind="stable")
+        return _tensors(parts, order)
+
+
+class LevelStream(_Source, IterableDataset):
+    """Buffered-shuffle batches of a level (see the module docstring).
+
+    Each epoch: the units (runs of whole episodes of one shard, ``unit_frames`` frames or
+    one episode at least) are put in an order seeded by ``(seed, epoch)``, dealt to the
+    DataLoader workers round-robin, read one call per unit, and their items shuffled in a
+    buffer of ``buffer`` items per worker; a batch is drawn when the buffer is full, the
+    rest drained at the end (the last batch of a worker may be short unless ``drop_last``).
+    Call :meth:`set_epoch` between epochs (as with ``DistributedSampler``).
+    """
+
+    def __init__(
+        self,
+        ds: GraspDataset,
+        *,
+        level: str | None = "L3",
+        kind: str = "frames",
+        episodes: Sequence[int] | None = None,
+        batch_size: int = 64,
+        buffer: int = 1024,
+        unit_frames: int = 256,
+        seed: int = 0,
+        drop_last: bool = False,
+        engine: str = "auto",
+    ) -> None:
+        self._setup(ds, level, kind, engine)
+        if batch_size < 1 or buffer < batch_size:
+            raise ConfigError(f"need 1 <= batch_size <= buffer, got {batch_size}, {buffer}")
+        chosen = sorted(range(len(ds.episodes)) if episodes is None else episodes)
+        units: list[list[int]] = []
+        for shard in ds.shards:
+            run: list[int] = []
+            frames = 0
+            for k in chosen:
+                if ds.episodes[k].shard != shard:
+                    continue
+                run.append(k)
+                frames += ds.episodes[k].length + 1
+                if frames >= unit_frames:
+                    units.append(run)
+                    run, frames = [], 0
+            if run:
+                units.append(run)
+        self.units = units
+        self.items = sum(
+            ds.episodes[k].length + (0 if kind == "transitions" else 1) for k in chosen
+        )
+        self.batch_size, self.buffer, self.seed = batch_size, buffer, seed
+        self.drop_last = drop_last
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:  # batches per epoch, an upper bound with several workers
+        return -(-self.items // self.batch_size)
+
+    def _unit(self, ks: list[int]) -> dict[str, np.ndarray]:
+        ds = self.ds
+        eps = [ds.episodes[k] for k in ks]
+        shard = eps[0].shard
+        rows = committed_rows(ds, eps)  # the unit's committed frames, one read
+        x = self.reader.rows(shard, self.key, rows)
+        epi = np.concatenate([np.full(e.length + 1, e.index, np.int64) for e in eps])
+        if self.kind == "frames":
+            return self._batch(shard, rows, epi, x)
+        last = np.cumsum([e.length + 1 for e in eps]) - 1
+        keep = np.ones(rows.size, bool)
+        keep[last] = False  # x_T has no successor: it is only an x_next
+        out = self._batch(shard, rows[keep], epi[keep], x[keep])
+        out["x_next"] = x[np.flatnonzero(keep) + 1]
+        return out
+
+    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
+        info = get_worker_info()
+        wid, nw = (0, 1) if info is None else (info.id, info.num_workers)
+        rng = np.random.default_rng([self.seed, self.epoch, 7919])
+        order = rng.permutation(len(self.units))  # same in every worker
+        mine = [self.units[i] for i in order[wid::nw]]
+        rng = np.random.default_rng([self.seed, self.epoch, wid])
+        buf: dict[str, np.ndarray] | None = None
+        n = 0
+        for ks in mine:
+            part = self._unit(ks)
+            m = len(part["episode"])
+            if buf is None:
+                cap = self.buffer
+                buf = {k: np.empty((cap + m, *v.shape[1:]), v.dtype) for k, v in part.items()}
+            if n + m > len(buf["episode"]):  # a unit larger than the spare room: grow once
+                buf = {k: np.concatenate([v[:n], np.empty_like(part[k])]) for k, v in buf.items()}
+            for k, v in part.items():
+                buf[k][n : n + m] = v
+            n += m
+            while n >= self.buffer:
+                yield self._draw(buf, n, rng)
+                n -= self.batch_size
+        if buf is None:
+            return
+        rest = rng.permutation(n)
+        for lo in range(0, n, self.batch_size):
+            sel = rest[lo : lo + self.batch_size]
+            if self.drop_last and sel.size < self.batch_size:
+                break
+            yield {k: torch.from_numpy(v[sel]) for k, v in buf.items()}
+
+    def _draw(
+        self, buf: dict[str, np.ndarray], n: int, rng: np.random.Generator
+    ) -> dict[str, torch.Tensor]:
+        """A batch of random buffer items; the tail refills their places (O(batch) copies)."""
+        b = self.batch_size
+        sel = rng.choice(n, size=b, replace=False)
+        out = {k: torch.from_numpy(v[sel]) for k, v in buf.items()}
+        keep = n - b
+        holes = np.sort(sel[sel < keep])
+        mask = np.ones(b, bool)
+        mask[sel[sel >= keep] - keep] = False
+        tail = keep + np.flatnonzero(mask)
+        if holes.size:
+            for v in buf.values():
+                v[holes] = v[tail]
+        return out

@@ -10,6 +10,10 @@ Row ``t`` of an episode is ``(z_t, s_t, a_t, r_t, d_t, z_{t+1}, s_{t+1})`` with 
 latent of frame ``t``, ``s`` its ``state``, ``d_t = 0`` when the step ended the episode,
 so the last step (frame ``L`` = x_T) is included.
 
+Latents cached by ``graspsrl srl encode RUN DATASET`` (``latents/<run id>``, in the dataset
+or its local side store, see :mod:`graspsrl.srl.encode`) are used instead of encoding when
+they were made by the same run (same run id, i.e. the same checkpoint) on the same level.
+
 Rewards: as stored (target success), or, for a run on the any-object rule (the paper's
 L0), relabelled: ``r_t = −step_penalty`` every step plus ``success_reward`` on the last step
 when the episode ended without collision holding *any* object (``truth/held_id`` of frame
@@ -28,7 +32,7 @@ import numpy as np
 
 from graspsrl.collect import WorldConfig
 from graspsrl.config import from_dict, to_dict
-from graspsrl.errors import DatasetError
+from graspsrl.errors import ArtifactError, DatasetError
 from graspsrl.rl.encoders import encode_frames, kind, load_frozen
 
 #: World fields that may differ between the dataset and the run: which objects (the
@@ -119,20 +123,39 @@ def prefill_episodes(
             f"--prefill {dataset.url} is format {major}.{minor} without truth/held_id: the "
             "any-object (L0) reward and the truth state need it; collect it again"
         )
-    encoder = None if truth else load_frozen(encoder_desc)
+    cached = None if truth else cached_latents(dataset, encoder_desc, level)
+    encoder = None if truth or cached is not None else load_frozen(encoder_desc)
     names = ["state", "action", "reward", "done"]
-    names += ["truth/gripper_pose", "truth/target_pose"] if truth else [f"levels/{level}"]
+    if truth:
+        names += ["truth/gripper_pose", "truth/target_pose"]
+    elif cached is None:
+        names.append(f"levels/{level}")
     if any_object or truth:
         names.append("truth/held_id")
     pending: list[tuple[Any, dict[str, np.ndarray]]] = []
     frames = 0
     for ep in dataset.episodes:
-        pending.append((ep, dataset.episode_arrays(ep.index, names)))
+        arrays = dataset.episode_arrays(ep.index, names)
+        if cached is not None:
+            arrays["latent"] = cached.episode(ep)  # (L+1, 256) float32
+        pending.append((ep, arrays))
         frames += ep.length + 1
         if frames >= batch_size:
             yield from _flush(pending, encoder, level, world, any_object, batch_size)
             pending, frames = [], 0
     yield from _flush(pending, encoder, level, world, any_object, batch_size)
+
+
+def cached_latents(dataset: Any, encoder_desc: Mapping[str, Any], level: str) -> Any:
+    """The ``srl encode`` latents of an SRL encoder's run over ``dataset``, or None."""
+    if kind(encoder_desc) != "srl" or encoder_desc.get("run") is None:
+        return None
+    from graspsrl.srl.encode import find_latents
+
+    try:
+        return find_latents(dataset, encoder_desc["run"], level)
+    except (OSError, ArtifactError):
+        return None
 
 
 def _flush(
@@ -147,7 +170,10 @@ def _flush(
         return
     keys = pending[0][1].keys()
     stacked = {k: np.concatenate([a[k] for _, a in pending]) for k in keys}
-    latents = encode_frames(encoder, stacked, level, batch_size=batch_size)
+    if "latent" in stacked:
+        latents = stacked["latent"]
+    else:
+        latents = encode_frames(encoder, stacked, level, batch_size=batch_size)
     lo = 0
     for ep, arrays in pending:
         n = ep.length

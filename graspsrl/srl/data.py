@@ -71,8 +71,21 @@ def scale_images(u: Tensor) -> Tensor:
     return u.to(torch.float32)
 
 
-def to_batch(items: dict[str, Tensor]) -> SRLBatch:
-    """A collated reader batch (dict of tensors) -> :class:`SRLBatch`."""
+def collate(items: Any) -> dict[str, Tensor]:
+    """Items (dicts of tensors) or an already batched dict -> one batch dict, images uint8."""
+    if isinstance(items, dict):
+        return items
+    return {k: torch.stack([torch.as_tensor(it[k]) for it in items]) for k in items[0]}
+
+
+def to_batch(items: dict[str, Tensor], device: torch.device | str | None = None) -> SRLBatch:
+    """A collated reader batch (dict of tensors) -> :class:`SRLBatch`.
+
+    With ``device``, the uint8 images are copied there first (non-blocking from pinned
+    memory) and scaled to float on that device: a quarter of the bytes cross the bus.
+    """
+    if device is not None:
+        items = {k: v.to(device, non_blocking=True) for k, v in items.items()}
     missing = [k for k in FRAME_KEYS[:-1] if k not in items]
     if missing:
         raise DatasetError(f"dataset items lack {', '.join(missing)}")
@@ -204,7 +217,9 @@ class InMemoryDataset(Dataset[dict[str, Tensor]]):
         if n == 0:
             raise DatasetError("dataset selection is empty")
         parts: dict[str, list[Tensor]] = {}
-        loader = DataLoader(source, batch_size=batch_size, shuffle=False, num_workers=0)
+        loader = DataLoader(
+            source, batch_size=batch_size, shuffle=False, num_workers=0, collate_fn=collate
+        )
         for items in loader:
             for key, value in items.items():
                 parts.setdefault(key, []).append(torch.as_tensor(value))
@@ -217,22 +232,35 @@ class InMemoryDataset(Dataset[dict[str, Tensor]]):
     def __getitem__(self, i: int) -> dict[str, Tensor]:
         return {k: v[i] for k, v in self.tensors.items()}
 
+    def __getitems__(self, indices: Sequence[int]) -> dict[str, Tensor]:
+        idx = torch.as_tensor(list(indices), dtype=torch.int64)
+        return {k: v[idx] for k, v in self.tensors.items()}
+
 
 def make_loader(
     dataset: Dataset[Any], sampler: Sampler[list[int]], workers: int
 ) -> DataLoader[Any]:
-    """A DataLoader over ``sampler``'s batches; workers > 0 prefetch in separate processes."""
+    """A DataLoader over ``sampler``'s batches; workers > 0 prefetch in separate processes.
+
+    A dataset with ``__getitems__`` (the reader's ``LevelDataset``, :class:`InMemoryDataset`)
+    serves each batch in one call (one slab read per shard and array); :func:`collate`
+    keeps images uint8, and memory is pinned when CUDA exists so that the copy to the GPU
+    is asynchronous and :func:`scale_images` runs there.
+    """
+    from graspsrl.datasets.torchdata import worker_options
+
     return DataLoader(
         dataset,
         batch_sampler=sampler,
         num_workers=workers,
-        persistent_workers=False,
-        prefetch_factor=4 if workers > 0 else None,
+        collate_fn=collate,
+        pin_memory=torch.cuda.is_available(),
+        **worker_options(workers),
     )
 
 
 def load_all(dataset: Dataset[Any], indices: Sequence[int], batch_size: int) -> Iterator[SRLBatch]:
     """Batches of ``dataset[indices]`` in order, as :class:`SRLBatch`."""
     chunks = [list(indices[i : i + batch_size]) for i in range(0, len(indices), batch_size)]
-    for items in DataLoader(dataset, batch_sampler=chunks, num_workers=0):
+    for items in DataLoader(dataset, batch_sampler=chunks, num_workers=0, collate_fn=collate):
         yield to_batch(items)

@@ -31,7 +31,7 @@ def test_a_pack_opens_in_place_and_reads_like_the_directory(tiny_dataset, packed
         assert all(np.array_equal(z.frame(i)[k], d.frame(i)[k]) for k in d.frame_arrays)
         assert np.array_equal(z.level("L3", i), d.level("L3", i))
     a, b = summary(str(packed)), summary(tiny_dataset)
-    assert {**a, "url": None} == {**b, "url": None}
+    assert {**a, "url": None, "read_engine": None} == {**b, "url": None, "read_engine": None}
     assert validate(str(packed))["ok"]
     with zipfile.ZipFile(packed) as f:
         names = f.namelist()

@@ -1,0 +1,174 @@
+"""Slab reads of a dataset's committed frames: one engine call per (shard, array, row set).
+
+The reader's per-frame path (``GraspDataset.level``) costs one Zarr call per frame, and the
+call, not the codec, is the price (an L3 frame is ~17 KB on disk). :class:`SlabReader` reads
+*sets of rows* instead — an episode slab, every committed row of a shard, the rows of a
+random batch that fall in one shard — with a single engine call, which decodes the chunks
+concurrently.
+
+Engines (picked by measurement, ``bench/datapath.py``; identical bytes, tested):
+
+- ``tensorstore``: Google's TensorStore on the Zarr v3 arrays. Fastest measured here on
+  both slabs and random rows; reads local directories only in this project (its HTTP and
+  zip drivers do not see fsspec's URL kinds), so it is the default for local datasets.
+- ``zarrs``: zarr-python with the ``zarrs`` Rust codec pipeline, on any store zarr-python
+  opens (the pipeline itself falls back to Zarr's for stores it cannot drive).
+- ``zarr``: zarr-python as is (fsspec URLs, zip packs): the fallback.
+
+``engine="auto"`` takes ``tensorstore`` for a local dataset directory and ``zarr`` for
+anything else; :attr:`SlabReader.note` says why, and ``graspsrl inspect`` prints it.
+
+Only committed rows are ever requested: episode ``k``'s frames are rows
+``slot·S .. slot·S + length`` of its shard (the L3 arrays are pre-allocated far beyond),
+see :func:`committed_rows`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from graspsrl.errors import ConfigError, DatasetError
+
+if TYPE_CHECKING:
+    from graspsrl.datasets.reader import EpisodeRecord, GraspDataset
+
+ENGINES = ("auto", "tensorstore", "zarrs", "zarr")
+SMALL = ("state", "action", "reward", "done", "truth/gripper_pose", "truth/target_pose")
+"""The per-frame vectors a torch item carries, read once per shard."""
+
+
+def local_root(url: str) -> Path | None:
+    """The directory of a local dataset (a path or ``file://`` URL), None for anything else."""
+    text = url[len("file://") :] if url.startswith("file://") else url
+    if "://" in text:
+        return None
+    p = Path(text)
+    return p if p.is_dir() else None
+
+
+def pick_engine(url: str, engine: str = "auto") -> tuple[str, str]:
+    """(engine, note) for a dataset at ``url``; refuses unknown or unusable engines."""
+    if engine not in ENGINES:
+        raise ConfigError(f"unknown read engine {engine!r}; known: {', '.join(ENGINES)}")
+    local = local_root(url) is not None
+    if engine == "auto":
+        if local and _has("tensorstore"):
+            return "tensorstore", "tensorstore (local directory)"
+        why = "not a local directory" if not local else "tensorstore is not installed"
+        return "zarr", f"zarr-python (fallback: {why}; TensorStore reads local datasets)"
+    if engine == "tensorstore" and not local:
+        raise ConfigError(f"engine tensorstore reads local dataset directories only, not {url}")
+    if engine in ("tensorstore", "zarrs") and not _has(engine):
+        raise ConfigError(f"engine {engine} needs the {engine!r} package (pip install {engine})")
+    return engine, engine
+
+
+def _has(module: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
+
+
+def committed_rows(ds: GraspDataset, episodes: Iterable[EpisodeRecord]) -> np.ndarray:
+    """Shard rows (int64) of the episodes' committed frames, in the given order."""
+    s = ds.slot_frames
+    parts = [ep.slot * s + np.arange(ep.length + 1, dtype=np.int64) for ep in episodes]
+    return np.concatenate(parts) if parts else np.zeros(0, np.int64)
+
+
+class SlabReader:
+    """Reads row sets of one dataset's arrays; one instance per process (not picklable)."""
+
+    def __init__(self, ds: GraspDataset, engine: str = "auto") -> None:
+        self.ds = ds
+        self.engine, self.note = pick_engine(ds.url, engine)
+        self._arrays: dict[tuple[str, str], Any] = {}
+        self._small: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
+
+    # -- opening ----------------------------------------------------------------------
+    def _array(self, shard: str, name: str) -> Any:
+        key = (shard, name)
+        if key not in self._arrays:
+            self._arrays[key] = self._open(shard, name)
+        return self._arrays[key]
+
+    def _open(self, shard: str, name: str) -> Any:
+        from graspsrl.datasets import schema
+
+        path = f"{schema.SHARDS}/{shard}/{name}"
+        try:
+            if self.engine == "tensorstore":
+                import tensorstore as ts
+
+                root = local_root(self.ds.url)
+                assert root is not None
+                spec = {
+                    "driver": "zarr3",
+                    "kvstore": {"driver": "file", "path": str(root.resolve() / path) + "/"},
+                }
+                return ts.open(spec, read=True, open=True).result()
+            if self.engine == "zarrs":
+                import zarr
+
+                with zarr.config.set({"codec_pipeline.path": "zarrs.ZarrsCodecPipeline"}):
+                    return zarr.open_array(self.ds.root.store, path=path, mode="r")
+            return self.ds._shards[shard][name]
+        except KeyError:
+            raise DatasetError(f"shard {shard} has no array {name!r}") from None
+        except Exception as exc:  # noqa: BLE001 - missing array or metadata: one line
+            raise DatasetError(f"cannot open {shard}/{name} ({type(exc).__name__})") from None
+
+    # -- reading ----------------------------------------------------------------------
+    def rows(self, shard: str, name: str, rows: np.ndarray | Sequence[int]) -> np.ndarray:
+        """``array[rows]`` (rows of the shard, any order, repeats allowed) in one call."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if rows.size == 0:
+            arr = self._array(shard, name)
+            shape = tuple(arr.shape[1:])
+            return np.zeros((0, *shape), dtype=_dtype(arr))
+        lo, hi = int(rows.min()), int(rows.max()) + 1
+        contiguous = hi - lo == rows.size and bool(np.all(np.diff(rows) == 1))
+        arr = self._array(shard, name)
+        try:
+            if self.engine == "tensorstore":
+                sel = arr[lo:hi] if contiguous else arr[rows]
+                return np.asarray(sel.read().result())
+            if contiguous:
+                return np.asarray(arr[lo:hi])
+            uniq, inverse = np.unique(rows, return_inverse=True)
+            return np.asarray(arr.get_orthogonal_selection((uniq,)))[inverse]
+        except Exception as exc:  # noqa: BLE001 - a damaged chunk: one line
+            raise DatasetError(
+                f"corrupt data in {shard}/{name}: {type(exc).__name__}; run `graspsrl validate`"
+            ) from None
+
+    def episode(self, ep: EpisodeRecord, name: str) -> np.ndarray:
+        """The episode's ``length + 1`` committed rows of ``name`` (one contiguous slab)."""
+        lo = ep.slot * self.ds.slot_frames
+        return self.rows(ep.shard, name, np.arange(lo, lo + ep.length + 1))
+
+    def small(self, shard: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(committed rows, {name: values at those rows}) of the shard's per-frame vectors,
+        read once per shard and kept (a few dozen bytes per frame)."""
+        if shard not in self._small:
+            eps = [e for e in self.ds.episodes if e.shard == shard]
+            rows = committed_rows(self.ds, eps)
+            self._small[shard] = (rows, {n: self.rows(shard, n, rows) for n in SMALL})
+        return self._small[shard]
+
+    def small_at(self, shard: str, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """The per-frame vectors at (committed) shard ``rows``."""
+        have, values = self.small(shard)
+        pos = np.searchsorted(have, rows)
+        if np.any(pos >= have.size) or np.any(have[np.minimum(pos, have.size - 1)] != rows):
+            raise DatasetError(f"rows outside the committed frames of shard {shard}")
+        return {n: v[pos] for n, v in values.items()}
+
+
+def _dtype(arr: Any) -> np.dtype[Any]:
+    dt = arr.dtype
+    return np.dtype(dt.numpy_dtype if hasattr(dt, "numpy_dtype") else dt)
