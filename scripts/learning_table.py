@@ -38,6 +38,7 @@ def row(out: Path, name: str) -> str:
     path = run / "eval_actor.json"
     if path.is_file():
         e = json.loads(path.read_text())
+        cells[5] = f"{e['learner_step']:,} (of {last.get('step', 0):,} logged)"
         cells += [
             pct(e["success_rate"], e["ci95"]),
             pct(e["target_success_rate"], e["target_ci95"]),
@@ -66,7 +67,7 @@ def baseline(out: Path, policy: str) -> str:
 
 def main() -> None:
     out, names = Path(sys.argv[1]), sys.argv[2:]
-    print("| run | encoder | level | rule | online transitions | updates | last 3 inline evals "
+    print("| run | encoder | level | rule | online transitions (logged) | updates evaluated | last 3 inline evals "
           "| paired success (rule) | target | any object | terminates | closes | length |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in names:
