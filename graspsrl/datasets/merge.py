@@ -109,8 +109,8 @@ def check_compatible(datasets: list[GraspDataset]) -> tuple[tuple[str, ...], tup
             "(arrays missing); merge format 1.1+ datasets"
         )
     common = set(first.levels)
-    for d in datasets[1:]:
-        common &= set(d.levels)
+    for other in datasets[1:]:
+        common &= set(other.levels)
     for lv in sorted(common):
         p0 = first.level_info(lv)
         for other in datasets[1:]:
