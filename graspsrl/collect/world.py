@@ -27,11 +27,8 @@ EGL rendering; same 1/240 s substep, motion, contacts and geometry), 300 episode
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import math
 import os
-import sys
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +36,7 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
+from graspsrl.collect.quiet import quiet_c_output as quiet_c_output  # env.py: world.quiet_c_output
 from graspsrl.errors import ConfigError
 
 ASSETS = Path(__file__).parent / "assets"
@@ -156,29 +154,6 @@ def camera_spec(width: int, height: int) -> dict[str, object]:
         "view_matrix": [float(v) for v in view],
         "projection_matrix": [float(v) for v in projection],
     }
-
-
-@contextlib.contextmanager
-def quiet_c_output() -> Iterator[None]:
-    """Point file descriptors 1 and 2 at /dev/null for the block (the EGL plugin's chatter).
-
-    The eglRenderer plugin prints its GL vendor banner when it loads and a line when its client
-    disconnects, straight to the process's stdout, which would corrupt ``--json`` output.
-    """
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = (os.dup(1), os.dup(2))
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        os.dup2(devnull, 2)
-        yield
-        ctypes.CDLL(None).fflush(None)  # flush C stdio while it still points at /dev/null
-    finally:
-        os.dup2(saved[0], 1)
-        os.dup2(saved[1], 2)
-        for fd in (*saved, devnull):
-            os.close(fd)
 
 
 def load_egl(client: int) -> None:
