@@ -1,10 +1,12 @@
 """Hand-written helpers against the well-kept libraries that do the same (issue 11 item 5).
 
 The helpers stay (no runtime dependency on statsmodels or scikit-learn); these tests pin
-them to the libraries' answers. They skip where the ``dev`` extra's libraries are absent.
+them to the libraries' answers (both are in the ``dev`` extra, which CI installs).
 """
 
 from __future__ import annotations
+
+import importlib
 
 import numpy as np
 import pytest
@@ -15,7 +17,7 @@ from graspsrl.srl.evaluate import RIDGE_GRID, knn_mse, r2_score, ridge_fit, ridg
 
 @pytest.mark.parametrize(("successes", "trials"), [(0, 1), (1, 1), (3, 10), (50, 100), (7, 400)])
 def test_wilson_interval_is_statsmodels_wilson(successes: int, trials: int) -> None:
-    proportion = pytest.importorskip("statsmodels.stats.proportion")
+    proportion = importlib.import_module("statsmodels.stats.proportion")
     lo, hi = proportion.proportion_confint(successes, trials, alpha=0.05, method="wilson")
     assert wilson_interval(successes, trials) == pytest.approx((lo, hi), abs=1e-6)
 
@@ -29,8 +31,8 @@ def _linear_data(seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 @pytest.mark.parametrize("lam", [1e-3, 1.0, 100.0])
 def test_ridge_at_a_fixed_lambda_is_sklearn_ridge_on_standardised_features(lam: float) -> None:
-    linear = pytest.importorskip("sklearn.linear_model")
-    preprocessing = pytest.importorskip("sklearn.preprocessing")
+    linear = importlib.import_module("sklearn.linear_model")
+    preprocessing = importlib.import_module("sklearn.preprocessing")
     z, y = _linear_data(0)
     fit = ridge_fit(z, y, lambdas=(lam,))
     scaler = preprocessing.StandardScaler().fit(z)  # population std, as ridge_fit
@@ -41,8 +43,8 @@ def test_ridge_at_a_fixed_lambda_is_sklearn_ridge_on_standardised_features(lam: 
 
 
 def test_ridge_lambda_is_sklearn_leave_one_out_choice() -> None:
-    linear = pytest.importorskip("sklearn.linear_model")
-    preprocessing = pytest.importorskip("sklearn.preprocessing")
+    linear = importlib.import_module("sklearn.linear_model")
+    preprocessing = importlib.import_module("sklearn.preprocessing")
     for seed in range(4):
         z, y = _linear_data(seed)
         z[:, :4] = z[:, :4] @ np.full((4, 4), 0.5) + 1e-2 * z[:, :4]  # collinear: λ matters
@@ -52,7 +54,7 @@ def test_ridge_lambda_is_sklearn_leave_one_out_choice() -> None:
 
 
 def test_r2_score_is_sklearn_variance_weighted_r2() -> None:
-    metrics = pytest.importorskip("sklearn.metrics")
+    metrics = importlib.import_module("sklearn.metrics")
     rng = np.random.default_rng(3)
     y = rng.normal(size=(50, 3)) * np.array([1.0, 10.0, 0.1])
     y_hat = y + rng.normal(size=y.shape)
@@ -62,7 +64,7 @@ def test_r2_score_is_sklearn_variance_weighted_r2() -> None:
 
 @pytest.mark.parametrize("k", [1, 5])
 def test_knn_mse_is_sklearn_nearest_neighbours(k: int) -> None:
-    neighbors = pytest.importorskip("sklearn.neighbors")
+    neighbors = importlib.import_module("sklearn.neighbors")
     rng = np.random.default_rng(4)
     z = rng.normal(size=(80, 6)).astype(np.float32)
     truth = rng.normal(size=(80, 2))

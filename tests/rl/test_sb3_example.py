@@ -6,13 +6,11 @@ import importlib.util
 import math
 from pathlib import Path
 
-import pytest
-
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "sb3_sac_latent.py"
 
 
 def test_sb3_sac_example_runs_and_logs_finite_rewards(encoder_run: Path, tmp_path: Path) -> None:
-    pytest.importorskip("stable_baselines3", reason="the examples extra is not installed")
+    importlib.import_module("stable_baselines3")  # the examples extra (CI installs it)
     spec = importlib.util.spec_from_file_location("sb3_sac_latent", EXAMPLE)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
