@@ -37,6 +37,8 @@ def test_inspect_over_http_agrees_with_local_but_url(served, capsys) -> None:
     remote = _cli_json(capsys, "inspect", url, "--json")
     local = _cli_json(capsys, "inspect", str(root / "ds.zarr"), "--json")
     assert remote.pop("url") == url and local.pop("url") == str(root / "ds.zarr")
+    # The read engine is the one other field that may differ, and it says so (issue 13).
+    assert "fallback" in remote.pop("read_engine") and local.pop("read_engine")
     assert remote == local
     assert remote["levels"] == ["L0", "L1", "L2", "L3"] and remote["bytes_per_frame"] > 0
 
