@@ -54,6 +54,23 @@ def _exit_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="graspsrl-parent-watch", daemon=True).start()
 
 
+def normal_scheduling() -> None:
+    """Put the calling thread back on the normal scheduler (SCHED_OTHER).
+
+    libsvtav1 (lerobot's AV1 encoder), run as root, switches the thread that encodes to
+    SCHED_FIFO 99; every process spawned after that inherits it, and real-time robots then
+    starve their own driver on a 2-core machine. Workers and the video exporter call this.
+    """
+    import os
+
+    if hasattr(os, "sched_setscheduler"):
+        try:
+            if os.sched_getscheduler(0) != os.SCHED_OTHER:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+
+
 def _guarded(
     target: WorkerTarget,
     index: int,
@@ -62,6 +79,7 @@ def _guarded(
     inbox: Any,
     parent: int | None = None,
 ) -> None:
+    normal_scheduling()  # never inherit a real-time policy from the driver
     if parent is not None:
         _exit_with_parent(parent)
     try:

@@ -328,6 +328,15 @@ def export_lerobot(
     raises :class:`DatasetError` / :class:`ArtifactError` for a bad source or an unmaterialized
     level and :class:`ConfigError` for an existing ``out``.
     """
+    from graspsrl.core.pool import normal_scheduling
+
+    try:
+        return _export_lerobot(cfg, src, out, on_episode=on_episode)
+    finally:
+        normal_scheduling()  # libsvtav1 leaves the encoding thread on SCHED_FIFO 99
+
+
+def _export_lerobot(cfg, src, out, *, on_episode=None):  # type: ignore[no-untyped-def]
     out = Path(out)
     check_new_path(out, "output directory")
     ds = open_source(src)
