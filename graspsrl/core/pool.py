@@ -152,6 +152,10 @@ class Pool:
             if hasattr(q, "close"):
                 q.close()
                 q.join_thread()
+        # Drop the queues now: an exception's traceback keeps this pool alive until
+        # exit, and queues still referenced then are reported by multiprocessing's
+        # resource tracker as leaked semaphores on stderr.
+        self._procs, self._inboxes, self._outbox = [], [], None
 
     def send(self, index: int, message: Any) -> None:
         self._inboxes[index].put(message)
