@@ -19,11 +19,14 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import queue as queue_mod
+import sys
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Protocol
 
 from graspsrl.errors import GraspSRLError
+
+_QUIET_TRACKER = "ignore:resource_tracker:UserWarning"
 
 BACKENDS = ("process", "inline")
 
@@ -125,6 +128,12 @@ class Pool:
     def __enter__(self) -> Pool:
         n = len(self.payloads)
         if self.backend == "process":
+            # A worker killed mid-run can strand one of the queues' semaphores; the
+            # resource tracker still unlinks it at shutdown, but would also print a
+            # two-line UserWarning under the one-line error. The tracker is started
+            # with the interpreter's -W options, so the filter goes there.
+            if _QUIET_TRACKER not in sys.warnoptions:
+                sys.warnoptions.append(_QUIET_TRACKER)
             ctx = mp.get_context("spawn")
             self._outbox = ctx.Queue()
             self._inboxes = [ctx.Queue() for _ in range(n)]
