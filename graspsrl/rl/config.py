@@ -161,6 +161,12 @@ class RLConfig:
     shared network); False: the actor reads detached features (SAC-AE, DrQ)."""
     encoder_network: str = "auto"
     """``pure``: conv size preset tiny|cpu|paper; auto = the --encoder run's network."""
+    bc_weight: float = 0.0
+    """λ of a Q-filtered behaviour-cloning term in the actor's loss (Nair et al. 2018,
+    "Overcoming exploration in RL with demonstrations"): ``L(θ) = −E[Q(s, π(s))] +
+    λ·E[1[Q(s, a) > Q(s, π(s))]·‖π(s) − a‖²]`` over replay transitions, so the actor copies a
+    stored action (the scripted policy's, mostly) only where the critic rates it above its
+    own. Not in the paper: 0 (off) in every preset; the learning experiment sets it."""
     n_step: int = 1
     """Steps per TD target (:mod:`graspsrl.rl.adder`); Acme's D4PG uses 5, the paper does
     not say, so every preset keeps 1."""
@@ -245,6 +251,7 @@ class RLConfig:
             self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:"),
             f"device must be auto, cpu, cuda or cuda:N, got {self.device!r}",
         )
+        require(self.bc_weight >= 0, f"bc_weight must be >= 0, got {self.bc_weight}")
         require(self.noise_sigma >= 0, f"noise_sigma must be >= 0, got {self.noise_sigma}")
         for name in ("scripted_start", "scripted_end"):
             value = getattr(self, name)

@@ -189,10 +189,25 @@ class ActorCriticLearner:
             q = self.q_value(self.critic, batch.latent, batch.state, action)  # (B,)
             actor_loss = -q.mean()
             total = actor_loss if extra_loss is None else actor_loss + extra_loss
+            if self.config.bc_weight > 0:
+                total = total + self.config.bc_weight * self.q_filtered_bc(batch, action, q)
             self.actor_opt.zero_grad(set_to_none=True)
             total.backward()
         self.actor_opt.step()
         return actor_loss.detach()
+
+    def q_filtered_bc(
+        self, batch: Batch, action: torch.Tensor, q_actor: torch.Tensor
+    ) -> torch.Tensor:
+        """``E[1[Q(s, a) > Q(s, π(s))]·‖π(s) − a‖²]``: (B, A) actor actions, (B,) their Q -> ().
+
+        The filter (Nair et al. 2018) is computed without gradient: only the squared
+        distance to the stored action ``batch.action`` trains the actor.
+        """
+        with torch.no_grad():
+            q_stored = self.q_value(self.critic, batch.latent, batch.state, batch.action)
+            keep = (q_stored > q_actor.detach()).float()  # (B,)
+        return (keep * (action - batch.action).pow(2).sum(dim=1)).mean()
 
     def update_targets(self) -> None:
         """Soft targets: θ' ← (1 − τ) θ' + τ θ, ω' ← (1 − τ) ω' + τ ω."""

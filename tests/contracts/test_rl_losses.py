@@ -244,3 +244,45 @@ def test_soft_target_update_is_polyak_with_tau() -> None:
     for k, v in learner.target_critic.state_dict().items():
         if v.is_floating_point():
             torch.testing.assert_close(v, 0.7 * before[k] + 0.3 * online[k])
+
+
+@pytest.mark.parametrize("algo", ["d4pg", "ddpg"])
+def test_q_filtered_bc_adds_lambda_times_filtered_squared_error(algo: str) -> None:
+    """bc_weight λ: L = −E[Q(s,π(s))] + λ·E[1[Q(s,a) > Q(s,π(s))]·‖π(s) − a‖²] (Nair et al.
+    2018); the filter takes no gradient, and with λ = 0 the loss is the paper's."""
+    lam = 0.7
+    learner = make(algo, bc_weight=lam)
+    randomise_heads(learner)
+    batch = random_batch(16)
+    learner.actor.train()
+    learner.critic.eval()
+    actor_params = list(learner.actor.parameters())
+    action = learner.actor(batch.latent, batch.state)
+
+    def q_of(a):
+        out = learner.critic(batch.latent, batch.state, a)
+        return expected_value(out, learner.critic.atoms) if algo == "d4pg" else out.squeeze(-1)
+
+    q_actor = q_of(action).reshape(-1)
+    with torch.no_grad():
+        keep = (q_of(batch.action).reshape(-1) > q_actor).float()
+    assert 0 < float(keep.sum()) < 16  # the hand example exercises both sides of the filter
+    sq = ((action - batch.action) ** 2).sum(dim=1)
+    expected = -q_actor.mean() + lam * (keep * sq).mean()
+    want = torch.autograd.grad(expected, actor_params)
+
+    seen: dict[str, list[torch.Tensor]] = {}
+    learner.actor_opt.register_step_pre_hook(
+        lambda opt, args, kwargs: seen.update(grads=[p.grad.clone() for p in actor_params])
+    )
+    got = learner.actor_step(batch)  # returns the DPG part only, as logged
+    assert float(got) == pytest.approx(float(-q_actor.mean()), rel=1e-5, abs=1e-7)
+    for g, w in zip(seen["grads"], want, strict=True):
+        torch.testing.assert_close(g, w, rtol=1e-4, atol=1e-8)
+
+
+def test_bc_weight_must_not_be_negative() -> None:
+    from graspsrl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="bc_weight"):
+        dataclasses.replace(rl_config("tiny"), bc_weight=-0.1)
