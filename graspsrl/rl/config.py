@@ -167,6 +167,10 @@ class RLConfig:
     λ·E[1[Q(s, a) > Q(s, π(s))]·‖π(s) − a‖²]`` over replay transitions, so the actor copies a
     stored action (the scripted policy's, mostly) only where the critic rates it above its
     own. Not in the paper: 0 (off) in every preset; the learning experiment sets it."""
+    bc_filter: bool = True
+    """With ``bc_weight`` > 0: True keeps Nair et al.'s Q filter; False clones every replay
+    action (TD3+BC's unfiltered term, Fujimoto & Gu 2021), which an overestimating critic
+    cannot switch off."""
     n_step: int = 1
     """Steps per TD target (:mod:`graspsrl.rl.adder`); Acme's D4PG uses 5, the paper does
     not say, so every preset keeps 1."""

@@ -201,12 +201,15 @@ class ActorCriticLearner:
     ) -> torch.Tensor:
         """``E[1[Q(s, a) > Q(s, π(s))]·‖π(s) − a‖²]``: (B, A) actor actions, (B,) their Q -> ().
 
-        The filter (Nair et al. 2018) is computed without gradient: only the squared
+        Without ``bc_filter`` the indicator is 1 everywhere. The filter (Nair et al. 2018) is computed without gradient: only the squared
         distance to the stored action ``batch.action`` trains the actor.
         """
         with torch.no_grad():
-            q_stored = self.q_value(self.critic, batch.latent, batch.state, batch.action)
-            keep = (q_stored > q_actor.detach()).float()  # (B,)
+            if self.config.bc_filter:
+                q_stored = self.q_value(self.critic, batch.latent, batch.state, batch.action)
+                keep = (q_stored > q_actor.detach()).float()  # (B,)
+            else:
+                keep = torch.ones_like(q_actor)
         return (keep * (action - batch.action).pow(2).sum(dim=1)).mean()
 
     def update_targets(self) -> None:

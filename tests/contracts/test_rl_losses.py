@@ -246,12 +246,12 @@ def test_soft_target_update_is_polyak_with_tau() -> None:
             torch.testing.assert_close(v, 0.7 * before[k] + 0.3 * online[k])
 
 
-@pytest.mark.parametrize("algo", ["d4pg", "ddpg"])
-def test_q_filtered_bc_adds_lambda_times_filtered_squared_error(algo: str) -> None:
+@pytest.mark.parametrize(("algo", "filtered"), [("d4pg", True), ("ddpg", True), ("d4pg", False)])
+def test_q_filtered_bc_adds_lambda_times_filtered_squared_error(algo: str, filtered: bool) -> None:
     """bc_weight λ: L = −E[Q(s,π(s))] + λ·E[1[Q(s,a) > Q(s,π(s))]·‖π(s) − a‖²] (Nair et al.
-    2018); the filter takes no gradient, and with λ = 0 the loss is the paper's."""
+    2018); the filter takes no gradient; bc_filter False makes the indicator 1 (TD3+BC)."""
     lam = 0.7
-    learner = make(algo, bc_weight=lam)
+    learner = make(algo, bc_weight=lam, bc_filter=filtered)
     randomise_heads(learner)
     batch = random_batch(16)
     learner.actor.train()
@@ -267,6 +267,8 @@ def test_q_filtered_bc_adds_lambda_times_filtered_squared_error(algo: str) -> No
     with torch.no_grad():
         keep = (q_of(batch.action).reshape(-1) > q_actor).float()
     assert 0 < float(keep.sum()) < 16  # the hand example exercises both sides of the filter
+    if not filtered:
+        keep = torch.ones_like(keep)
     sq = ((action - batch.action) ** 2).sum(dim=1)
     expected = -q_actor.mean() + lam * (keep * sq).mean()
     want = torch.autograd.grad(expected, actor_params)
