@@ -32,7 +32,11 @@ STAGES = (
 def build_app() -> typer.Typer:
     app = typer.Typer(
         name="graspsrl",
-        help="Visual grasping in clutter: collect → preprocess → SRL → RL → export.",
+        help=(
+            "Visual grasping in clutter: collect → preprocess → SRL → RL → export. Dataset "
+            "locations may be fsspec URLs (s3://…); any command takes --storage-options JSON "
+            "for their endpoint and credentials (else the AWS environment variables)."
+        ),
         no_args_is_help=True,
         pretty_exceptions_enable=False,
         add_completion=False,
@@ -48,10 +52,42 @@ def build_app() -> typer.Typer:
     return app
 
 
+STORAGE_FLAG = "--storage-options"
+
+
+def take_storage_options(argv: list[str]) -> tuple[list[str], str | None]:
+    """Remove ``--storage-options JSON`` (or ``=JSON``) from anywhere in ``argv``.
+
+    Every command that takes a dataset location accepts it, so it is read here once, before
+    the command's own flags: fsspec options (``endpoint_url``, ``key``, ``secret``, …) for
+    ``s3://`` and other URLs. See :mod:`graspsrl.datasets.store`.
+    """
+    rest: list[str] = []
+    value: str | None = None
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg == STORAGE_FLAG:
+            if i + 1 >= len(argv):
+                raise GraspSRLError(f"{STORAGE_FLAG} needs a JSON object")
+            value, i = argv[i + 1], i + 2
+            continue
+        if arg.startswith(STORAGE_FLAG + "="):
+            value = arg[len(STORAGE_FLAG) + 1 :]
+        else:
+            rest.append(arg)
+        i += 1
+    return rest, value
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point."""
     app = build_app()
     try:
+        from graspsrl.datasets.store import set_storage_options
+
+        argv, options = take_storage_options(list(sys.argv[1:] if argv is None else argv))
+        set_storage_options(options)
         rc = app(args=argv, standalone_mode=False)
         if isinstance(rc, int) and rc != 0:
             raise SystemExit(rc)

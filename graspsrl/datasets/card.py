@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -252,12 +251,6 @@ def render_card(ds: GraspDataset) -> str:
     return "\n".join(lines)
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def write_card(data: str | Path, *, license: str | None = None) -> Path:
     """Write ``README.md`` and ``sheet.png`` into local dataset ``data``; returns the card.
 
@@ -267,31 +260,33 @@ def write_card(data: str | Path, *, license: str | None = None) -> Path:
     import cv2
     import numpy as np
 
+    from graspsrl.datasets import store
+
     text = str(data)
-    if "://" in text or text.endswith(".zip"):
-        raise DatasetError(f"{text} is read-only here: write the card into a local dataset")
+    if text.startswith(("http://", "https://")) or text.endswith(".zip"):
+        raise DatasetError(f"{text} is read-only here: write the card into a writable dataset")
     if license is not None:
-        _set_license(Path(text), license)
+        _set_license(text, license)
     ds = open_dataset(text)
-    root = Path(text)
     if ds.num_frames:
         from graspsrl.datasets.inspection import contact_sheet
 
         sheet = contact_sheet(text, count=8, cols=4, tile=128)
         ok, png = cv2.imencode(".png", np.ascontiguousarray(sheet[..., ::-1]))
         if ok:
-            _write_atomic(root / schema.SHEET, png.tobytes())
-    card = root / schema.CARD
-    _write_atomic(card, render_card(ds).encode())
-    return card
+            store.write_bytes(text, schema.SHEET, png.tobytes())
+    store.write_bytes(text, schema.CARD, render_card(ds).encode())
+    return Path(text) / schema.CARD
 
 
-def _set_license(path: Path, license: str) -> None:
+def _set_license(path: str, license: str) -> None:
     import zarr
+
+    from graspsrl.datasets import store
 
     if not license.strip() or any(c.isspace() for c in license):
         raise DatasetError(f"license must be one identifier like cc-by-4.0, got {license!r}")
-    root = zarr.open_group(zarr.storage.LocalStore(str(path)), mode="r+")
+    root = zarr.open_group(store.open_store(path), mode="r+")
     meta = schema.attrs(root, schema.META_KEY)
     meta["license"] = license
     root.attrs[schema.META_KEY] = meta
@@ -300,8 +295,10 @@ def _set_license(path: Path, license: str) -> None:
 def remove_card(data: str | Path) -> None:
     """Remove the card of local dataset ``data`` before a run that changes the store: a run
     killed midway then leaves no card (``validate`` warns) rather than a stale one."""
+    from graspsrl.datasets import store
+
     for name in (schema.CARD, schema.SHEET):
-        (Path(data) / name).unlink(missing_ok=True)
+        store.remove(data, name)
 
 
 def check_card(ds: GraspDataset) -> tuple[list[str], list[str]]:

@@ -15,10 +15,10 @@ def _disk_bytes(ds: GraspDataset, names: tuple[str, ...]) -> int:
     recorded = [ds.shard_bytes(shard, names) for shard in ds.shards]
     if all(b is not None for b in recorded):
         return sum(int(b or 0) for b in recorded)
-    import fsspec
+    from graspsrl.datasets.store import filesystem
 
     url = ds.url if "://" in ds.url else f"file://{__import__('os').path.abspath(ds.url)}"
-    fs, root = fsspec.core.url_to_fs(url)
+    fs, root = filesystem(url)
     total = 0
     for shard in ds.shards:
         for name in names:

@@ -30,7 +30,7 @@ import zarr
 from zarr.codecs import BloscCodec
 
 from graspsrl.config import require
-from graspsrl.core.pool import Pool
+from graspsrl.core.pool import BACKENDS, Pool
 from graspsrl.datasets import schema
 from graspsrl.datasets.disentangle import LEVEL_CHANNELS, LEVELS, disentangle_many
 from graspsrl.errors import DatasetError
@@ -54,6 +54,8 @@ class PreprocessConfig:
     """zstd level of the level arrays' blosc compression."""
     overwrite: bool = False
     """Rebuild levels made with other parameters instead of refusing."""
+    backend: str | None = None
+    """How workers run (:mod:`graspsrl.core.pool`); None: inline for 1 worker, else process."""
 
     def __post_init__(self) -> None:
         require(len(self.levels) > 0, "levels must name at least one level")
@@ -64,6 +66,10 @@ class PreprocessConfig:
         require(0 <= self.margin <= 200, f"margin must be in 0..200 px, got {self.margin}")
         require(1 <= self.workers <= 64, f"workers must be in 1..64, got {self.workers}")
         require(1 <= self.clevel <= 9, f"clevel must be in 1..9, got {self.clevel}")
+        require(
+            self.backend is None or self.backend in BACKENDS,
+            f"backend must be one of {', '.join(BACKENDS)}",
+        )
 
 
 def parse_levels(text: str) -> tuple[str, ...]:
@@ -132,12 +138,14 @@ def _prepare_arrays(
 def _open_level_writer(path: str, shard: str, level: str, engine: str) -> zarr.Array:
     """``levels/<level>`` of a shard for writing: through the zarrs codec pipeline when the
     engine is ``zarrs`` (local directories only), else zarr-python's own."""
+    from graspsrl.datasets.store import is_url, open_store
+
     key = f"{schema.SHARDS}/{shard}/levels/{level}"
-    store = zarr.storage.LocalStore(path)
-    if engine == "zarrs":
+    zstore = open_store(path)
+    if engine == "zarrs" and not is_url(path):
         with zarr.config.set({"codec_pipeline.path": "zarrs.ZarrsCodecPipeline"}):
-            return zarr.open_array(store, path=key, mode="r+")
-    return zarr.open_array(store, path=key, mode="r+")
+            return zarr.open_array(zstore, path=key, mode="r+")
+    return zarr.open_array(zstore, path=key, mode="r+")
 
 
 def write_engine() -> str:
@@ -215,17 +223,24 @@ def preprocess(
     data: str | Path,
     *,
     on_block: Callable[[int, int], None] | None = None,
+    address: str | None = None,
 ) -> PreprocessResult:
     """Materialize ``cfg.levels`` for every committed episode of local dataset ``data``.
 
-    ``on_block(episodes_done, episodes_total)`` is called as blocks finish.
+    ``on_block(episodes_done, episodes_total)`` is called as blocks finish. ``address`` is
+    the Ray cluster of ``cfg.backend="ray"`` (None: a local Ray).
     """
+    from graspsrl.datasets import store
     from graspsrl.datasets.reader import open_dataset
 
-    if "://" in str(data):
-        raise DatasetError("preprocess writes into the dataset: give a local path, not a URL")
+    text = str(data)
+    if text.startswith(("http://", "https://")) or text.endswith(".zip"):
+        raise DatasetError(
+            f"preprocess writes into the dataset: {text} is read-only (unpack it, or give a "
+            "directory or object-store URL)"
+        )
     ds = open_dataset(data)  # validates it is a dataset
-    root = zarr.open_group(zarr.storage.LocalStore(str(data)), mode="r+")
+    root = zarr.open_group(store.open_store(text), mode="r+")
     todo = _prepare_arrays(root, cfg)
     lengths = {(e.shard, e.slot): e.length for e in ds.episodes}
     blocks = [
@@ -240,13 +255,13 @@ def preprocess(
     workers = min(cfg.workers, max(1, len(blocks)))
     payloads = [
         {
-            "path": str(data),
+            "path": text,
             "levels": list(cfg.levels),
             "size": cfg.size,
             "margin": cfg.margin,
             "blocks": dealt,
             "engine": "auto",
-            "write_engine": write_engine(),
+            "write_engine": "zarr" if store.is_url(text) else write_engine(),
         }
         for dealt in deal_blocks(blocks, workers)
     ]
@@ -258,8 +273,8 @@ def preprocess(
         from graspsrl.datasets.card import remove_card
 
         remove_card(data)  # rewritten at the end: a killed run leaves no stale card
-        backend = "inline" if workers == 1 else "process"
-        with Pool(_worker, payloads, backend=backend) as pool:
+        backend = cfg.backend or ("inline" if workers == 1 else "process")
+        with Pool(_worker, payloads, backend=backend, address=address) as pool:
             for msg in pool.messages():
                 shard, lo, hi = msg["shard"], int(msg["lo"]), int(msg["hi"])
                 finished[shard].add((lo, hi))

@@ -71,10 +71,9 @@ def _open_root(url: str | Path) -> zarr.Group:
             raise DatasetError(f"{p} is not a graspsrl dataset (no zarr.json)")
         store = zarr.storage.LocalStore(str(p), read_only=True)
     else:
-        try:
-            store = zarr.storage.FsspecStore.from_url(text, read_only=True)
-        except Exception as exc:  # noqa: BLE001 - any fsspec failure is one line
-            raise DatasetError(f"cannot open {text}: {exc}") from None
+        from graspsrl.datasets.store import open_store
+
+        store = open_store(text, read_only=True)
     try:
         root = zarr.open_group(store, mode="r", zarr_format=3)
     except Exception:  # noqa: BLE001

@@ -3,6 +3,26 @@
 The layout and the commit protocol are drawn in :mod:`graspsrl.datasets.schema`. A writer
 owns one shard group; it appends whole episodes (:class:`EpisodeData`) and makes each one
 visible with a single atomic attrs write after its frames and table row are on disk.
+
+**On an object store** (``s3://…`` through Zarr's fsspec store) the same order is safe,
+without rename and without read-after-write or listing guarantees, because:
+
+- every object is written whole by one PUT, which S3-compatible stores make atomic: a
+  reader sees the old object or the new one, never a torn one;
+- each object has exactly one writer: the driver writes the root ``zarr.json`` (config,
+  shard manifest), worker k writes only ``shards/wKKK/…``;
+- an episode's frame objects (one Zarr shard per episode slot) and its table rows are
+  PUT *before* the shard's ``zarr.json``, whose ``committed`` count is the commit; a
+  reader trusts only committed slots, so frames of an uncommitted episode are invisible;
+- the writer never reads back what it wrote: the episode table is kept in memory and
+  written as whole chunks (no read-modify-write that a stale read could undo), and the
+  byte counts come from the bytes it encoded;
+- nothing is found by listing: readers take the shard names from the root manifest and
+  every key from the Zarr metadata, so an eventually consistent LIST cannot hide or
+  invent an episode. A root is created shards-group first, root ``zarr.json`` last.
+
+A kill between two PUTs leaves objects of an uncommitted slot, which the next writer of
+that shard overwrites (``--resume``).
 """
 
 from __future__ import annotations
@@ -19,7 +39,7 @@ import numpy as np
 import zarr
 from zarr.codecs import BloscCodec
 
-from graspsrl.datasets import schema
+from graspsrl.datasets import schema, store
 from graspsrl.errors import DatasetError
 
 _GROW_SLOTS = 64  # capacity grows by this many episode slots (one metadata write each time)
@@ -97,13 +117,27 @@ def compressor(name: str, clevel: int) -> BloscCodec:
     return BloscCodec(cname="zstd", clevel=clevel, shuffle="shuffle")
 
 
-def is_dataset(path: Path) -> bool:
-    meta = path / "zarr.json"
-    if not meta.is_file():
-        return False
+def is_dataset(path: str | Path) -> bool:
+    """Whether ``path`` (a directory or URL) holds a graspsrl dataset root."""
+    if store.is_url(path):
+        fs, root = store.filesystem(str(path))
+        try:
+            text = fs.cat_file(f"{root.rstrip('/')}/zarr.json")
+        except FileNotFoundError:
+            return False
+        except Exception as exc:  # noqa: BLE001 - unreachable store: one line
+            raise DatasetError(f"cannot reach {path}: {type(exc).__name__}: {exc}") from None
+    else:
+        meta = store.local_path(path) / "zarr.json"
+        if not meta.is_file():
+            return False
+        try:
+            text = meta.read_bytes()
+        except OSError:
+            return False
     try:
-        return schema.META_KEY in json.loads(meta.read_text()).get("attributes", {})
-    except (OSError, ValueError):
+        return schema.META_KEY in json.loads(text).get("attributes", {})
+    except ValueError:
         return False
 
 
@@ -113,7 +147,10 @@ def create_dataset(path: str | Path, meta: dict[str, Any], *, overwrite: bool = 
     An existing path is refused unless ``overwrite`` (and even then only an existing
     graspsrl dataset or an empty directory is removed).
     """
-    p = Path(path)
+    if store.is_url(path):
+        _create_remote(str(path), meta, overwrite=overwrite)
+        return
+    p = store.local_path(path)
     if p.exists():
         if not overwrite:
             raise DatasetError(f"{p} already exists; pass --resume to continue it or --overwrite")
@@ -131,6 +168,22 @@ def create_dataset(path: str | Path, meta: dict[str, Any], *, overwrite: bool = 
     os.replace(tmp, p)
 
 
+def _create_remote(url: str, meta: dict[str, Any], *, overwrite: bool) -> None:
+    """``create_dataset`` on an object store: no rename, so the root ``zarr.json`` (with the
+    graspsrl attrs) is the last object written and a half-created root is no dataset."""
+    if store.exists(url):
+        if not overwrite:
+            raise DatasetError(f"{url} already exists; pass --resume to continue it or --overwrite")
+        if not is_dataset(url) and store.exists(url, "zarr.json"):
+            raise DatasetError(f"refusing to overwrite {url}: it is not a graspsrl dataset")
+        store.remove_tree(url)
+    zarr.create_group(store.open_store(url), path=schema.SHARDS, zarr_format=3)
+    # The root's Zarr v3 group document, PUT whole: zarr's own create_group would first
+    # write an attribute-less root, which a kill could leave behind.
+    doc = {"zarr_format": 3, "node_type": "group", "attributes": {schema.META_KEY: meta}}
+    store.write_bytes(url, "zarr.json", json.dumps(doc).encode())
+
+
 def name_shards(path: str | Path, names: list[str]) -> None:
     """Add ``names`` to the root's shard manifest (and any group already on disk).
 
@@ -138,7 +191,7 @@ def name_shards(path: str | Path, names: list[str]) -> None:
     have one writer, each shard's record has its own. A named shard that was never created
     (its writer died first) is skipped by readers.
     """
-    root = zarr.open_group(zarr.storage.LocalStore(str(path)), mode="r+")
+    root = zarr.open_group(store.open_store(path), mode="r+")
     meta = schema.attrs(root, schema.META_KEY)
     shards = root[schema.SHARDS]
     assert isinstance(shards, zarr.Group)
@@ -150,7 +203,7 @@ def name_shards(path: str | Path, names: list[str]) -> None:
 
 
 class ShardWriter:
-    """Appends committed episodes to ``shards/wKKK`` of a local dataset.
+    """Appends committed episodes to ``shards/wKKK`` of a dataset (directory or URL).
 
     ``ShardWriter(path, worker=k, ...)`` creates the group (first use) or reopens it and
     continues after its last committed episode; rows past it (a killed run) are overwritten.
@@ -170,8 +223,8 @@ class ShardWriter:
     ) -> None:
         self.slot_frames = slot_frames
         self.max_objects = max_objects
-        self.path = Path(path)
-        root = zarr.open_group(zarr.storage.LocalStore(str(path)), mode="r+")
+        self.path = str(path)
+        root = zarr.open_group(store.open_store(path), mode="r+")
         shards = root[schema.SHARDS]
         assert isinstance(shards, zarr.Group)
         name = schema.shard_name(worker)
@@ -211,16 +264,14 @@ class ShardWriter:
         }
         info = schema.attrs(self.group, schema.SHARD_KEY)
         self._bytes = info.get("bytes") or self._slot_bytes(range(self.committed))
+        # The episode table, held here and written as whole chunks: never read back.
+        self._rows = {k: np.asarray(t[:]) for k, t in self._table.items()}
 
     def _slot_bytes(self, slots: range) -> dict[str, int]:
-        """Bytes on disk of the frame arrays' objects of ``slots`` (absent objects: 0)."""
+        """Bytes in the store of the frame arrays' objects of ``slots`` (absent: 0)."""
         out = {}
         for name, arr in self._arrays.items():
-            total = 0
-            for e in slots:
-                f = self.path / schema.slot_key(arr, e)
-                total += f.stat().st_size if f.is_file() else 0
-            out[name] = total
+            out[name] = sum(store.object_size(self.path, schema.slot_key(arr, e)) for e in slots)
         return out
 
     def _create_arrays(self, height: int, width: int, clevel: int) -> None:
@@ -275,9 +326,13 @@ class ShardWriter:
         for a in self._arrays.values():
             if a.shape[0] < new_slots * self.slot_frames:
                 a.resize((new_slots * self.slot_frames, *a.shape[1:]))
-        for t in self._table.values():
+        for name, t in self._table.items():
             if t.shape[0] < new_slots:
                 t.resize((new_slots, *t.shape[1:]))
+                old = self._rows[name]
+                grown = np.full((new_slots, *old.shape[1:]), t.fill_value, dtype=old.dtype)
+                grown[: old.shape[0]] = old
+                self._rows[name] = grown
 
     def append(self, episode: EpisodeData) -> int:
         """Write ``episode`` and commit it; returns its index within this shard."""
@@ -297,9 +352,14 @@ class ShardWriter:
             "seed": int(episode.seed) & 0xFFFFFFFF,
             "checksum": episode_checksum(frames, episode.length + 1),
         }
+        self._rows["objects"][e] = objects
         for name, value in row.items():
-            self._table[name][e] = value
-        self._table["objects"][e] = objects
+            self._rows[name][e] = value
+        for name, t in self._table.items():  # the row's whole chunk, from memory
+            chunk = int(t.chunks[0])
+            lo_c = (e // chunk) * chunk
+            hi_c = min(lo_c + chunk, t.shape[0])
+            t[lo_c:hi_c] = self._rows[name][lo_c:hi_c]
         self.committed = e + 1
         added = self._slot_bytes(range(e, e + 1))
         self._bytes = {k: int(self._bytes.get(k, 0)) + v for k, v in added.items()}
