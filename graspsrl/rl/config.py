@@ -293,39 +293,30 @@ def learner_threads(config: RLConfig, robots: int | None = None, cores: int | No
     return max(1, cores - robots)
 
 
+#: The reduced presets side by side: field -> (cpu, tiny); ``paper`` is the dataclass as is.
+_PRESET_TABLE: dict[str, tuple[object, object]] = {
+    "robots": (2, 2),
+    "steps": (20_000, 200),
+    "batch_size": (256, 32),
+    "replay_capacity": (200_000, 5_000),
+    "image_replay_capacity": (10_000, 1_000),
+    "warmup": (2_000, 64),
+    "updates_per_transition": (1.0, 1.0),
+    "actor_hidden": ((256, 256), (64, 64)),
+    "critic_hidden": ((256, 256), (64, 64)),
+    "scripted_horizon": (10_000, 150),
+    "policy_refresh_steps": (100, 20),
+    "eval_every_attempts": (50, 5),
+    "eval_trials": (10, 2),
+    "checkpoint_every": (2_000, 100),
+    "log_every": (100, 20),
+}
+
+
 def rl_config(preset: str) -> RLConfig:
     """The ``tiny`` | ``cpu`` | ``paper`` preset of the RL stage."""
     check_preset(preset)
     if preset == "paper":
         return RLConfig()
-    if preset == "cpu":
-        return RLConfig(
-            robots=2,
-            steps=20_000,
-            replay_capacity=200_000,
-            image_replay_capacity=10_000,
-            warmup=2_000,
-            actor_hidden=(256, 256),
-            critic_hidden=(256, 256),
-            updates_per_transition=1.0,
-            scripted_horizon=10_000,
-            checkpoint_every=2_000,
-            log_every=100,
-        )
-    return RLConfig(
-        robots=2,
-        steps=200,
-        batch_size=32,
-        replay_capacity=5_000,
-        image_replay_capacity=1_000,
-        warmup=64,
-        updates_per_transition=1.0,
-        actor_hidden=(64, 64),
-        critic_hidden=(64, 64),
-        scripted_horizon=150,
-        policy_refresh_steps=20,
-        eval_every_attempts=5,
-        eval_trials=2,
-        checkpoint_every=100,
-        log_every=20,
-    )
+    column = ("cpu", "tiny").index(preset)
+    return RLConfig(**{k: v[column] for k, v in _PRESET_TABLE.items()})  # type: ignore[arg-type]

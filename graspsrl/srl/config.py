@@ -96,32 +96,24 @@ class SRLConfig:
         )
 
 
+#: The presets side by side: field -> (paper, cpu, tiny); None keeps the dataclass default.
+_PRESET_TABLE: dict[str, tuple[object, object, object]] = {
+    "network": ("paper", "cpu", None),
+    "steps": (100_000, 20_000, None),
+    "batch_size": (32, 32, None),
+    "lr": (None, None, 1e-3),
+    "log_every": (50, 50, None),
+    "eval_every": (2_000, 1_000, None),
+    "checkpoint_every": (2_000, 1_000, None),
+    "val_batches": (16, 8, 2),
+    "num_workers": (4, 1, None),
+    "threads": (0, None, None),
+    "grid_samples": (8, 6, None),
+}
+
+
 def srl_config(preset: str) -> SRLConfig:
     """Preset: ``tiny`` (tests, demo), ``cpu`` (a workstation), ``paper`` (a GPU box)."""
     check_preset(preset)
-    if preset == "paper":
-        return SRLConfig(
-            network="paper",
-            steps=100_000,
-            batch_size=32,
-            log_every=50,
-            eval_every=2_000,
-            checkpoint_every=2_000,
-            val_batches=16,
-            num_workers=4,
-            threads=0,
-            grid_samples=8,
-        )
-    if preset == "cpu":
-        return SRLConfig(
-            network="cpu",
-            steps=20_000,
-            batch_size=32,
-            log_every=50,
-            eval_every=1_000,
-            checkpoint_every=1_000,
-            val_batches=8,
-            num_workers=1,
-            grid_samples=6,
-        )
-    return SRLConfig(lr=1e-3, val_batches=2)
+    column = ("paper", "cpu", "tiny").index(preset)
+    return SRLConfig(**{k: v[column] for k, v in _PRESET_TABLE.items() if v[column] is not None})
