@@ -27,6 +27,7 @@ LAYER = {
     "srl": 2,
     "rl": 3,
     "pipeline": 4,
+    "experiment": 4,
     "cli": 4,
     "__main__": 5,
     "__init__": 5,
@@ -85,7 +86,13 @@ def test_every_stage_has_a_layer() -> None:
     assert len(EDGES) > 20  # the scan sees the real imports
 
 
-SAME_LAYER = {("core", "errors"), ("core", "config"), ("config", "errors"), ("cli", "pipeline")}
+SAME_LAYER = {
+    ("core", "errors"),
+    ("core", "config"),
+    ("config", "errors"),
+    ("cli", "pipeline"),
+    ("cli", "experiment"),
+}
 """The imports allowed within one layer (collect and srl, for one, never import each other)."""
 
 

@@ -26,6 +26,7 @@ STAGES = (
     "graspsrl.cli.export",
     "graspsrl.cli.share",
     "graspsrl.cli.pipeline",
+    "graspsrl.cli.experiment",
 )
 
 

@@ -78,34 +78,81 @@ def plot_runs(
     >= 1). ``baseline`` draws one dashed line labelled "scripted"; ``baselines`` any number
     of labelled ones.
     """
+    if not runs:
+        raise ArtifactError("plot needs at least one RL run")
+    names = list(labels) if labels is not None else [_label(r) for r in runs]
+    lines = dict(baselines or {})
+    if baseline is not None:
+        lines["scripted"] = baseline
+    return plot_groups(
+        {name: [run] for name, run in zip(names, runs, strict=True)},
+        out,
+        baselines=lines,
+        window=window,
+        x=x,
+        title=title,
+    )
+
+
+def mean_curve(curves: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, ...]:
+    """Seeds of one cell on a common x: ``(x (N,), mean (N,), low (N,), high (N,))``.
+
+    The x grid is the union of the curves' x up to the shortest curve's end; each curve is
+    linearly interpolated onto it; low/high are the seeds' min and max (the band).
+    """
+    usable = [(xs, ys) for xs, ys in curves if len(xs)]
+    if not usable:
+        empty = np.zeros(0)
+        return empty, empty, empty, empty
+    if len(usable) == 1:
+        xs, ys = usable[0]
+        return xs, ys, ys, ys
+    end = min(float(xs[-1]) for xs, _ in usable)
+    grid = np.unique(np.concatenate([xs[xs <= end] for xs, _ in usable]))
+    stacked = np.stack([np.interp(grid, xs, ys) for xs, ys in usable])
+    return grid, stacked.mean(axis=0), stacked.min(axis=0), stacked.max(axis=0)
+
+
+def plot_groups(
+    groups: Mapping[str, Sequence[str | Path]],
+    out: str | Path,
+    *,
+    baselines: Mapping[str, float] | None = None,
+    window: int | None = None,
+    x: str = "steps",
+    title: str | None = None,
+) -> Path:
+    """The paper's figure style: per group (a cell's seeds) a light raw line (the seeds'
+    mean), a bold moving average of ``window`` evaluations and, for several seeds, a band
+    (min–max over seeds); dashed baselines. PNG ``out``, 960 × 600; returns its path."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    if not runs:
+    if not groups or not any(groups.values()):
         raise ArtifactError("plot needs at least one RL run")
     out_path = Path(out)
     if out_path.suffix.lower() != ".png":
         raise ArtifactError(f"{out_path}: expected a .png path")
-    curves = [eval_curve(r, x) for r in runs]
-    names = list(labels) if labels is not None else [_label(r) for r in runs]
-    longest = max(len(c[0]) for c in curves)
+    curves = {name: mean_curve([eval_curve(r, x) for r in runs]) for name, runs in groups.items()}
+    longest = max(len(c[0]) for c in curves.values())
     window = window or max(1, longest // 10)
     lines = dict(baselines or {})
-    if baseline is not None:
-        lines["scripted"] = baseline
 
     fig, ax = plt.subplots(figsize=SIZE_INCHES, dpi=DPI)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for k, ((xs, ys), name) in enumerate(zip(curves, names, strict=True)):
+    for k, (name, (xs, ys, lo, hi)) in enumerate(curves.items()):
         colour = colours[k % len(colours)]
+        seeds = len(groups[name])
+        tag = f"{name} ({len(xs)} evals" + (f", {seeds} seeds)" if seeds > 1 else ")")
         if len(xs) >= 2:
+            if seeds > 1:
+                ax.fill_between(xs, lo, hi, color=colour, alpha=0.12, linewidth=0)
             ax.plot(xs, ys, color=colour, alpha=0.3, linewidth=1)
-            ax.plot(xs, moving_average(ys, window), color=colour, linewidth=2.5,
-                    label=f"{name} ({len(xs)} evals)")  # fmt: skip
+            ax.plot(xs, moving_average(ys, window), color=colour, linewidth=2.5, label=tag)
         else:
-            ax.plot(xs, ys, "o", color=colour, label=f"{name} ({len(xs)} evals)")
+            ax.plot(xs, ys, "o", color=colour, label=tag)
     greys = ("0.35", "0.6", "0.15", "0.8")
     for k, (name, value) in enumerate(lines.items()):
         ax.axhline(value, color=greys[k % len(greys)], linestyle="--", linewidth=1.5,
@@ -113,7 +160,8 @@ def plot_runs(
     ax.set_xlabel("learner steps" if x == "steps" else "transitions collected online")
     ax.set_ylabel("success rate (mean of each robot's latest evaluation)")
     ax.yaxis.set_major_formatter(matplotlib.ticker.PercentFormatter(1.0))
-    top = max([float(y.max()) for _, y in curves if len(y)] + list(lines.values()) + [0.1])
+    tops = [float(c[3].max()) for c in curves.values() if len(c[3])]
+    top = max(tops + list(lines.values()) + [0.1])
     ax.set_ylim(0.0, min(1.0, top * 1.15))
     ax.set_xlim(left=0.0)
     ax.grid(alpha=0.25)

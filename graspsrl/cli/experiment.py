@@ -1,0 +1,125 @@
+"""``graspsrl experiment run|report``: the paper's result panels (``experiments/*.yaml``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from graspsrl.cli.common import console, print_json
+
+experiment_app = typer.Typer(
+    help="The paper's result panels as experiments: run their cells, draw their figures.",
+    no_args_is_help=True,
+)
+
+_ROOT_HELP = "Directory of every artifact (content-addressed by resolved config)."
+
+
+def _cells(text: str | None) -> list[str] | None:
+    return [c.strip() for c in text.split(",") if c.strip()] if text else None
+
+
+def _state_table(rows: list[tuple[str, str]], title: str) -> None:
+    from rich.table import Table
+
+    table = Table(title=title)
+    table.add_column("cell", no_wrap=True)
+    table.add_column("state")
+    colours = {"done": "green", "pending": "yellow"}
+    for cell, state in rows:
+        table.add_row(cell, f"[{colours.get(state, 'cyan')}]{state}[/]")
+    console.print(table)
+
+
+@experiment_app.command("run")
+def run_cmd(
+    name: str = typer.Argument(..., help="Experiment: fig_a … fig_f, baselines, or a YAML file."),
+    scale: str = typer.Option("tiny", "--scale", help="tiny, cpu or paper."),
+    cells: str = typer.Option(None, "--cells", help="Comma-separated cell ids (default: all)."),
+    backend: str = typer.Option(
+        "process", "--backend", help="process, or ray (independent cells in parallel)."
+    ),
+    address: str = typer.Option(None, "--address", help="With --backend ray: auto or ray://…"),
+    workers: int = typer.Option(2, "--workers", help="Collection/preprocessing workers."),
+    root: Path = typer.Option(Path("runs/experiments"), "--root", help=_ROOT_HELP),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan and CPU/GPU-hours."),
+    json_out: bool = typer.Option(False, "--json", help="Print JSON."),
+) -> None:
+    """Run the missing stages of every cell (finished ones are reused, a killed run resumes)."""
+    from graspsrl.experiment import cell_states, plan_table, run_experiment
+
+    selected = _cells(cells)
+    if dry_run:
+        plan = plan_table(name, scale=scale, root=root, cells=selected)
+        if json_out:
+            print_json(plan)
+            return
+        _print_plan(plan)
+        return
+    result = run_experiment(
+        name, scale=scale, root=root, cells=selected, backend=backend, workers=workers,
+        address=address, say=lambda line: console.print(f"[dim]{line}[/]"),
+    )  # fmt: skip
+    if json_out:
+        print_json(result)
+        return
+    _state_table(cell_states(name, scale=scale, root=root), f"{name} at scale {scale}")
+    for cid, res in result["cells"].items():
+        lo, hi = res["ci95"]
+        console.print(f"  {cid}: {res['success_rate']:.1%} [{lo:.1%}, {hi:.1%}] "
+                      f"over {res['episodes']} paired test episodes")  # fmt: skip
+    for policy, res in result["baselines"].items():
+        lo, hi = res["ci95"]
+        console.print(f"  {policy}: {res['success_rate']:.1%} [{lo:.1%}, {hi:.1%}]")
+
+
+def _print_plan(plan: dict) -> None:
+    from rich.table import Table
+
+    table = Table(title=f"{plan['experiment']} at scale {plan['scale']}: plan")
+    for col in ("cell", "state", "SRL", "robots", "learner", "eval", "CPU-h", "GPU-h*"):
+        left = col in ("cell", "state")
+        table.add_column(col, justify="left" if left else "right", no_wrap=col == "cell")
+    for r in plan["cells"]:
+        table.add_row(
+            r["cell"], r["state"], f"{r['srl_cpu_h']:.2f}", f"{r['robots_cpu_h']:.2f}",
+            f"{r['learner_cpu_h']:.2f}", f"{r['eval_cpu_h']:.2f}", f"{r['cpu_h']:.2f}",
+            f"{r['gpu_h_assumed']:.2f}",
+        )  # fmt: skip
+    console.print(table)
+    d = plan["dataset"]
+    console.print(
+        f"dataset: {d['episodes']} episodes, collect {d['collect_cpu_h']:.2f} CPU-h, "
+        f"levels {d['preprocess_cpu_h']:.2f} CPU-h (once, shared by every cell)\n"
+        f"total: {plan['total_cpu_h']:.1f} CPU-h; GPU-h* {plan['total_gpu_h_assumed']:.1f} "
+        f"(*assumed {plan['assumptions']['gpu_speedup_assumed']:.0f}× a CPU core for SRL "
+        "and learner updates: no GPU was measured)"
+    )
+    notes = sorted({n for r in plan["cells"] for n in r["notes"]})
+    for n in notes:
+        console.print(f"  note: {n}")
+
+
+@experiment_app.command("report")
+def report_cmd(
+    name: str = typer.Argument(..., help="Experiment: fig_a … fig_f, baselines, or a YAML file."),
+    out: Path = typer.Option(..., "--out", "-o", help="PNG of the panel (a .md table beside it)."),
+    scale: str = typer.Option("tiny", "--scale", help="tiny, cpu or paper."),
+    root: Path = typer.Option(Path("runs/experiments"), "--root", help=_ROOT_HELP),
+    window: int = typer.Option(None, "--window", help="Evaluations in the moving average."),
+    json_out: bool = typer.Option(False, "--json", help="Print JSON."),
+) -> None:
+    """Draw the panel as the paper does and write its table of final success (markdown)."""
+    from graspsrl.experiment import report
+
+    res = report(name, out, scale=scale, root=root, window=window)
+    if json_out:
+        print_json(res)
+        return
+    console.print(f"[green]wrote[/] {res['png']} and {res['markdown']}")
+    console.print(Path(res["markdown"]).read_text())
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(experiment_app, name="experiment")

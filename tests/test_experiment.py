@@ -1,0 +1,115 @@
+"""The paper's panels as experiments: configs, content-addressed cells, a tiny panel end to
+end with a kill in the middle, the dry-run plan and the report."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from graspsrl.errors import ConfigError
+from graspsrl.experiment import Plan, cell_states, load_experiment, plan_table
+
+PANELS = ("fig_a", "fig_b", "fig_c", "fig_d", "fig_e", "fig_f", "baselines")
+
+
+def test_every_panel_loads_with_the_papers_cells():
+    cells = {name: [c.id for c in load_experiment(name).cells()] for name in PANELS}
+    assert len(cells["fig_c"]) == 8  # FM+AE × L0–L3 × 2 seeds
+    assert {c.split("/")[1] for c in cells["fig_a"]} == {"L0", "L1", "L2", "L3"}
+    assert {c.split("/")[0] for c in cells["fig_d"]} == {"ae", "beta_vae_0.1", "vae", "beta_vae_2"}
+    assert {c.split("/")[2] for c in cells["fig_e"]} == {"d4pg", "ddpg"}
+    assert {c.split("/")[3] for c in cells["fig_f"]} == {"frozen", "interleaved", "pure"}
+    assert load_experiment("fig_c").paper == {"fm_ae/L3/d4pg/frozen": 0.719}  # the text's 71.9 %
+    fig_d = {m.label: m for m in load_experiment("fig_d").models}
+    assert fig_d["beta_vae_2"].srl == {"beta": 2.0} and fig_d["beta_vae_0.1"].srl == {"beta": 0.1}
+
+
+def test_artifacts_are_keyed_by_resolved_config(tmp_path):
+    exp = load_experiment("fig_c")
+    plan = Plan(exp, "tiny", tmp_path)
+    l0, l3 = exp.cells(["fm_ae/L0/d4pg/frozen/s0", "fm_ae/L3/d4pg/frozen/s0"])
+    a, b = plan.configs(l0), plan.configs(l3)
+    assert a.data_dir == b.data_dir  # one dataset for every cell
+    assert a.srl_dir != b.srl_dir and a.rl_dir != b.rl_dir
+    assert plan.configs(l3) == b  # deterministic
+    other = Plan(exp, "cpu", tmp_path).configs(l3)
+    assert other.srl_dir != b.srl_dir and other.data_dir != b.data_dir
+    assert other.srl.steps == 3000 and other.rl.bc_weight == 1.0 and other.eval_episodes == 100
+    fig_f = load_experiment("fig_f")
+    frozen, pure = fig_f.cells(["fm_ae/L3/d4pg/frozen/s0", "fm_ae/L3/d4pg/pure/s0"])
+    fp = Plan(fig_f, "tiny", tmp_path)
+    assert fp.configs(frozen).srl_dir == b.srl_dir  # the same SRL run across panels
+    assert fp.configs(pure).rl_dir != fp.configs(frozen).rl_dir
+
+
+def test_bad_names_are_one_line_errors(tmp_path):
+    with pytest.raises(ConfigError, match="no experiment 'fig_z'"):
+        load_experiment("fig_z")
+    with pytest.raises(ConfigError, match="has no cell"):
+        load_experiment("fig_c").cells(["fm_ae/L9/d4pg/frozen/s0"])
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("models: [nope]\n")
+    with pytest.raises(ConfigError, match="unknown model 'nope'"):
+        load_experiment(bad)
+    r = subprocess.run([sys.executable, "-m", "graspsrl", "experiment", "run", "fig_z"],
+                       capture_output=True, text=True)  # fmt: skip
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert r.stderr.strip().splitlines()[-1].startswith("error: no experiment")
+
+
+def test_dry_run_plans_every_panel_at_paper_scale(tmp_path):
+    for name in PANELS:
+        plan = plan_table(name, scale="paper", root=tmp_path)
+        assert all(r["state"] == "pending" and r["cpu_h"] > 0 for r in plan["cells"])
+        assert plan["total_cpu_h"] > 0 and plan["total_gpu_h_assumed"] >= 0
+    c = plan_table("fig_c", scale="paper", root=tmp_path)
+    row = c["cells"][0]
+    # 300k updates at 0.25 per transition = 1.2M robot steps at 0.12 s plus the eval share
+    assert row["robots_cpu_h"] == pytest.approx(1.2e6 * 0.12 * 1.22 / 3600, rel=0.01)
+    assert "assumed" in json.dumps(c["assumptions"]).lower()
+
+
+def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path):
+    root = tmp_path / "exp"
+    cells = "fm_ae/L3/d4pg/frozen/s0,fm_ae/L0/d4pg/frozen/s0"
+    args = [sys.executable, "-m", "graspsrl", "experiment", "run", "fig_c", "--scale", "tiny",
+            "--cells", cells, "--root", str(root)]  # fmt: skip
+    exp = load_experiment("fig_c")
+    plan = Plan(exp, "tiny", root)
+    first = plan.configs(exp.cells(["fm_ae/L3/d4pg/frozen/s0"])[0])
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)  # fmt: skip
+    deadline = time.time() + 400
+    while time.time() < deadline and not first.eval_file.is_file() and proc.poll() is None:
+        time.sleep(0.5)
+    assert first.eval_file.is_file(), "the first cell did not finish"
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)  # during the second cell
+    proc.wait(timeout=60)
+    done = ".graspsrl-done.json"
+    kept = (first.eval_file, first.rl_dir / done, first.srl_dir / done)
+    stamps = {p: p.stat().st_mtime_ns for p in kept}
+    r = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    for path, stamp in stamps.items():
+        assert path.stat().st_mtime_ns == stamp, f"{path} was redone"
+    states = dict(cell_states("fig_c", scale="tiny", root=root, cells=cells.split(",")))
+    assert states == {"fm_ae/L3/d4pg/frozen/s0": "done", "fm_ae/L0/d4pg/frozen/s0": "done"}
+    marker = json.loads((first.rl_dir / ".graspsrl-done.json").read_text())
+    assert marker["config"]["level"] == "L3" and "torch" in marker["versions"]
+
+    png = tmp_path / "fig_c.png"
+    r = subprocess.run([sys.executable, "-m", "graspsrl", "experiment", "report", "fig_c",
+                        "--scale", "tiny", "--root", str(root), "--out", str(png)],
+                       capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert png.stat().st_size > 10_000
+    md = Path(png.with_suffix(".md")).read_text()
+    assert "| fm_ae L3 d4pg frozen | 1 |" in md and "71.9%" in md and "scripted" in md
