@@ -20,7 +20,10 @@ def collect_cmd(
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
     resume: bool = typer.Option(False, "--resume", help="Continue an existing dataset."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing dataset."),
-    backend: str = typer.Option(None, "--backend", help="process (default) or inline."),
+    backend: str = typer.Option(None, "--backend", help="process (default), inline or ray."),
+    address: str = typer.Option(
+        None, "--address", help="With --backend ray: auto or ray://HOST:PORT (default: local)."
+    ),
 ) -> None:
     """Run the scripted policy in K parallel worlds and write a sharded Zarr dataset."""
     import dataclasses
@@ -40,6 +43,8 @@ def collect_cmd(
     )
     if split is not None:
         cfg = dataclasses.replace(cfg, world=replace(cfg.world, {"split": split}))
+    if address is not None and cfg.backend != "ray":
+        raise ConfigError("--address needs --backend ray")
     with progress() as bar:
         task = bar.add_task("collect", total=cfg.episodes, info="")
         state = {"done": 0, "ok": 0, "steps": 0}
@@ -63,7 +68,9 @@ def collect_cmd(
 
             with contextlib.suppress(Exception):  # collect() reports a bad dataset itself
                 bar.update(task, completed=len(open_dataset(out).episodes))
-        result = collect(cfg, out, resume=resume, overwrite=overwrite, on_episode=on_episode)
+        result = collect(
+            cfg, out, resume=resume, overwrite=overwrite, on_episode=on_episode, address=address
+        )
     info = summary(str(out))
     new = result.episodes - result.committed_before
     console.print(

@@ -58,7 +58,16 @@ def train_cmd(
     ),
     device: str = typer.Option(None, "--device", help="Learner device: auto, cpu, cuda[:N]."),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
-    backend: str = typer.Option("process", "--backend", help="process or serial."),
+    backend: str = typer.Option("process", "--backend", help="process, serial or ray."),
+    address: str = typer.Option(
+        None, "--address", help="With --backend ray: auto or ray://HOST:PORT (default: local)."
+    ),
+    max_restarts: int = typer.Option(
+        None,
+        "--max-restarts",
+        help="With --backend ray: times Ray restarts a lost robot (default 3; 0: a lost "
+        "robot ends the run).",
+    ),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out."),
 ) -> None:
     """Train D4PG/DDPG (on frozen latents, or with the conv trained: interleaved, pure).
@@ -109,6 +118,8 @@ def train_cmd(
             world=world_config(preset),
             resume=resume,
             backend=backend,
+            address=address,
+            max_restarts=max_restarts,
             callback=on_progress,
             prefill=prefill,
             network=network,

@@ -46,7 +46,8 @@ class CollectConfig:
     clevel: int = 5
     """zstd level of the lossless blosc compression of rgb and mask."""
     backend: str = "process"
-    """How workers run: process (parallel) or inline (in this process, for debugging)."""
+    """How workers run: process (parallel), inline (in this process, for debugging) or ray
+    (Ray actors, local or on a cluster: ``collect(..., address=)``)."""
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, f"episodes must be >= 1, got {self.episodes}")
@@ -194,8 +195,17 @@ def collect(
     resume: bool = False,
     overwrite: bool = False,
     on_episode: Callable[[dict[str, Any]], None] | None = None,
+    address: str | None = None,
 ) -> CollectResult:
-    """Collect ``cfg.episodes`` committed episodes into ``out`` (created, or resumed)."""
+    """Collect ``cfg.episodes`` committed episodes into ``out`` (created, or resumed).
+
+    ``address`` is the Ray cluster of ``backend="ray"`` (None: a local Ray); every worker
+    must reach ``out``.
+    """
+    if cfg.backend == "ray":  # no Ray, or no cluster at ``address``: fail before writing
+        from graspsrl.core.ray_backend import connect
+
+        connect(address)
     path = Path(out)
     if resume and path.exists():
         if not is_dataset(path):
@@ -222,7 +232,7 @@ def collect(
     t0 = time.perf_counter()
     successes = steps = done = 0
     if payloads:
-        with Pool(_worker, payloads, backend=cfg.backend) as pool:
+        with Pool(_worker, payloads, backend=cfg.backend, address=address) as pool:
             for msg in pool.messages():
                 done += 1
                 successes += int(msg["success"])

@@ -1,6 +1,7 @@
 """What more than one stage uses, below every stage (imports none of them).
 
-- :mod:`~graspsrl.core.pool`: the worker function's backends (spawn processes, inline);
+- :mod:`~graspsrl.core.pool`: the worker function's backends (spawn processes, inline,
+  Ray actors: :mod:`~graspsrl.core.ray_backend`);
 - :mod:`~graspsrl.core.files`: atomic JSON/text writes, directory swaps, metrics-log trimming;
 - :mod:`~graspsrl.core.checkpoint`: safetensors with optimizer state in one key scheme;
 - :mod:`~graspsrl.core.device`: the ``auto``/``cpu``/``cuda`` rule;

@@ -9,9 +9,13 @@ Backends:
 - ``"process"`` (default): one ``multiprocessing`` *spawn* process per worker; a worker that
   dies (SIGKILL, OOM) is detected and reported as :class:`WorkerError` naming it.
 - ``"inline"``: workers run one after another in the calling process (debugging, tests).
-
-A distributed engine (Ray) can run the same target: each worker's arguments are plain
-JSON-able payloads and queue messages.
+- ``"ray"``: one Ray actor per worker (:mod:`graspsrl.core.ray_backend`), on a local Ray
+  or a cluster (``address``), each asking ``cpus_per_worker`` CPUs; the queues live in a
+  mailbox actor and driver messages travel through Ray's object store. A lost actor
+  (killed, node removed) is the same :class:`WorkerError`; with ``max_restarts > 0`` Ray
+  restarts it, its target runs again from its payload, and the pool yields
+  ``{"event": "worker_restarted", "worker", "restarts"}`` instead. Only the transport
+  differs: each worker's arguments are plain JSON-able payloads and queue messages.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from graspsrl.errors import GraspSRLError
 
 _QUIET_TRACKER = "ignore:resource_tracker:UserWarning"
 
-BACKENDS = ("process", "inline")
+BACKENDS = ("process", "inline", "ray")
 
 
 class WorkerError(GraspSRLError):
@@ -96,6 +100,27 @@ def _guarded(
         outbox.put({"event": "done", "worker": index})
 
 
+Handler = Callable[[dict[str, Any], set[int]], Iterator[dict[str, Any]]]
+
+
+def poll(outbox: Any, timeout: float) -> Any:
+    """The next message of ``outbox`` within ``timeout`` seconds, or None."""
+    try:
+        return outbox.get(timeout=timeout)
+    except queue_mod.Empty:
+        return None
+
+
+def drain(outbox: Any, handle: Handler, running: set[int]) -> Iterator[dict[str, Any]]:
+    """``handle`` every message already in ``outbox`` (what a dead worker sent last)."""
+    while True:
+        try:
+            msg = outbox.get_nowait()
+        except queue_mod.Empty:
+            return
+        yield from handle(msg, running)
+
+
 class _ListQueue:
     def __init__(self) -> None:
         self.items: list[Any] = []
@@ -112,15 +137,34 @@ class _ListQueue:
 class Pool:
     """Runs workers and yields their messages; ``send(i, msg)`` writes to worker i's inbox.
 
-    Use as a context manager; leaving it terminates any worker still alive.
+    Use as a context manager; leaving it terminates any worker still alive. ``address``
+    (None: a local Ray; ``"auto"``, ``"ray://host:port"``), ``cpus_per_worker`` and
+    ``max_restarts`` apply to the ``ray`` backend only.
     """
 
-    def __init__(self, target: WorkerTarget, payloads: Sequence[Any], *, backend: str = "process"):
+    def __init__(
+        self,
+        target: WorkerTarget,
+        payloads: Sequence[Any],
+        *,
+        backend: str = "process",
+        address: str | None = None,
+        cpus_per_worker: float = 1.0,
+        max_restarts: int = 0,
+    ):
         if backend not in BACKENDS:
             raise GraspSRLError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+        if backend != "ray" and (address is not None or max_restarts):
+            raise GraspSRLError("an address and restarts need the ray backend")
         self.target = target
         self.payloads = list(payloads)
         self.backend = backend
+        self.ray_options = {
+            "address": address,
+            "cpus_per_worker": cpus_per_worker,
+            "max_restarts": max_restarts,
+        }
+        self._ray: Any = None
         self._procs: list[Any] = []
         self._inboxes: list[Any] = []
         self._outbox: Any = None
@@ -146,12 +190,19 @@ class Pool:
                 )
                 proc.start()
                 self._procs.append(proc)
+        elif self.backend == "ray":
+            from graspsrl.core.ray_backend import RayWorkers
+
+            self._ray = RayWorkers(self.target, self.payloads, **self.ray_options)
         else:
             self._outbox = _ListQueue()
             self._inboxes = [_ListQueue() for _ in range(n)]
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if self._ray is not None:
+            self._ray.close()
+            self._ray = None
         for proc in self._procs:
             if proc.is_alive():
                 proc.terminate()
@@ -167,9 +218,15 @@ class Pool:
         self._procs, self._inboxes, self._outbox = [], [], None
 
     def send(self, index: int, message: Any) -> None:
+        if self._ray is not None:
+            self._ray.send(index, message)
+            return
         self._inboxes[index].put(message)
 
     def broadcast(self, message: Any) -> None:
+        if self._ray is not None:
+            self._ray.broadcast(message)  # one object-store copy for every worker
+            return
         for i in range(len(self._inboxes)):
             self.send(i, message)
 
@@ -178,12 +235,12 @@ class Pool:
         if self.backend == "inline":
             yield from self._inline_messages()
             return
+        if self._ray is not None:
+            yield from self._ray.messages(self._handle, poll_s)
+            return
         running = set(range(len(self._procs)))
         while running:
-            try:
-                msg = self._outbox.get(timeout=poll_s)
-            except queue_mod.Empty:
-                msg = None
+            msg = poll(self._outbox, poll_s)
             if msg is not None:
                 yield from self._handle(msg, running)
                 continue
@@ -197,12 +254,7 @@ class Pool:
                         )
 
     def _drain(self, running: set[int]) -> Iterator[dict[str, Any]]:
-        while True:
-            try:
-                msg = self._outbox.get_nowait()
-            except queue_mod.Empty:
-                return
-            yield from self._handle(msg, running)
+        yield from drain(self._outbox, self._handle, running)
 
     @staticmethod
     def _handle(msg: dict[str, Any], running: set[int]) -> Iterator[dict[str, Any]]:

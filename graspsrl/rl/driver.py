@@ -6,8 +6,13 @@ function), episodes reach the replay through :mod:`graspsrl.rl.adder`, the learn
 :mod:`graspsrl.rl.run_dir`. This module wires them: robots run
 :func:`~graspsrl.rl.actors.run_robot` as spawn processes (``backend="process"``, the
 default; a reader thread moves their messages onto a local queue so the loop takes
-learner updates between messages) or one after another in this process
-(``backend="serial"``: deterministic, for tests and debugging).
+learner updates between messages), as Ray actors (``backend="ray"``, local or on the
+cluster at ``address``: the same loop over :class:`~graspsrl.core.pool.Pool`'s ray
+backend; weights reach the robots through Ray's object store, ``ray.put`` once per
+message; a robot lost mid-run is restarted by Ray up to ``max_restarts`` times, default
+:data:`ROBOT_RESTARTS`, and a ``{"event": "robot_restarted", "worker", "restarts",
+"step", "time_s"}`` row goes to ``metrics.jsonl`` while the learner goes on) or one after
+another in this process (``backend="serial"``: deterministic, for tests and debugging).
 
 ``config.variant`` picks the learner: ``frozen`` trains D4PG/DDPG on the encoder's latents
 (:class:`~graspsrl.rl.replay.Replay`); ``interleaved`` and ``pure`` train the conv too,
@@ -55,7 +60,9 @@ from graspsrl.rl.run_dir import (
     read_checkpoint,
 )
 
-BACKENDS = ("process", "serial")
+BACKENDS = ("process", "serial", "ray")
+ROBOT_RESTARTS = 3
+"""Restarts Ray grants a lost robot on the ray backend when none are asked for."""
 
 
 class TrainResult(NamedTuple):
@@ -80,6 +87,8 @@ def train(
     callback: Callable[[TrainProgress], None] | None = None,
     prefill: str | Path | None = None,
     network: str = "tiny",
+    address: str | None = None,
+    max_restarts: int | None = None,
 ) -> TrainResult:
     """Train ``config.algo`` (``config.variant``) with SRL run ``encoder`` into ``out``.
 
@@ -91,10 +100,9 @@ def train(
     baselines of :mod:`graspsrl.rl.encoders`; ``network`` is the random encoder's preset).
     ``prefill`` is a dataset of scripted episodes inserted into the replay before any robot
     acts (:mod:`graspsrl.rl.prefill`; a new run only). See the module doc for the run
-    directory, resuming and the backends.
+    directory, resuming and the backends (``address``, ``max_restarts``: ray only).
     """
-    if backend not in BACKENDS:
-        raise ConfigError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    pool_options = _pool_options(backend, address, max_restarts)
     run_dir = Path(out)
     if prefill is not None and not (run_dir / CONFIG_FILE).is_file():
         from graspsrl.datasets import open_dataset
@@ -127,7 +135,7 @@ def train(
             if backend == "serial":
                 timings = _serial_loop(driver, run)
             else:
-                timings = _process_loop(driver, run)
+                timings = _process_loop(driver, run, pool_options)
             driver.timings.update(timings)
             for worker in sorted(driver.timings):  # where the robots' time went
                 row = {"event": "robot_timings", "worker": worker, "step": learner.steps}
@@ -148,6 +156,23 @@ def train(
         elapsed_s=driver.elapsed(),
         robot_timings=[driver.timings[i] for i in sorted(driver.timings)],
     )
+
+
+def _pool_options(backend: str, address: str | None, max_restarts: int | None) -> dict[str, Any]:
+    """The robots' :class:`Pool` options of ``backend`` (checked: one-line errors)."""
+    if backend not in BACKENDS:
+        raise ConfigError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    if backend != "ray" and (address is not None or max_restarts is not None):
+        raise ConfigError("--address and --max-restarts need --backend ray")
+    if max_restarts is not None and max_restarts < 0:
+        raise ConfigError(f"--max-restarts must be >= 0, got {max_restarts}")
+    if backend != "ray":
+        return {"backend": "process"}
+    from graspsrl.core.ray_backend import connect
+
+    connect(address)  # no Ray, or no cluster at ``address``: fail before the run dir exists
+    restarts = ROBOT_RESTARTS if max_restarts is None else max_restarts
+    return {"backend": "ray", "address": address, "max_restarts": restarts}
 
 
 def _prefill(replay: RingReplay, run: RunSpec, dataset: Any, run_dir: Path) -> dict[str, Any]:
@@ -254,8 +279,11 @@ class _Reader:
         return message
 
 
-def _process_loop(driver: LearnerLoop, run: RunSpec) -> dict[int, dict[str, float]]:
-    """Robots in spawn processes; the driver alternates messages and learner updates."""
+def _process_loop(
+    driver: LearnerLoop, run: RunSpec, pool_options: dict[str, Any]
+) -> dict[int, dict[str, float]]:
+    """Robots in spawn processes or Ray actors (``pool_options``, :class:`Pool`'s); the
+    driver alternates messages and learner updates."""
     cfg, state = driver.config, driver.state
     payloads = [
         robot_payload(
@@ -268,12 +296,15 @@ def _process_loop(driver: LearnerLoop, run: RunSpec) -> dict[int, dict[str, floa
         )
         for i in range(cfg.robots)
     ]
-    with Pool(run_robot, payloads, backend="process") as pool:
+    with Pool(run_robot, payloads, **pool_options) as pool:
         reader = _Reader(pool)
 
         def dispatch(message: dict[str, Any]) -> None:
             if message["event"] == "_all_done":
                 raise WorkerError("every robot stopped before the learner finished")
+            if message["event"] == "worker_restarted":  # Ray brought a lost robot back
+                _restarted(driver, message)
+                return
             for worker, reply in driver.handle(message):
                 pool.send(worker, reply)
 
@@ -294,4 +325,19 @@ def _process_loop(driver: LearnerLoop, run: RunSpec) -> dict[int, dict[str, floa
             message = reader.get(timeout=0.5)
             if message is not None and message["event"] == "timings":
                 driver.handle(message)
+            elif message is not None and message["event"] == "worker_restarted":
+                _restarted(driver, message)
+                pool.send(int(message["worker"]), {"event": "stop"})  # its stop was lost
     return {}
+
+
+def _restarted(driver: LearnerLoop, message: dict[str, Any]) -> None:
+    """Log a robot Ray restarted: it plays again from its payload (same seeds, attempts)."""
+    row = {
+        "event": "robot_restarted",
+        "worker": int(message["worker"]),
+        "restarts": int(message["restarts"]),
+        "step": driver.learner.steps,
+        "time_s": round(driver.elapsed(), 3),
+    }
+    driver.write(row)

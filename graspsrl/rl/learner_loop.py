@@ -17,6 +17,8 @@ requests with the newest actor, and takes learner updates while
      "successes", "target_successes", "any_successes", "trials", "online_transitions",
      "success_rate", "mean_success_rate" (mean of each robot's latest), "time_s"}
     {"event": "robot_timings", "worker", "step", ...seconds per part}  at the end
+    {"event": "robot_restarted", "worker", "restarts", "step", "time_s"}  ray backend: a
+     robot lost mid-run came back (:mod:`graspsrl.rl.driver`)
 """
 
 from __future__ import annotations
