@@ -11,7 +11,9 @@ from graspsrl.cli.common import console, print_json, progress, write_png
 
 
 def collect_cmd(
-    out: Path = typer.Argument(..., help="Dataset directory to create (or resume)."),
+    out: str = typer.Argument(
+        ..., help="Dataset directory or object-store URL (s3://bucket/prefix) to create or resume."
+    ),
     episodes: int = typer.Option(None, "--episodes", "-n", help="Episodes to commit in total."),
     workers: int = typer.Option(None, "--workers", "-k", help="Worker processes (shards)."),
     split: str = typer.Option(None, "--split", help="Object set: train or test."),
@@ -63,7 +65,9 @@ def collect_cmd(
                 info=f"{state['steps'] / dt:.1f} steps/s  success {state['ok']}/{state['done']}",
             )
 
-        if resume and out.exists():
+        from graspsrl.datasets.store import exists
+
+        if resume and exists(out):
             from graspsrl.datasets.reader import open_dataset
 
             with contextlib.suppress(Exception):  # collect() reports a bad dataset itself

@@ -25,7 +25,7 @@ def train_cmd(
         "Baselines: 'truth' (ground-truth state from info) or 'random' (an untrained "
         "encoder of --network on --level).",
     ),
-    prefill: Path = typer.Option(
+    prefill: str = typer.Option(
         None,
         "--prefill",
         help="Dataset of scripted episodes (levels materialized) inserted into the replay "

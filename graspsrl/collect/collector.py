@@ -24,7 +24,7 @@ import numpy as np
 from graspsrl.collect.config import WorldConfig, world_config
 from graspsrl.config import from_dict, require, to_dict
 from graspsrl.core.pool import BACKENDS, Pool
-from graspsrl.datasets import schema
+from graspsrl.datasets import schema, store
 from graspsrl.datasets.recorder import EpisodeRecorder
 from graspsrl.datasets.writer import EpisodeData, ShardWriter, create_dataset, is_dataset
 from graspsrl.errors import DatasetError
@@ -160,7 +160,7 @@ def world_meta(env: Any, world: WorldConfig, config: dict[str, Any], seed: int) 
     }
 
 
-def _existing_committed(path: Path) -> tuple[dict[str, Any], dict[int, int]]:
+def _existing_committed(path: str) -> tuple[dict[str, Any], dict[int, int]]:
     from graspsrl.datasets.reader import open_dataset
 
     ds = open_dataset(path)
@@ -170,7 +170,7 @@ def _existing_committed(path: Path) -> tuple[dict[str, Any], dict[int, int]]:
 
 def resume_config(path: str | Path, requested: CollectConfig) -> CollectConfig:
     """The config to continue ``path`` with: the stored world/seed, the requested size."""
-    meta, _ = _existing_committed(Path(path))
+    meta, _ = _existing_committed(str(path))
     stored = from_dict(CollectConfig, meta["config"])
     if to_dict(stored.world) != to_dict(requested.world) or stored.seed != requested.seed:
         raise DatasetError(
@@ -206,20 +206,20 @@ def collect(
         from graspsrl.core.ray_backend import connect
 
         connect(address)
-    path = Path(out)
-    if resume and path.exists():
+    path = str(out)
+    if resume and store.exists(path):
         if not is_dataset(path):
             raise DatasetError(f"cannot resume {path}: it is not a graspsrl dataset")
         cfg = resume_config(path, cfg)
     else:
-        if path.exists() and not overwrite:
+        if store.exists(path) and not overwrite:
             create_dataset(path, {}, overwrite=False)  # raises the one-line "exists" error
         create_dataset(path, dataset_meta(cfg), overwrite=overwrite)
     _, committed = _existing_committed(path)
     before = sum(committed.values())
     quotas = plan_quotas(cfg.episodes, cfg.workers, committed)
     payloads: list[dict[str, Any]] = [
-        {"config": to_dict(cfg), "path": str(path), "worker": k, "quota": q}
+        {"config": to_dict(cfg), "path": path, "worker": k, "quota": q}
         for k, q in enumerate(quotas)
         if q > 0
     ]
@@ -241,7 +241,7 @@ def collect(
                     on_episode(msg)
     write_card(path)
     return CollectResult(
-        path=str(path),
+        path=path,
         episodes=before + done,
         committed_before=before,
         successes=successes,
