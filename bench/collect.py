@@ -1,6 +1,8 @@
 """Collection throughput: bare env loop vs collector, 1 vs 2 workers, reader frames/s.
 
     python bench/collect.py [--preset cpu] [--episodes 6]
+    python bench/collect.py --compare backends --preset tiny --episodes 80   # process vs ray
+    python bench/collect.py --compare stores --preset tiny --episodes 40     # disk vs S3
 
 Prints one JSON object. Ratios are measured in the same run (absolute times drift on a
 shared machine):
@@ -59,11 +61,107 @@ def reader_rate(path: Path, batches: int = 5) -> float:
     return n / (time.perf_counter() - t0)
 
 
+def timed_collect(base, out: str, *, episodes: int, workers: int, backend: str) -> dict:
+    """One collection of the same ``episodes`` (same seed: the same episodes every time)."""
+    cfg = dataclasses.replace(base, episodes=episodes, workers=workers, backend=backend)
+    res = collect(cfg, out)
+    return {
+        "backend": backend,
+        "episodes": res.episodes,
+        "steps": res.steps,
+        "seconds": round(res.seconds, 2),
+        "episodes_per_s": round(res.episodes / res.seconds, 3),
+        "steps_per_s": round(res.steps / res.seconds, 2),
+    }
+
+
+def compare_backends(args) -> dict:
+    """process / ray / process on the same episodes (A-B-A bounds the machine's drift);
+    Ray's start-up is timed on its own, before the first Ray collection."""
+    from graspsrl.core.ray_backend import connect
+
+    base = collect_config(args.preset)
+    kw = {"episodes": args.episodes, "workers": args.workers}
+    with tempfile.TemporaryDirectory() as tmp:
+        first = timed_collect(base, f"{tmp}/p1", backend="process", **kw)
+        t0 = time.perf_counter()
+        ray = connect(None, num_cpus=args.workers)
+        startup = time.perf_counter() - t0
+        on_ray = timed_collect(base, f"{tmp}/r", backend="ray", **kw)
+        ray.shutdown()
+        second = timed_collect(base, f"{tmp}/p2", backend="process", **kw)
+    process_rate = (first["episodes_per_s"] + second["episodes_per_s"]) / 2
+    return {
+        "preset": args.preset,
+        "workers": args.workers,
+        "process_1": first,
+        "ray": on_ray,
+        "process_2": second,
+        "ray_startup_s": round(startup, 2),
+        "ray_over_process": round(on_ray["episodes_per_s"] / process_rate, 3),
+    }
+
+
+def compare_stores(args) -> dict:
+    """The same episodes collected to a local directory and to a real S3 server (moto's
+    server mode on 127.0.0.1, through s3fs and Zarr's fsspec store), process backend."""
+    import os
+    import socket
+
+    import s3fs
+    from moto.server import ThreadedMotoServer
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=port, verbose=False)
+    server.start()
+    endpoint = f"http://127.0.0.1:{port}"
+    import logging
+
+    logging.getLogger("werkzeug").setLevel(logging.ERROR)  # moto's per-request lines
+    aws = {"AWS_ACCESS_KEY_ID": "bench", "AWS_SECRET_ACCESS_KEY": "bench"}
+    os.environ.update({**aws, "AWS_DEFAULT_REGION": "us-east-1", "AWS_ENDPOINT_URL": endpoint})
+    s3fs.S3FileSystem(endpoint_url=endpoint).mkdir("bench")
+    base = collect_config(args.preset)
+    kw = {"episodes": args.episodes, "workers": args.workers, "backend": "process"}
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            local_1 = timed_collect(base, f"{tmp}/l1", **kw)
+            on_s3 = timed_collect(base, "s3://bench/ds", **kw)
+            local_2 = timed_collect(base, f"{tmp}/l2", **kw)
+        info = __import__("graspsrl.datasets.inspection", fromlist=["summary"]).summary(
+            "s3://bench/ds"
+        )
+    finally:
+        server.stop()
+    local_rate = (local_1["episodes_per_s"] + local_2["episodes_per_s"]) / 2
+    return {
+        "preset": args.preset,
+        "local_1": local_1,
+        "s3_loopback": on_s3,
+        "local_2": local_2,
+        "s3_over_local": round(on_s3["episodes_per_s"] / local_rate, 3),
+        "s3_inspect_episodes": info["episodes"],
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--preset", default="cpu")
     ap.add_argument("--episodes", type=int, default=6, help="episodes per worker")
+    ap.add_argument("--workers", type=int, default=2, help="with --compare: workers")
+    ap.add_argument(
+        "--compare",
+        choices=("backends", "stores"),
+        help="backends: process against ray on the same --episodes (total); stores: local "
+        "disk against a loopback S3 server",
+    )
     args = ap.parse_args()
+    if args.compare:
+        fn = compare_backends if args.compare == "backends" else compare_stores
+        print(json.dumps(fn(args), indent=2))
+        return
     base = collect_config(args.preset)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
