@@ -13,7 +13,7 @@ scales:
     seeds: [0]
     dataset: {episodes: 8, workers: 2}
     srl: {steps: 30}
-    rl: {steps: 60, warmup: 64}
+    rl: {steps: 20, warmup: 64, batch_size: 16}   # the pixel learners' updates cost seconds
     eval_episodes: 4
   cpu:              # ≤ 60 min per cell on a 2-core machine (docs/results.md, issue 10)
     dataset: {episodes: 1000, workers: 2}
