@@ -27,7 +27,7 @@ import torch
 from graspsrl.errors import ArtifactError
 from graspsrl.rl.learning import load_learner
 from graspsrl.rl.replay import Batch, Replay
-from graspsrl.rl.train import CHECKPOINT_DIR, REPLAY_FILE, read_run_config
+from graspsrl.rl.run_dir import CHECKPOINT_DIR, REPLAY_DIR, REPLAY_FILE, read_run_config
 
 
 def _newest(index: np.ndarray, cursor: int, size: int, max_rows: int) -> np.ndarray:
@@ -43,10 +43,12 @@ def critic_diagnostics(run: str | Path, *, max_rows: int = 5000) -> dict[str, An
     if meta["rl"].get("variant", "frozen") != "frozen":
         raise ArtifactError(f"{run}: diagnose reads a latent replay (variant frozen)")
     ckpt = Path(run) / CHECKPOINT_DIR
-    if not (ckpt / REPLAY_FILE).is_file():
+    segments = ckpt / REPLAY_DIR  # incremental segments; a single file before them
+    source = segments if segments.is_dir() else ckpt / REPLAY_FILE
+    if not source.exists():
         raise ArtifactError(f"{run} has no checkpoint yet")
     learner = load_learner(ckpt)
-    replay = Replay.load(ckpt / REPLAY_FILE)
+    replay = Replay.load_any(source)
     data = replay.arrays()
     size = len(replay)
     reward, discount = data["reward"][:size], data["discount"][:size]

@@ -180,6 +180,22 @@ def test_truth_run_evaluates_paired_with_both_success_rules(truth_prefill_run: P
     assert clean.any_successes >= clean.target_successes
 
 
+def test_diagnose_reads_the_segmented_replay_and_groups_by_outcome(truth_prefill_run: Path):
+    """``rl diagnose``: Q per replay group, from the incremental checkpoint's segments."""
+    from graspsrl.rl.diagnose import critic_diagnostics
+
+    out = critic_diagnostics(truth_prefill_run)
+    arrays = Replay.load_any(truth_prefill_run / CHECKPOINT_DIR / REPLAY_DIR).arrays()
+    size = out["replay_size"]
+    reward, discount = arrays["reward"][:size], arrays["discount"][:size]
+    groups = out["groups"]
+    assert out["step"] == 24 and size == len(reward)
+    assert groups["nonterminal"]["count"] == int((discount > 0).sum())
+    assert groups["failed_terminal"]["count"] == int(((discount == 0) & (reward < 0)).sum())
+    assert groups.get("success", {}).get("count", 0) == int((reward > 0).sum())
+    assert 0.0 <= groups["nonterminal"]["actor_close_rate"] <= 1.0
+
+
 def test_paired_evaluation_gives_every_policy_the_same_bins(encoder_run: Path, tmp_path: Path):
     out = tmp_path / "run"
     train(small_config(steps=16, warmup=16), encoder_run, out, world=WORLD, backend="serial")
