@@ -102,6 +102,9 @@ class _Source:
         self.engine = engine
         self._ds: GraspDataset | None = ds
         self._reader: SlabReader | None = None
+        self.episodes = list(ds.episodes)
+        """The episodes as opened here: a worker that reopens a dataset grown meanwhile (a
+        collection still running) sees more of them, and their positions shift."""
 
     def __getstate__(self) -> dict[str, Any]:  # DataLoader workers reopen the store
         state = self.__dict__.copy()
@@ -174,10 +177,10 @@ class LevelDataset(_Source, Dataset):
         engine: str = "auto",
     ) -> None:
         self._setup(ds, level, kind, engine)
-        chosen = range(len(ds.episodes)) if episodes is None else episodes
+        chosen = range(len(self.episodes)) if episodes is None else episodes
         index: list[tuple[int, int]] = []  # (episode, t)
         for k in chosen:
-            ep = ds.episodes[k]
+            ep = self.episodes[k]
             n = ep.length if kind == "transitions" else ep.length + 1
             index.extend((k, t) for t in range(n))
         self.index = np.asarray(index, dtype=np.int64).reshape(-1, 2)
@@ -192,7 +195,7 @@ class LevelDataset(_Source, Dataset):
         """A batch of items, one read per (shard, array): a dict of stacked tensors."""
         idx = self.index[np.asarray(indices, dtype=np.int64)]
         ds = self.ds
-        eps = ds.episodes
+        eps = self.episodes
         shards = np.array([eps[k].shard for k in idx[:, 0]])
         rows = np.array([eps[k].slot * ds.slot_frames for k in idx[:, 0]], np.int64) + idx[:, 1]
         parts, where = [], []
@@ -232,25 +235,24 @@ class LevelStream(_Source, IterableDataset):
         self._setup(ds, level, kind, engine)
         if batch_size < 1 or buffer < batch_size:
             raise ConfigError(f"need 1 <= batch_size <= buffer, got {batch_size}, {buffer}")
-        chosen = sorted(range(len(ds.episodes)) if episodes is None else episodes)
+        eps = self.episodes
+        chosen = sorted(range(len(eps)) if episodes is None else episodes)
         units: list[list[int]] = []
         for shard in ds.shards:
             run: list[int] = []
             frames = 0
             for k in chosen:
-                if ds.episodes[k].shard != shard:
+                if eps[k].shard != shard:
                     continue
                 run.append(k)
-                frames += ds.episodes[k].length + 1
+                frames += eps[k].length + 1
                 if frames >= unit_frames:
                     units.append(run)
                     run, frames = [], 0
             if run:
                 units.append(run)
         self.units = units
-        self.items = sum(
-            ds.episodes[k].length + (0 if kind == "transitions" else 1) for k in chosen
-        )
+        self.items = sum(eps[k].length + (0 if kind == "transitions" else 1) for k in chosen)
         self.batch_size, self.buffer, self.seed = batch_size, buffer, seed
         self.drop_last = drop_last
         self.epoch = 0
@@ -263,7 +265,7 @@ class LevelStream(_Source, IterableDataset):
 
     def _unit(self, ks: list[int]) -> dict[str, np.ndarray]:
         ds = self.ds
-        eps = [ds.episodes[k] for k in ks]
+        eps = [self.episodes[k] for k in ks]
         shard = eps[0].shard
         rows = committed_rows(ds, eps)  # the unit's committed frames, one read
         x = self.reader.rows(shard, self.key, rows)

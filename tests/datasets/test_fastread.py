@@ -110,3 +110,41 @@ def test_engine_choice_and_fallback_note(tiny_dataset: str, tmp_path: Path) -> N
     packed = tmp_path / "d.zip"
     packed.write_bytes(b"")
     assert pick_engine(str(packed))[0] == "zarr"
+
+
+def test_views_keep_their_episodes_when_a_worker_reopens_a_grown_dataset(tmp_path: Path) -> None:
+    """A DataLoader worker unpickles the view and reopens the store; episodes committed
+    since (a collection still running) shift the positions of the later shards' episodes,
+    and the worker must still serve the parent's items."""
+    import pickle
+
+    from graspsrl.datasets.writer import ShardWriter
+
+    from .synthetic import SLOT, H, W, make_episode, write_dataset
+
+    write_dataset(tmp_path / "d", (3, 2))
+    ds = open_dataset(tmp_path / "d")
+    views = {
+        kind: (
+            ds.torch_dataset(None, kind=kind),
+            ds.torch_stream(None, kind=kind, batch_size=4, buffer=8, unit_frames=6, seed=1),
+        )
+        for kind in ("frames", "transitions")
+    }
+    want = {
+        kind: (td.__getitems__(list(range(len(td)))), list(st)) for kind, (td, st) in views.items()
+    }
+    w = ShardWriter(tmp_path / "d", worker=0, height=H, width=W, slot_frames=SLOT, max_objects=4)
+    w.append(make_episode(7, length=4))  # shard w000 grows: w001's episodes move up one
+    assert len(open_dataset(tmp_path / "d").episodes) == len(ds.episodes) + 1
+    for kind, (td, st) in views.items():
+        td2, st2 = pickle.loads(pickle.dumps(td)), pickle.loads(pickle.dumps(st))
+        got = td2.__getitems__(list(range(len(td2))))
+        assert len(td2) == len(td)
+        for key, value in want[kind][0].items():
+            assert torch.equal(got[key], value), (kind, key)
+        batches = list(st2)
+        assert len(batches) == len(want[kind][1])
+        for b, ref in zip(batches, want[kind][1], strict=True):
+            for key, value in ref.items():
+                assert torch.equal(b[key], value), (kind, key)

@@ -1,0 +1,369 @@
+"""The data path's throughput, all in one run on one dataset; prints one JSON object.
+
+    nice -n 10 python bench/datapath.py [DATA] [--episodes 160] [--buffer 256] [--batch 64]
+                                        [--epochs 1] [--srl-steps N]
+
+Without DATA a dataset is made (``graspsrl collect --preset tiny`` + ``graspsrl preprocess
+--levels L3``) in ``--workdir`` and reused by later runs with the same ``--episodes``; its
+build time is reported apart (``dataset_build_s``, null when reused). The dataset must hold
+at least 4x ``--buffer`` frames (tiny episodes have ~7 frames).
+
+Each pass, ``cold`` (the dataset's files dropped from the page cache with
+``posix_fadvise(DONTNEED)`` before every measurement) and then ``warm``, measures:
+
+- ``floor``: TensorStore reading every committed episode's L3 rows as contiguous slabs;
+- ``stream_w{0,1,2}``: the project's loader (``torch_stream`` = buffered shuffle +
+  ``torchdata.loader``), random batches of ``--batch``, at 0 / 1 / 2 DataLoader workers;
+- ``exact_w{0,2}``: exact random access (``torch_dataset`` + ``loader``, random batches).
+
+``_fps`` is frames/s over the whole epoch (spawned workers' start included);
+``_after_first_fps`` counts from the first batch on (``_first_s`` is the time to it), which
+leaves out the workers' start but also the first read unit or batch. Each has its
+``_ratio`` to the same pass's floor. ``_cpu_share`` is the CPU seconds this process and its
+workers got per wall second (2 = both cores throughout): on a shared machine a low share
+says the rate measured the scheduler more than the code (a loader worker's CPU counts
+only once the worker is reaped, so with workers the share is a lower bound).
+
+Then preprocessing L3 on a copy of the dataset without its levels, against its floor: the
+same slab reads (rgb, mask, target) and whole-slot L3 writes through the same engines and
+worker count, without the transform; both timed with their workers' start, both cold.
+``--srl-steps`` adds ``srl train`` samples/s on the tiny networks (store-backed exact mode).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def log(msg: str) -> None:
+    print(f"[datapath {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+
+def make_dataset(workdir: Path, episodes: int, workers: int) -> tuple[Path, float | None]:
+    """A tiny-preset dataset with L3 of ``episodes`` episodes (reused when complete)."""
+    from graspsrl.datasets import open_dataset
+
+    path = workdir / f"tiny-e{episodes}-s0"
+    if (path / "zarr.json").is_file():
+        try:
+            ds = open_dataset(path)
+            if len(ds.episodes) >= episodes and "L3" in ds.levels:
+                return path, None
+        except Exception as exc:  # noqa: BLE001 - half made: make it anew
+            log(f"rebuilding {path} ({type(exc).__name__})")
+        shutil.rmtree(path)
+    workdir.mkdir(parents=True, exist_ok=True)
+    exe = [sys.executable, "-m", "graspsrl"]
+    t0 = time.perf_counter()
+    log(f"collecting {episodes} tiny episodes into {path}")
+    collect = ["collect", str(path), "--preset", "tiny", "--episodes", str(episodes)]
+    subprocess.run([*exe, *collect, "--workers", str(workers), "--seed", "0"], check=True)
+    log("preprocessing L3")
+    pre = ["preprocess", str(path), "--levels", "L3", "--workers", str(workers)]
+    subprocess.run([*exe, *pre], check=True)
+    return path, time.perf_counter() - t0
+
+
+def warm_up_imports() -> None:
+    """Import what the measurements use, so that no rate pays for a first import (torch,
+    tensorstore and zarr take tens of seconds on a loaded machine)."""
+    import tensorstore  # noqa: F401
+    import zarr  # noqa: F401
+
+    import graspsrl.datasets.preprocess  # noqa: F401
+    import graspsrl.datasets.torchdata  # noqa: F401
+
+    if importlib.util.find_spec("zarrs") is not None:
+        import zarrs  # noqa: F401
+
+
+def evict(path: Path) -> None:
+    """Drop a dataset's files from the page cache (clean pages only; no root needed)."""
+    for f in path.rglob("*"):
+        if f.is_file():
+            fd = os.open(f, os.O_RDONLY)
+            try:
+                os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
+            finally:
+                os.close(fd)
+
+
+def floor(url: str) -> dict[str, float]:
+    from graspsrl.datasets import open_dataset
+    from graspsrl.datasets.fastread import SlabReader
+
+    ds = open_dataset(url)
+    r = SlabReader(ds, "tensorstore")
+    t0 = time.perf_counter()
+    n = sum(len(r.episode(ep, "levels/L3")) for ep in ds.episodes)
+    return {"frames": n, "s": time.perf_counter() - t0}
+
+
+def drain(batches: Any) -> dict[str, float]:
+    """Iterate a loader: frames and seconds of the epoch, and of it after the first batch."""
+    t0 = time.perf_counter()
+    it = iter(batches)
+    first = next(it)
+    t1 = time.perf_counter()
+    n1 = int(first["x"].shape[0])
+    n = n1 + sum(int(b["x"].shape[0]) for b in it)
+    t2 = time.perf_counter()
+    return {"frames": n, "s": t2 - t0, "steady_frames": n - n1, "steady_s": t2 - t1}
+
+
+def stream(url: str, workers: int, batch: int, buffer: int, epoch: int) -> dict[str, float]:
+    from graspsrl.datasets import open_dataset
+    from graspsrl.datasets.torchdata import loader
+
+    s = open_dataset(url).torch_stream("L3", batch_size=batch, buffer=buffer, seed=0)
+    s.set_epoch(epoch)
+    return drain(loader(s, workers=workers))
+
+
+def exact(url: str, workers: int, batch: int, epoch: int) -> dict[str, float]:
+    from graspsrl.datasets import open_dataset
+    from graspsrl.datasets.torchdata import loader
+
+    td = open_dataset(url).torch_dataset("L3")
+    return drain(loader(td, batch_size=batch, workers=workers, seed=epoch))
+
+
+def cpu_seconds() -> float:
+    """User + system CPU of this process and its reaped children (loader, pool workers)."""
+    me, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def measure(fn: Any, epochs: int, cold: Path | None) -> dict[str, float]:
+    """``fn(epoch)`` over ``epochs`` epochs (evicting ``cold`` first each time): frames/s
+    (after each epoch's first batch, for a loader), mean start, whole-epoch frames/s, and
+    the CPU seconds it got per wall second (``cpu_share``: 2 = both cores all along)."""
+    runs = []
+    for e in range(epochs):
+        if cold is not None:
+            evict(cold)
+        c0 = cpu_seconds()
+        runs.append({**fn(e), "cpu": -c0})
+        runs[-1]["cpu"] += cpu_seconds()
+    tot = {k: sum(r[k] for r in runs) for k in runs[0]}
+    got = {"fps": tot["frames"] / tot["s"], "cpu_share": tot["cpu"] / tot["s"]}
+    if "steady_s" in tot:
+        got["first_s"] = (tot["s"] - tot["steady_s"]) / epochs
+        got["after_first_fps"] = tot["steady_frames"] / tot["steady_s"]
+    return got
+
+
+def passes(data: Path, args: argparse.Namespace) -> dict[str, dict[str, float]]:
+    url = str(data)
+    jobs: dict[str, Any] = {"floor": lambda e: floor(url)}
+    for w in (0, 1, 2):
+        jobs[f"stream_w{w}"] = lambda e, w=w: stream(url, w, args.batch, args.buffer, e)
+    for w in (0, 2):
+        jobs[f"exact_w{w}"] = lambda e, w=w: exact(url, w, args.batch, e)
+    out: dict[str, dict[str, float]] = {}
+    for phase in ("cold", "warm"):
+        if phase == "warm":
+            floor(url)  # the page cache holds the dataset
+        row: dict[str, float] = {}
+        for name, fn in jobs.items():
+            log(f"{phase} {name}")
+            got = measure(fn, args.epochs, data if phase == "cold" else None)
+            row[f"{name}_fps"] = round(got["fps"], 1)
+            row[f"{name}_cpu_share"] = round(got["cpu_share"], 2)
+            if "first_s" in got:
+                row[f"{name}_first_s"] = round(got["first_s"], 2)
+                row[f"{name}_after_first_fps"] = round(got["after_first_fps"], 1)
+        for name in jobs:
+            for key in (f"{name}_fps", f"{name}_after_first_fps"):
+                if name != "floor":
+                    ratio = key.replace("_fps", "_ratio")
+                    row[ratio] = round(row[key] / row["floor_fps"], 3)
+        out[phase] = row
+    return out
+
+
+def _floor_worker(path: str, blocks: list[tuple[str, int, int]]) -> int:
+    """Preprocessing minus the transform: slab reads of rgb, mask, target per episode and
+    one whole-slot L3 write, through the engines preprocess uses."""
+    from graspsrl.datasets import open_dataset
+    from graspsrl.datasets.disentangle import LEVEL_CHANNELS
+    from graspsrl.datasets.fastread import SlabReader
+    from graspsrl.datasets.preprocess import _open_level_writer, write_engine
+
+    ds = open_dataset(path)
+    r = SlabReader(ds)
+    s, c = ds.slot_frames, LEVEL_CHANNELS["L3"]
+    by_slot = {(e.shard, e.slot): e for e in ds.episodes}
+    writers: dict[str, Any] = {}
+    n = 0
+    for shard, lo, hi in blocks:
+        if shard not in writers:
+            writers[shard] = _open_level_writer(path, shard, "L3", write_engine())
+        for k in range(lo, hi):
+            ep = by_slot[(shard, k)]
+            rgb, mask = r.episode(ep, "rgb"), r.episode(ep, "mask")
+            r.episode(ep, "target")
+            size = min(128, rgb.shape[1])
+            out = np.zeros((s, c, 128, 128), np.uint8)  # raw pixels where the level's go
+            out[: len(rgb), :3, :size, :size] = rgb[:, :size, :size].transpose(0, 3, 1, 2)
+            out[: len(mask), 3, :size, :size] = mask[:, :size, :size].astype(np.uint8)
+            writers[shard][k * s : (k + 1) * s] = out
+            n += len(rgb)
+    return n
+
+
+def preprocess_rates(data: Path, workers: int, tmp: Path) -> dict[str, float]:
+    """Preprocessing L3 on a copy without levels, and its read + write floor."""
+    from graspsrl.datasets import open_dataset
+    from graspsrl.datasets.preprocess import (
+        BLOCK_EPISODES,
+        PreprocessConfig,
+        deal_blocks,
+        preprocess,
+    )
+
+    copy = tmp / "pre"
+    shutil.copytree(data, copy, ignore=shutil.ignore_patterns("levels"))
+    evict(copy)  # read cold, as the dataset would be after collection on another day
+    log(f"preprocess L3, {workers} workers")
+    c0 = cpu_seconds()
+    res = preprocess(PreprocessConfig(levels=("L3",), workers=workers), copy)
+    pre_cpu = (cpu_seconds() - c0) / res.seconds
+    ds = open_dataset(copy)
+    blocks = []
+    for shard in ds.shards:
+        k = sum(1 for e in ds.episodes if e.shard == shard)
+        blocks += [(shard, lo, min(lo + BLOCK_EPISODES, k)) for lo in range(0, k, BLOCK_EPISODES)]
+    dealt = deal_blocks(blocks, min(workers, len(blocks)))
+    evict(copy)
+    log(f"preprocess floor, {len(dealt)} workers")
+    c0, t0 = cpu_seconds(), time.perf_counter()
+    with ProcessPoolExecutor(len(dealt), mp_context=get_context("spawn")) as pool:
+        n = sum(pool.map(_floor_worker, [str(copy)] * len(dealt), dealt))
+    io_s = time.perf_counter() - t0
+    io, io_cpu = n / io_s, (cpu_seconds() - c0) / io_s
+    pre = res.frames / res.seconds
+    shutil.rmtree(copy, ignore_errors=True)
+    return {
+        "preprocess_fps": round(pre, 1),
+        "preprocess_frames": res.frames,
+        "preprocess_cpu_share": round(pre_cpu, 2),
+        "preprocess_floor_fps": round(io, 1),
+        "preprocess_floor_cpu_share": round(io_cpu, 2),
+        "preprocess_ratio": round(pre / io, 3),
+        "preprocess_workers": workers,
+    }
+
+
+def srl_rate(data: Path, steps: int, tmp: Path) -> dict[str, Any]:
+    """``srl train`` samples/s (tiny networks, store-backed exact mode, no workers)."""
+    import dataclasses
+
+    from graspsrl.srl import srl_config, train
+
+    cfg = dataclasses.replace(
+        srl_config("tiny"),
+        level="L3",
+        steps=steps,
+        eval_every=steps,
+        checkpoint_every=steps,
+        val_batches=1,
+        device="cpu",
+        in_memory=False,
+        num_workers=0,
+    )
+    log(f"srl train {cfg.model}, {steps} steps")
+    t0 = time.perf_counter()
+    train(cfg, str(data), tmp / "srl")
+    wall = time.perf_counter() - t0
+    rows = [json.loads(line) for line in (tmp / "srl" / "metrics.jsonl").read_text().splitlines()]
+    rates = [r["samples_per_s"] for r in rows if r.get("split") == "train"]
+    return {
+        "srl_model": cfg.model,
+        "srl_batch": cfg.batch_size,
+        "srl_train_samples_per_s": round(sum(rates) / len(rates), 1) if rates else None,
+        "srl_wall_samples_per_s": round(steps * cfg.batch_size / wall, 1),
+        "srl_before_samples_per_s": None,
+        "srl_note": "srl train has no read-engine switch: only the current (fast) path runs",
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("data", nargs="?", help="a dataset with L3 (default: make one)")
+    ap.add_argument("--episodes", type=int, default=160, help="episodes of a made dataset")
+    ap.add_argument("--workdir", default=str(Path(tempfile.gettempdir()) / "graspsrl-datapath"))
+    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--buffer", type=int, default=256)
+    ap.add_argument("--epochs", type=int, default=1, help="epochs per loader measurement")
+    ap.add_argument("--workers", type=int, default=2, help="collect/preprocess workers")
+    ap.add_argument("--srl-steps", type=int, default=0)
+    args = ap.parse_args()
+    from graspsrl.datasets import open_dataset
+
+    t_start = time.perf_counter()
+    load0 = os.getloadavg()[0]
+    warm_up_imports()
+    if args.data:
+        data, built = Path(args.data), None
+    else:
+        data, built = make_dataset(Path(args.workdir), args.episodes, args.workers)
+    ds = open_dataset(data)
+    if "L3" not in ds.levels:
+        sys.exit(f"{data} has no L3 (run graspsrl preprocess {data} --levels L3)")
+    if ds.num_frames < 4 * args.buffer:
+        sys.exit(f"{data} holds {ds.num_frames} frames, fewer than 4x the buffer ({args.buffer})")
+    out: dict[str, Any] = {
+        "data": str(data),
+        "episodes": len(ds.episodes),
+        "frames": ds.num_frames,
+        "shards": len(ds.shards),
+        "buffer": args.buffer,
+        "batch": args.batch,
+        "epochs": args.epochs,
+        "cpus": os.cpu_count(),
+        "load_avg_start": round(load0, 2),
+        "dataset_build_s": None if built is None else round(built, 1),
+    }
+    t_bench = time.perf_counter()
+    out.update(passes(data, args))
+    with tempfile.TemporaryDirectory(prefix="datapath_") as tmp:
+        out.update(preprocess_rates(data, args.workers, Path(tmp)))
+        if args.srl_steps:
+            out.update(srl_rate(data, args.srl_steps, Path(tmp)))
+    warm = out["warm"]
+    out["targets_met"] = {
+        "warm stream_w2 >= 2000 frames/s (epoch, after first batch)": [
+            warm[k] >= 2000 for k in ("stream_w2_fps", "stream_w2_after_first_fps")
+        ],
+        "warm stream_w2 >= 0.6 of the floor (epoch, after first batch)": [
+            warm[k] >= 0.6 for k in ("stream_w2_ratio", "stream_w2_after_first_ratio")
+        ],
+        "preprocess L3 >= 400 frames/s": out["preprocess_fps"] >= 400,
+    }
+    out["load_avg_end"] = round(os.getloadavg()[0], 2)
+    out["bench_s"] = round(time.perf_counter() - t_bench, 1)
+    out["total_s"] = round(time.perf_counter() - t_start, 1)
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
