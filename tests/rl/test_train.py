@@ -110,7 +110,7 @@ def test_bad_runs_are_refused(encoder_run: Path, tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="'frozen' needs --encoder"):
         train(small_config(), None, tmp_path / "y", world=WORLD)
     with pytest.raises(ConfigError, match="unknown backend"):
-        train(small_config(), encoder_run, tmp_path / "z", backend="ray")
+        train(small_config(), encoder_run, tmp_path / "z", backend="threads")
     with pytest.raises(ArtifactError, match="not an SRL run"):
         train(small_config(), tmp_path, tmp_path / "w", world=WORLD)
 
