@@ -58,6 +58,21 @@ scripted_horizon: 4500
 checkpoint_every: 2000
 log_every: 250
 YAML
+  # Round 3 (the reported runs): the cpu preset plus an unfiltered behaviour-cloning term in
+  # the actor's loss (bc_weight 1, bc_filter false: TD3+BC's form; not in the paper, which is
+  # silent on learning from the scripted data beyond replaying it), a warm-up of 2000, so the
+  # learner takes 2 x 4351 updates on the prefilled data before the robot's first step, then
+  # 2 updates per online transition. A Q-filtered first try (Nair et al.) overestimated Q
+  # (0.6 on replay after 3k offline updates) and switched its own BC term off; see results.
+  cat > "$OUT/rl_bc.yaml" <<YAML
+warmup: 2000
+updates_per_transition: 2.0
+scripted_horizon: 10000
+bc_weight: 1.0
+bc_filter: false
+checkpoint_every: 2000
+log_every: 250
+YAML
 }
 
 srl_job() {  # LEVEL: FM+AE on the train dataset, then its probes on the test objects
@@ -75,6 +90,8 @@ srl_job() {  # LEVEL: FM+AE on the train dataset, then its probes on the test ob
 rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
   local name="$1" encoder="$2" level="$3" seed="$4"
   shift 4
+  local config="$OUT/rl.yaml"
+  [[ "$name" == *_bc_* ]] && config="$OUT/rl_bc.yaml"
   if [[ "$encoder" == "$OUT"/srl_* ]]; then
     while [[ ! -f "$encoder.done" ]]; do  # its encoder is still training
       [[ -f "$encoder.failed" ]] && { echo "skip $name: $encoder failed" >&2; return 1; }
@@ -82,7 +99,7 @@ rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
     done
   fi
   graspsrl rl train --encoder "$encoder" --level "$level" --algo d4pg --out "$OUT/$name" \
-    --preset cpu --config "$OUT/rl.yaml" --robots 1 --backend serial --learner-threads 1 \
+    --preset cpu --config "$config" --robots 1 --backend serial --learner-threads 1 \
     --prefill "$OUT/data" --seed "$seed" --steps "$RL_STEPS" --resume "$@" \
     > "$OUT/$name.log" 2>&1
 }
@@ -100,6 +117,14 @@ if stage srl || stage rl; then
     "rl_job fm_ae2_L0_s0 $OUT/srl_fm_ae_L0 L0 0"
     "rl_job random2_L3_s0 random L3 0 --network $SRL_NETWORK"
     "rl_job truth2_n5_s0 truth L3 0 --n-step 5"
+    # round 3 (RL_STEPS=16000; truth_bc_s0 ran 22000)
+    "rl_job truth_bc_s0 truth L3 0"
+    "rl_job fm_ae_bc_L3_s0 $OUT/srl_fm_ae_L3 L3 0"
+    "rl_job truth_bc_s1 truth L3 1"
+    "rl_job truth_bc_n5_s0 truth L3 0 --n-step 5"
+    "rl_job fm_ae_bc_L0_s0 $OUT/srl_fm_ae_L0 L0 0"
+    "rl_job fm_ae_bc_L3_s1 $OUT/srl_fm_ae_L3 L3 1"
+    "rl_job random_bc_L3_s0 random L3 0 --network $SRL_NETWORK"
   )
   export -f srl_job rl_job
   export OUT SRL_STEPS RL_STEPS
@@ -108,7 +133,9 @@ if stage srl || stage rl; then
 fi
 
 if stage eval; then
-  for name in truth2_s0 truth2_s1 fm_ae2_L3_s0 fm_ae2_L3_s1 fm_ae2_L0_s0 random2_L3_s0 truth2_n5_s0; do
+  for name in truth2_s0 truth2_s1 fm_ae2_L3_s0 fm_ae2_L3_s1 fm_ae2_L0_s0 random2_L3_s0 truth2_n5_s0 \
+    truth_bc_s0 truth_bc_s1 truth_bc_n5_s0 fm_ae_bc_L3_s0 fm_ae_bc_L3_s1 fm_ae_bc_L0_s0 random_bc_L3_s0; do
+    [[ -d "$OUT/$name" ]] || continue
     [[ -f "$OUT/$name/eval_actor.json" ]] || graspsrl rl eval "$OUT/$name" \
       --episodes "$EVAL_EPISODES" --seed 7 --json > "$OUT/$name/eval_actor.json"
   done
@@ -120,8 +147,8 @@ fi
 
 if stage plot; then
   rate() { python -c "import json,sys;print(json.load(open(sys.argv[1]))['success_rate'])" "$1"; }
-  graspsrl rl plot "$OUT"/truth2_s0 "$OUT"/truth2_s1 "$OUT"/fm_ae2_L3_s0 "$OUT"/fm_ae2_L3_s1 \
-    "$OUT"/fm_ae2_L0_s0 "$OUT"/random2_L3_s0 --x transitions --out docs/learning_curves.png \
+  graspsrl rl plot "$OUT"/truth_bc_s0 "$OUT"/truth_bc_s1 "$OUT"/fm_ae_bc_L3_s0 "$OUT"/fm_ae_bc_L3_s1 \
+    "$OUT"/fm_ae_bc_L0_s0 "$OUT"/random_bc_L3_s0 --x transitions --out docs/learning_curves.png \
     --line "scripted=$(rate "$OUT/eval_scripted.json")" \
     --line "scripted-clean=$(rate "$OUT/eval_scripted-clean.json")" \
     --title "D4PG, 1 robot, replay prefilled with $EPISODES scripted episodes"
