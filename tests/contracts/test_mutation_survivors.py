@@ -20,6 +20,7 @@ from safetensors.torch import load_file, save_file
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl import Replay, load_learner, make_learner, project_distribution, rl_config
 from graspsrl.rl.learning import META_FILE, PIXEL_FORMAT, WEIGHTS_FILE
+from graspsrl.rl.replay import Batch
 from graspsrl.srl import MODELS, build_model
 from graspsrl.srl.data import SRLBatch
 
@@ -148,3 +149,34 @@ def test_forward_models_refuse_a_batch_without_a_whole_transition(missing: str) 
     batch = _batch(transitions=True)._replace(**{missing: None})
     with pytest.raises(ConfigError, match="'fm' trains on transitions; got frames"):
         model.loss(batch, torch.Generator().manual_seed(0))
+
+
+@pytest.mark.parametrize("algo", ["d4pg", "ddpg"])
+def test_learner_optimisers_targets_and_metric_names(algo: str) -> None:
+    """Adam at the paper's two rates (actor 1e-4, critic 1e-3), frozen target networks on
+    the learner's device, BatchNorm where the config asks, and the logged metric names."""
+    cfg = dataclasses.replace(rl_config("tiny"), algo=algo, lr_actor=1e-4, lr_critic=1e-3)
+    learner = make_learner(cfg, latent_dim=8, state_dim=2, action_dim=6)
+    assert learner.actor_opt.param_groups[0]["lr"] == 1e-4
+    assert learner.critic_opt.param_groups[0]["lr"] == 1e-3
+    assert learner.device == torch.device("cpu")
+    for net in (learner.target_actor, learner.target_critic):
+        assert not net.training and not any(p.requires_grad for p in net.parameters())
+    assert any(isinstance(m, torch.nn.BatchNorm1d) for m in learner.actor.modules())
+    plain = make_learner(dataclasses.replace(cfg, batch_norm=False), latent_dim=8, state_dim=2,
+                         action_dim=6)  # fmt: skip
+    assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in plain.actor.modules())
+    g = torch.Generator().manual_seed(0)
+    b = 16
+    batch = Batch(
+        latent=torch.randn(b, 8, generator=g),
+        state=torch.rand(b, 2, generator=g),
+        action=torch.rand(b, 6, generator=g) * 2 - 1,
+        reward=torch.full((b,), -0.05),
+        discount=torch.ones(b),
+        next_latent=torch.randn(b, 8, generator=g),
+        next_state=torch.rand(b, 2, generator=g),
+    )
+    metrics = learner.sgd_step(batch)
+    assert {"critic_loss", "actor_loss"} <= set(metrics) and learner.steps == 1
+    assert all(isinstance(v, float) for v in metrics.values())
