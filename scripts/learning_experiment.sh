@@ -148,7 +148,7 @@ fi
 if stage plot; then
   rate() { python -c "import json,sys;print(json.load(open(sys.argv[1]))['success_rate'])" "$1"; }
   graspsrl rl plot "$OUT"/truth_bc_s0 "$OUT"/truth_bc_s1 "$OUT"/fm_ae_bc_L3_s0 "$OUT"/fm_ae_bc_L3_s1 \
-    "$OUT"/fm_ae_bc_L0_s0 "$OUT"/random_bc_L3_s0 --x transitions --out docs/learning_curves.png \
+    "$OUT"/fm_ae_bc_L0_s0 "$OUT"/random_bc_L3_s0 --x transitions --window 4 --out docs/learning_curves.png \
     --line "scripted=$(rate "$OUT/eval_scripted.json")" \
     --line "scripted-clean=$(rate "$OUT/eval_scripted-clean.json")" \
     --title "D4PG, 1 robot, replay prefilled with $EPISODES scripted episodes"
