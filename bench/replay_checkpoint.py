@@ -104,11 +104,12 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="graspsrl-bench-") as tmp:
-        rows = [
-            measure(int(s), args.new, args.repeat, Path(tmp)) for s in args.sizes.split(",")
-        ]
-    print(json.dumps({"replay": "latent (256-d)", "new_per_checkpoint": args.new, "sizes": rows},
-                     indent=2))
+        rows = [measure(int(s), args.new, args.repeat, Path(tmp)) for s in args.sizes.split(",")]
+    print(
+        json.dumps(
+            {"replay": "latent (256-d)", "new_per_checkpoint": args.new, "sizes": rows}, indent=2
+        )
+    )
 
 
 if __name__ == "__main__":

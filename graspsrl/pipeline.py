@@ -177,6 +177,7 @@ def run_pipeline(
 
     # Paired: episode k of each policy starts from the same seeded test bin.
     actor = rl_evaluate(rl_run, episodes=n, seed=cfg.seed, on_episode=on_eval)
+
     def baseline_progress(k: int) -> Callable[[int, bool], None]:
         return lambda i, s: tick(((k + 1) * n + i + 1) / (3 * n))
 

@@ -67,8 +67,11 @@ def baseline(out: Path, policy: str) -> str:
 
 def main() -> None:
     out, names = Path(sys.argv[1]), sys.argv[2:]
-    print("| run | encoder | level | rule | online transitions (logged) | updates evaluated | last 3 inline evals "
-          "| paired success (rule) | target | any object | terminates | closes | length |")
+    print(
+        "| run | encoder | level | rule | online transitions (logged) | updates evaluated "
+        "| last 3 inline evals | paired success (rule) | target | any object | terminates "
+        "| closes | length |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in names:
         if (out / name / "metrics.jsonl").is_file():

@@ -294,9 +294,7 @@ class GraspDataset:
             for name in self.frame_arrays
         }
 
-    def episode_arrays(
-        self, k: int, names: Sequence[str] | None = None
-    ) -> dict[str, np.ndarray]:
+    def episode_arrays(self, k: int, names: Sequence[str] | None = None) -> dict[str, np.ndarray]:
         """Arrays of episode ``k`` with length+1 rows each (one read per array); ``names``
         defaults to every frame array of the dataset's format."""
         names = self.frame_arrays if names is None else names

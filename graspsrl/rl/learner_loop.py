@@ -53,7 +53,6 @@ class TrainProgress(NamedTuple):
     """The metrics row just written, if any."""
 
 
-
 class LearnerLoop:
     """Learner + replay + adder + bookkeeping: robot messages in, updates, logs, checkpoints."""
 

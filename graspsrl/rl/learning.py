@@ -201,8 +201,9 @@ class ActorCriticLearner:
     ) -> torch.Tensor:
         """``E[1[Q(s, a) > Q(s, π(s))]·‖π(s) − a‖²]``: (B, A) actor actions, (B,) their Q -> ().
 
-        Without ``bc_filter`` the indicator is 1 everywhere. The filter (Nair et al. 2018) is computed without gradient: only the squared
-        distance to the stored action ``batch.action`` trains the actor.
+        Without ``bc_filter`` the indicator is 1 everywhere. The filter (Nair et al. 2018)
+        is computed without gradient: only the squared distance to the stored action
+        ``batch.action`` trains the actor.
         """
         with torch.no_grad():
             if self.config.bc_filter:

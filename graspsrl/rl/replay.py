@@ -338,9 +338,7 @@ class RingReplay(Generic[B]):
         size = meta["size"]
         for k, a in arrays.items():
             if a.shape[0] != size:
-                raise ArtifactError(
-                    f"replay {source}: {k} has {a.shape[0]} rows, expected {size}"
-                )
+                raise ArtifactError(f"replay {source}: {k} has {a.shape[0]} rows, expected {size}")
             replay._data[k][:size] = a
         replay._size, replay._cursor, replay.inserted = size, meta["cursor"], meta["inserted"]
         replay.rng.bit_generator.state = meta["rng"]
@@ -405,8 +403,6 @@ class Replay(RingReplay[Batch]):
         fields = transition_fields("latent", latent, state_dim=state_dim, action_dim=action_dim)
         super().__init__(capacity, warmup=warmup, seed=seed, fields=fields)
 
-
-
     @classmethod
     def _like(cls, arrays: dict[str, np.ndarray], capacity: int, warmup: int) -> Replay:
         return cls(
@@ -441,8 +437,6 @@ class ImageReplay(RingReplay[ImageBatch]):
         fields = transition_fields("obs", image, state_dim=state_dim, action_dim=action_dim)
         self.channels = channels
         super().__init__(capacity, warmup=warmup, seed=seed, fields=fields)
-
-
 
     @classmethod
     def _like(cls, arrays: dict[str, np.ndarray], capacity: int, warmup: int) -> ImageReplay:

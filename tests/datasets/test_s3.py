@@ -168,7 +168,8 @@ def test_writer_never_reads_back_its_table(s3_server, chunk_rows):
     """The shard writer keeps the episode table in memory and PUTs whole chunks: after a
     resume it continues from the stored table, row for row."""
     url = _url(s3_server, "table")
-    assert _cli("collect", url, "--episodes", "2", "--workers", "1", "--preset", "tiny").returncode == 0
+    r = _cli("collect", url, "--episodes", "2", "--workers", "1", "--preset", "tiny")
+    assert r.returncode == 0, r.stderr
     first = [e.seed for e in open_dataset(url).episodes]
     r = _cli("collect", url, "--episodes", "3", "--workers", "1", "--preset", "tiny", "--resume")
     assert r.returncode == 0, r.stderr
