@@ -19,14 +19,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+import ray  # the `ray` extra, which CI installs: a missing Ray fails here, it is not skipped
 
-ray = pytest.importorskip("ray")
-
-from graspsrl.core.pool import Pool, WorkerError  # noqa: E402
-from graspsrl.core.ray_backend import connect  # noqa: E402
-from graspsrl.datasets import open_dataset  # noqa: E402
-from graspsrl.datasets.validate import validate  # noqa: E402
-from tests.datasets.test_collect import _cli  # noqa: E402
+from graspsrl.core.pool import Pool, WorkerError
+from graspsrl.core.ray_backend import connect
+from graspsrl.datasets import open_dataset
+from graspsrl.datasets.validate import validate
+from tests.datasets.test_collect import _cli
 
 
 def _count(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> None:
