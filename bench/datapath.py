@@ -16,9 +16,11 @@ Each pass, ``cold`` (the dataset's files dropped from the page cache with
   ``torchdata.loader``), random batches of ``--batch``, at 0 / 1 / 2 DataLoader workers;
 - ``exact_w{0,2}``: exact random access (``torch_dataset`` + ``loader``, random batches).
 
-``_fps`` is frames/s over the whole epoch (spawned workers' start included);
-``_after_first_fps`` counts from the first batch on (``_first_s`` is the time to it), which
-leaves out the workers' start but also the first read unit or batch. Each has its
+Each measurement drains one loader for ``--epochs`` epochs (``set_epoch`` between them), as
+a training run does: its workers are persistent, so their start is paid once. ``_fps`` is
+frames/s over all epochs (the spawned workers' start included); ``_after_first_fps`` counts
+from the first batch on (``_first_s`` is the time to it), which leaves out the workers'
+start but also the first read unit or batch. Each has its
 ``_ratio`` to the same pass's floor. ``_cpu_share`` is the CPU seconds this process and its
 workers got per wall second (2 = both cores throughout): on a shared machine a low share
 says the rate measured the scheduler more than the code (a loader worker's CPU counts
@@ -126,21 +128,28 @@ def drain(batches: Any) -> dict[str, float]:
     return {"frames": n, "s": t2 - t0, "steady_frames": n - n1, "steady_s": t2 - t1}
 
 
-def stream(url: str, workers: int, batch: int, buffer: int, epoch: int) -> dict[str, float]:
+def stream(url: str, workers: int, batch: int, buffer: int) -> Any:
+    """One buffered-shuffle loader (workers persist across epochs): ``epoch(e)`` drains it."""
     from graspsrl.datasets import open_dataset
     from graspsrl.datasets.torchdata import loader
 
     s = open_dataset(url).torch_stream("L3", batch_size=batch, buffer=buffer, seed=0)
-    s.set_epoch(epoch)
-    return drain(loader(s, workers=workers))
+    dl = loader(s, workers=workers)
+
+    def epoch(e: int) -> dict[str, float]:
+        s.set_epoch(e)
+        return drain(dl)
+
+    return epoch
 
 
-def exact(url: str, workers: int, batch: int, epoch: int) -> dict[str, float]:
+def exact(url: str, workers: int, batch: int) -> Any:
+    """One exact random-access loader (its sampler reshuffles every epoch by itself)."""
     from graspsrl.datasets import open_dataset
     from graspsrl.datasets.torchdata import loader
 
-    td = open_dataset(url).torch_dataset("L3")
-    return drain(loader(td, batch_size=batch, workers=workers, seed=epoch))
+    dl = loader(open_dataset(url).torch_dataset("L3"), batch_size=batch, workers=workers)
+    return lambda e: drain(dl)
 
 
 def cpu_seconds() -> float:
@@ -152,32 +161,38 @@ def cpu_seconds() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def measure(fn: Any, epochs: int, cold: Path | None) -> dict[str, float]:
-    """``fn(epoch)`` over ``epochs`` epochs (evicting ``cold`` first each time): frames/s
-    (after each epoch's first batch, for a loader), mean start, whole-epoch frames/s, and
-    the CPU seconds it got per wall second (``cpu_share``: 2 = both cores all along)."""
+def measure(make: Any, epochs: int, cold: Path | None) -> dict[str, float]:
+    """``make()`` -> ``epoch(e)``, run for ``epochs`` epochs on one loader (persistent
+    workers start once), evicting ``cold`` before each. Frames/s over everything (``fps``,
+    the workers' start included), the time to the first batch (``first_s``: the start-up),
+    frames/s from then on (``after_first_fps``: what a training run sees once going), and
+    the CPU seconds got per wall second (``cpu_share``: 2 = both cores all along)."""
+    c0 = cpu_seconds()
+    epoch = make()
     runs = []
     for e in range(epochs):
         if cold is not None:
             evict(cold)
-        c0 = cpu_seconds()
-        runs.append({**fn(e), "cpu": -c0})
-        runs[-1]["cpu"] += cpu_seconds()
+        runs.append(epoch(e))
+    del epoch  # the loader and its workers go
+    cpu = cpu_seconds() - c0
     tot = {k: sum(r[k] for r in runs) for k in runs[0]}
-    got = {"fps": tot["frames"] / tot["s"], "cpu_share": tot["cpu"] / tot["s"]}
-    if "steady_s" in tot:
-        got["first_s"] = (tot["s"] - tot["steady_s"]) / epochs
-        got["after_first_fps"] = tot["steady_frames"] / tot["steady_s"]
+    got = {"fps": tot["frames"] / tot["s"], "cpu_share": cpu / tot["s"]}
+    if "steady_s" in runs[0]:
+        first = runs[0]["s"] - runs[0]["steady_s"]
+        head = runs[0]["frames"] - runs[0]["steady_frames"]
+        got["first_s"] = first
+        got["after_first_fps"] = (tot["frames"] - head) / (tot["s"] - first)
     return got
 
 
 def passes(data: Path, args: argparse.Namespace) -> dict[str, dict[str, float]]:
     url = str(data)
-    jobs: dict[str, Any] = {"floor": lambda e: floor(url)}
+    jobs: dict[str, Any] = {"floor": lambda: lambda e: floor(url)}
     for w in (0, 1, 2):
-        jobs[f"stream_w{w}"] = lambda e, w=w: stream(url, w, args.batch, args.buffer, e)
+        jobs[f"stream_w{w}"] = lambda w=w: stream(url, w, args.batch, args.buffer)
     for w in (0, 2):
-        jobs[f"exact_w{w}"] = lambda e, w=w: exact(url, w, args.batch, e)
+        jobs[f"exact_w{w}"] = lambda w=w: exact(url, w, args.batch)
     out: dict[str, dict[str, float]] = {}
     for phase in ("cold", "warm"):
         if phase == "warm":

@@ -73,6 +73,10 @@ bc_filter: false
 checkpoint_every: 2000
 log_every: 250
 YAML
+  # Round 4: the same with bc_weight 0.2. TD3+BC weighs its BC term against Q scaled by
+  # alpha / mean|Q| with alpha = 2.5; with |Q| ~ 0.3-0.5 here that is a BC weight of ~0.1-0.2
+  # relative to Q, where round 3's bc_weight 1 anchored the actor on the script.
+  sed 's/^bc_weight: 1.0$/bc_weight: 0.2/' "$OUT/rl_bc.yaml" > "$OUT/rl_bc02.yaml"
 }
 
 srl_job() {  # LEVEL: FM+AE on the train dataset, then its probes on the test objects
@@ -92,6 +96,7 @@ rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
   shift 4
   local config="$OUT/rl.yaml"
   [[ "$name" == *_bc_* ]] && config="$OUT/rl_bc.yaml"
+  [[ "$name" == *_bc02_* ]] && config="$OUT/rl_bc02.yaml"
   if [[ "$encoder" == "$OUT"/srl_* ]]; then
     while [[ ! -f "$encoder.done" ]]; do  # its encoder is still training
       [[ -f "$encoder.failed" ]] && { echo "skip $name: $encoder failed" >&2; return 1; }
@@ -125,6 +130,9 @@ if stage srl || stage rl; then
     "rl_job fm_ae_bc_L0_s0 $OUT/srl_fm_ae_L0 L0 0"
     "rl_job fm_ae_bc_L3_s1 $OUT/srl_fm_ae_L3 L3 1"
     "rl_job random_bc_L3_s0 random L3 0 --network $SRL_NETWORK"
+    # round 4 (RL_STEPS=16000): bc_weight 0.2
+    "rl_job truth_bc02_s0 truth L3 0"
+    "rl_job fm_ae_bc02_L3_s0 $OUT/srl_fm_ae_L3 L3 0"
   )
   export -f srl_job rl_job
   export OUT SRL_STEPS RL_STEPS
@@ -134,7 +142,8 @@ fi
 
 if stage eval; then
   for name in truth2_s0 truth2_s1 fm_ae2_L3_s0 fm_ae2_L3_s1 fm_ae2_L0_s0 random2_L3_s0 truth2_n5_s0 \
-    truth_bc_s0 truth_bc_s1 truth_bc_n5_s0 fm_ae_bc_L3_s0 fm_ae_bc_L3_s1 fm_ae_bc_L0_s0 random_bc_L3_s0; do
+    truth_bc_s0 truth_bc_s1 truth_bc_n5_s0 fm_ae_bc_L3_s0 fm_ae_bc_L3_s1 fm_ae_bc_L0_s0 random_bc_L3_s0 \
+    truth_bc02_s0 fm_ae_bc02_L3_s0; do
     [[ -d "$OUT/$name" ]] || continue
     [[ -f "$OUT/$name/eval_actor.json" ]] || graspsrl rl eval "$OUT/$name" \
       --episodes "$EVAL_EPISODES" --seed 7 --json > "$OUT/$name/eval_actor.json"

@@ -24,6 +24,8 @@ Images stay uint8 to the model's device; :func:`collate` stacks items, and
 
 from __future__ import annotations
 
+import multiprocessing
+import multiprocessing.context
 from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -38,6 +40,17 @@ if TYPE_CHECKING:
     from graspsrl.datasets.reader import GraspDataset
 
 KINDS = ("frames", "transitions")
+
+
+def _shared_int(value: int) -> Any:
+    """An int in shared memory that spawned DataLoader workers inherit (no lock: one writer)."""
+    return multiprocessing.get_context("spawn").Value("q", value, lock=False)
+
+
+def _spawning() -> bool:
+    """Whether this pickling hands state to a process being started (where shared memory
+    may be inherited), rather than copying it."""
+    return multiprocessing.context.get_spawning_popen() is not None
 
 
 def collate(items: list[dict[str, torch.Tensor]] | dict[str, torch.Tensor]) -> dict[str, Any]:
@@ -82,10 +95,13 @@ def loader(
 
 def worker_options(workers: int) -> dict[str, Any]:
     """DataLoader keywords for ``workers`` processes: *spawned*, because TensorStore aborts
-    a process forked after it has run threads (its readers reopen in each worker)."""
+    a process forked after it has run threads (its readers reopen in each worker), and
+    *persistent*, so the ~2-3 s a spawned worker spends importing torch, zarr and TensorStore
+    is paid once per loader rather than once per epoch (a :class:`LevelStream`'s
+    :meth:`~LevelStream.set_epoch` reaches them through shared memory)."""
     if workers <= 0:
         return {}
-    return {"prefetch_factor": 4, "persistent_workers": False, "multiprocessing_context": "spawn"}
+    return {"prefetch_factor": 4, "persistent_workers": True, "multiprocessing_context": "spawn"}
 
 
 class _Source:
@@ -252,13 +268,31 @@ class LevelStream(_Source, IterableDataset):
             if run:
                 units.append(run)
         self.units = units
+        self.unit_max = max((sum(eps[k].length + 1 for k in u) for u in units), default=0)
+        """Frames of the largest unit: the buffer's spare room, so it is never regrown."""
         self.items = sum(eps[k].length + (0 if kind == "transitions" else 1) for k in chosen)
         self.batch_size, self.buffer, self.seed = batch_size, buffer, seed
         self.drop_last = drop_last
-        self.epoch = 0
+        self._epoch: Any = _shared_int(0)
+
+    @property
+    def epoch(self) -> int:
+        """The epoch whose order the next iteration deals (seeded by ``(seed, epoch)``)."""
+        return int(self._epoch.value) if hasattr(self._epoch, "value") else int(self._epoch)
 
     def set_epoch(self, epoch: int) -> None:
-        self.epoch = int(epoch)
+        """Deal epoch ``epoch``'s order next, also in a loader's persistent workers (they
+        share this value with the process that made the stream)."""
+        if hasattr(self._epoch, "value"):
+            self._epoch.value = int(epoch)
+        else:
+            self._epoch = int(epoch)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = super().__getstate__()
+        if not _spawning():
+            state["_epoch"] = self.epoch  # plain pickling (a copy): the value, not the share
+        return state
 
     def __len__(self) -> int:  # batches per epoch, an upper bound with several workers
         return -(-self.items // self.batch_size)
@@ -291,11 +325,9 @@ class LevelStream(_Source, IterableDataset):
         for ks in mine:
             part = self._unit(ks)
             m = len(part["episode"])
-            if buf is None:
-                cap = self.buffer
-                buf = {k: np.empty((cap + m, *v.shape[1:]), v.dtype) for k, v in part.items()}
-            if n + m > len(buf["episode"]):  # a unit larger than the spare room: grow once
-                buf = {k: np.concatenate([v[:n], np.empty_like(part[k])]) for k, v in buf.items()}
+            if buf is None:  # below `buffer` items after each draw, so a unit always fits
+                cap = self.buffer + self.unit_max
+                buf = {k: np.empty((cap, *v.shape[1:]), v.dtype) for k, v in part.items()}
             for k, v in part.items():
                 buf[k][n : n + m] = v
             n += m

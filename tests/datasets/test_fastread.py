@@ -3,6 +3,7 @@ per epoch, and no reader ever touches a frame past the committed ones."""
 
 from __future__ import annotations
 
+import copy
 import shutil
 from pathlib import Path
 
@@ -55,6 +56,30 @@ def test_buffered_shuffle_every_item_once_per_epoch(tiny_dataset: str, kind: str
         orders.append(torch.cat([b["episode"] for b in batches]))
     assert not torch.equal(orders[0], orders[1])  # reshuffled per epoch
     assert len(stream.units) > 24 // 16  # the buffer holds a fraction of the dataset
+
+
+def test_persistent_workers_follow_set_epoch(tiny_dataset: str) -> None:
+    """Two persistent spawned workers serve every frame once per epoch, each epoch in the
+    order its seed deals: a new epoch reshuffles, the same epoch again repeats itself."""
+    ds = open_dataset(tiny_dataset)
+    stream = ds.torch_stream("L3", batch_size=8, buffer=16, unit_frames=8, seed=5)
+    dl = loader(stream, workers=2)
+    assert dl.persistent_workers
+    ref = ds.torch_dataset("L3")
+    orders = {}
+    for epoch in (0, 1, 2, 1):
+        stream.set_epoch(epoch)
+        batches = list(dl)
+        x = torch.cat([b["x"] for b in batches])
+        assert x.shape[0] == len(ref)
+        assert _digest(x) == _digest(ref.__getitems__(list(range(len(ref))))["x"])
+        order = torch.cat([b["episode"] for b in batches])
+        if epoch in orders:
+            assert torch.equal(order, orders[epoch])  # the workers saw epoch 1 again
+        orders[epoch] = order
+    assert not torch.equal(orders[0], orders[1]) and not torch.equal(orders[1], orders[2])
+    copied = copy.deepcopy(stream)
+    assert copied.epoch == 1 and isinstance(copied._epoch, int)  # a copy holds the value
 
 
 def _poison(path: Path) -> None:
