@@ -29,7 +29,10 @@ only once the worker is reaped, so with workers the share is a lower bound).
 Then preprocessing L3 on a copy of the dataset without its levels, against its floor: the
 same slab reads (rgb, mask, target) and whole-slot L3 writes through the same engines and
 worker count, without the transform; both timed with their workers' start, both cold.
-``--srl-steps`` adds ``srl train`` samples/s on the tiny networks (store-backed exact mode).
+``--srl-steps N`` adds ``srl train`` samples/s (fm_ae, tiny networks, one thread) reading the
+store in-process, with 2 loader workers, and from RAM, with the share of time spent waiting
+on the loader; ``--srl-before DIR`` (e.g. ``git worktree add /tmp/before d3eb5d3``, the
+commit before the fast path) runs the same three with that code, for a before/after.
 """
 
 from __future__ import annotations
@@ -288,37 +291,48 @@ def preprocess_rates(data: Path, workers: int, tmp: Path) -> dict[str, float]:
     }
 
 
-def srl_rate(data: Path, steps: int, tmp: Path) -> dict[str, Any]:
-    """``srl train`` samples/s (tiny networks, store-backed exact mode, no workers)."""
-    import dataclasses
+SRL_MODES = {
+    "stream": ["--stream", "--workers", "0"],
+    "stream_w2": ["--stream", "--workers", "2"],
+    "in_memory": ["--in-memory", "--workers", "0"],
+}
 
-    from graspsrl.srl import srl_config, train
 
-    cfg = dataclasses.replace(
-        srl_config("tiny"),
-        level="L3",
-        steps=steps,
-        eval_every=steps,
-        checkpoint_every=steps,
-        val_batches=1,
-        device="cpu",
-        in_memory=False,
-        num_workers=0,
-    )
-    log(f"srl train {cfg.model}, {steps} steps")
-    t0 = time.perf_counter()
-    train(cfg, str(data), tmp / "srl")
-    wall = time.perf_counter() - t0
-    rows = [json.loads(line) for line in (tmp / "srl" / "metrics.jsonl").read_text().splitlines()]
-    rates = [r["samples_per_s"] for r in rows if r.get("split") == "train"]
-    return {
-        "srl_model": cfg.model,
-        "srl_batch": cfg.batch_size,
-        "srl_train_samples_per_s": round(sum(rates) / len(rates), 1) if rates else None,
-        "srl_wall_samples_per_s": round(steps * cfg.batch_size / wall, 1),
-        "srl_before_samples_per_s": None,
-        "srl_note": "srl train has no read-engine switch: only the current (fast) path runs",
-    }
+def srl_rate(data: Path, steps: int, tmp: Path, before: str | None) -> dict[str, Any]:
+    """``srl train`` samples/s (fm_ae, tiny networks, 1 thread) reading the store in the
+    process, with 2 loader workers, and from RAM (the model's own rate: what no loader can
+    beat); with ``before`` (a checkout of older code) the same runs of that code, so the
+    loader's part is compared in one run. HEAD's rows add ``data_wait_share``, the share of
+    wall time the loop waited on its loader."""
+    out: dict[str, Any] = {"srl_model": "fm_ae", "srl_preset": "tiny", "srl_steps": steps}
+    codes = {"after": str(Path(__file__).resolve().parents[1])}
+    if before:
+        codes = {"before": before, **codes}
+    for code, src in codes.items():
+        for mode, flags in SRL_MODES.items():
+            run = tmp / f"srl_{code}_{mode}"
+            log(f"srl train {code} {mode}, {steps} steps")
+            cmd = [sys.executable, "-m", "graspsrl", "srl", "train", str(data), "--model", "fm_ae"]
+            cmd += ["--level", "L3", "--preset", "tiny", "--steps", str(steps), "--out", str(run)]
+            env = {**os.environ, "PYTHONPATH": src}
+            cmd += [*flags, "--threads", "1"]
+            subprocess.run(cmd, check=True, cwd=src, env=env, stdout=subprocess.DEVNULL)
+            rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+            train = [r for r in rows if r.get("split") == "train"][1:]  # past the start-up
+            key = f"srl_{code}_{mode}"
+            out[f"{key}_samples_per_s"] = round(
+                float(np.median([r["samples_per_s"] for r in train])), 1
+            )
+            if "data_wait_share" in train[0]:
+                share = np.median([r["data_wait_share"] for r in train])
+                out[f"{key}_data_wait_share"] = round(float(share), 3)
+    for code in codes:
+        ram = out[f"srl_{code}_in_memory_samples_per_s"]
+        for mode in ("stream", "stream_w2"):
+            out[f"srl_{code}_{mode}_ratio_to_ram"] = round(
+                out[f"srl_{code}_{mode}_samples_per_s"] / ram, 3
+            )
+    return out
 
 
 def main() -> None:
@@ -330,7 +344,12 @@ def main() -> None:
     ap.add_argument("--buffer", type=int, default=256)
     ap.add_argument("--epochs", type=int, default=1, help="epochs per loader measurement")
     ap.add_argument("--workers", type=int, default=2, help="collect/preprocess workers")
-    ap.add_argument("--srl-steps", type=int, default=0)
+    ap.add_argument("--srl-steps", type=int, default=0, help="srl train steps per run (0: none)")
+    ap.add_argument(
+        "--srl-before",
+        default=None,
+        help="a checkout of older code (git worktree) whose srl train runs beside HEAD's",
+    )
     args = ap.parse_args()
     from graspsrl.datasets import open_dataset
 
@@ -363,7 +382,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="datapath_") as tmp:
         out.update(preprocess_rates(data, args.workers, Path(tmp)))
         if args.srl_steps:
-            out.update(srl_rate(data, args.srl_steps, Path(tmp)))
+            out.update(srl_rate(data, args.srl_steps, Path(tmp), args.srl_before))
     warm = out["warm"]
     out["targets_met"] = {
         "warm stream_w2 >= 2000 frames/s (epoch, after first batch)": [

@@ -321,8 +321,15 @@ def _loop(
     last_train: dict[str, Any] | None = None
     last_val: dict[str, Any] | None = None
     step = start
+    waited = 0.0  # seconds spent waiting on the loader in this logging window
+    batches = iter(loader)
     try:
-        for items in loader:
+        while True:
+            t_wait = time.perf_counter()
+            items = next(batches, None)
+            if items is None:
+                break
+            waited += time.perf_counter() - t_wait
             batch = _to_device(to_batch(items), device)
             gen = torch.Generator(device=device).manual_seed(mix_seed(cfg.seed, step, NOISE_TRAIN))
             result = model.loss(batch, gen)
@@ -342,21 +349,29 @@ def _loop(
             if step % cfg.log_every == 0 or final:
                 elapsed = time.perf_counter() - tick
                 row = _row(
-                    step, "train", sums, count, samples_per_s=count * cfg.batch_size / elapsed
+                    step,
+                    "train",
+                    sums,
+                    count,
+                    samples_per_s=count * cfg.batch_size / elapsed,
+                    data_wait_share=waited / elapsed,
                 )
                 metrics.write(json.dumps(row) + "\n")
                 tb.row(row, prefix="train")
                 last_train, sums, count, tick = row, {}, 0, time.perf_counter()
+                waited = 0.0
             if step % cfg.eval_every == 0 or final:
                 row = last_val = validate(model, step)
                 metrics.write(json.dumps(row) + "\n")
                 tb.row(row, prefix="val")
                 tb.image_file("val/reconstruction", out / RECON_DIR / f"step_{step:07d}.png", step)
                 tick = time.perf_counter()
+                waited = 0.0
             if step % cfg.checkpoint_every == 0 or final:
                 metrics.flush()
                 save_checkpoint(out / CHECKPOINT_FILE, model, optimizer, step)
                 tick = time.perf_counter()
+                waited = 0.0
             if callback is not None:
                 callback(Progress(step, cfg.steps, row))
     finally:

@@ -20,7 +20,9 @@ from .conftest import fast_config
 def _rows(run: Path) -> list[dict]:
     rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     for r in rows:
-        r.pop("samples_per_s", None)
+        r.pop("samples_per_s", None)  # timings differ between runs
+        share = r.pop("data_wait_share", None)
+        assert share is None or 0.0 <= share <= 1.0
     return rows
 
 
