@@ -9,14 +9,17 @@ concurrently.
 Engines (picked by measurement, ``bench/datapath.py``; identical bytes, tested):
 
 - ``tensorstore``: Google's TensorStore on the Zarr v3 arrays. Fastest measured here on
-  both slabs and random rows; reads local directories only in this project (its HTTP and
-  zip drivers do not see fsspec's URL kinds), so it is the default for local datasets.
+  both slabs and random rows; it reads local directories (its ``file`` kvstore) and
+  ``http(s)://`` datasets (its read-only ``http`` kvstore: Range requests, no listings), so
+  it is the default for both. It does not see fsspec's other URL kinds (``s3://`` with
+  ``storage_options``, zip packs, ``hf://``).
 - ``zarrs``: zarr-python with the ``zarrs`` Rust codec pipeline, on any store zarr-python
   opens (the pipeline itself falls back to Zarr's for stores it cannot drive).
 - ``zarr``: zarr-python as is (fsspec URLs, zip packs): the fallback.
 
-``engine="auto"`` takes ``tensorstore`` for a local dataset directory and ``zarr`` for
-anything else; :attr:`SlabReader.note` says why, and ``graspsrl inspect`` prints it.
+``engine="auto"`` takes ``tensorstore`` for a local directory or an HTTP(S) URL and ``zarr``
+for anything else; :attr:`SlabReader.note` names the engine (and why, on a fallback), and
+``graspsrl inspect`` prints it.
 
 Only committed rows are ever requested: episode ``k``'s frames are rows
 ``slot·S .. slot·S + length`` of its shard (the L3 arrays are pre-allocated far beyond),
@@ -50,18 +53,35 @@ def local_root(url: str) -> Path | None:
     return p if p.is_dir() else None
 
 
+def tensorstore_kvstore(url: str, path: str) -> dict[str, str] | None:
+    """TensorStore's kvstore spec for ``path`` (a folder) inside the dataset at ``url``:
+    ``file`` for a local directory, ``http`` for an ``http(s)://`` URL; None for a URL kind
+    TensorStore does not read here."""
+    from graspsrl.datasets.store import storage_options
+
+    root = local_root(url)
+    if root is not None:
+        return {"driver": "file", "path": str(root.resolve() / path) + "/"}
+    if url.startswith(("http://", "https://")) and not storage_options(url):
+        # fsspec options (headers, auth) would not reach TensorStore: zarr-python serves those
+        return {"driver": "http", "base_url": f"{url.rstrip('/')}/{path}/"}
+    return None
+
+
 def pick_engine(url: str, engine: str = "auto") -> tuple[str, str]:
     """(engine, note) for a dataset at ``url``; refuses unknown or unusable engines."""
     if engine not in ENGINES:
         raise ConfigError(f"unknown read engine {engine!r}; known: {', '.join(ENGINES)}")
-    local = local_root(url) is not None
+    readable = tensorstore_kvstore(url, "") is not None
     if engine == "auto":
-        if local and _has("tensorstore"):
-            return "tensorstore", "tensorstore (local directory)"
-        why = "not a local directory" if not local else "tensorstore is not installed"
-        return "zarr", f"zarr-python (fallback: {why}; TensorStore reads local datasets)"
-    if engine == "tensorstore" and not local:
-        raise ConfigError(f"engine tensorstore reads local dataset directories only, not {url}")
+        if readable and _has("tensorstore"):
+            return "tensorstore", "tensorstore"
+        why = "reads local directories and plain HTTP(S) URLs" if not readable else "not installed"
+        return "zarr", f"zarr-python (fallback: tensorstore {why})"
+    if engine == "tensorstore" and not readable:
+        raise ConfigError(
+            f"engine tensorstore reads local directories and http(s):// URLs, not {url}"
+        )
     if engine in ("tensorstore", "zarrs") and not _has(engine):
         raise ConfigError(f"engine {engine} needs the {engine!r} package (pip install {engine})")
     return engine, engine
@@ -104,12 +124,7 @@ class SlabReader:
             if self.engine == "tensorstore":
                 import tensorstore as ts
 
-                root = local_root(self.ds.url)
-                assert root is not None
-                spec = {
-                    "driver": "zarr3",
-                    "kvstore": {"driver": "file", "path": str(root.resolve() / path) + "/"},
-                }
+                spec = {"driver": "zarr3", "kvstore": tensorstore_kvstore(self.ds.url, path)}
                 return ts.open(spec, read=True, open=True).result()
             if self.engine == "zarrs":
                 import zarr

@@ -130,7 +130,8 @@ def test_readers_never_read_past_committed_frames(
 
 def test_engine_choice_and_fallback_note(tiny_dataset: str, tmp_path: Path) -> None:
     assert pick_engine(tiny_dataset)[0] == "tensorstore"
-    engine, note = pick_engine("http://127.0.0.1:1/data")
+    assert pick_engine("http://127.0.0.1:1/data") == ("tensorstore", "tensorstore")
+    engine, note = pick_engine("s3://bucket/data")
     assert engine == "zarr" and "fallback" in note
     packed = tmp_path / "d.zip"
     packed.write_bytes(b"")

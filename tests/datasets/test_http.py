@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from graspsrl.cli.main import main
 from graspsrl.datasets import open_dataset, schema
@@ -37,8 +38,8 @@ def test_inspect_over_http_agrees_with_local_but_url(served, capsys) -> None:
     remote = _cli_json(capsys, "inspect", url, "--json")
     local = _cli_json(capsys, "inspect", str(root / "ds.zarr"), "--json")
     assert remote.pop("url") == url and local.pop("url") == str(root / "ds.zarr")
-    # The read engine is the one other field that may differ, and it says so (issue 13).
-    assert "fallback" in remote.pop("read_engine") and local.pop("read_engine")
+    # TensorStore reads both (its http kvstore over the same Range requests)
+    assert remote["read_engine"] == local["read_engine"] == "tensorstore"
     assert remote == local
     assert remote["levels"] == ["L0", "L1", "L2", "L3"] and remote["bytes_per_frame"] > 0
 
@@ -105,3 +106,24 @@ def test_manifest_and_shard_bytes_are_written_at_commit(tiny_dataset) -> None:
         )
         assert rec["rgb"] == on_disk
     assert summary(tiny_dataset)["bytes_per_frame"] > 0
+
+
+def test_slab_reads_over_http_match_local_through_tensorstore(served, monkeypatch) -> None:
+    """The fast reader's batches over HTTP are the local bytes, via TensorStore's http
+    kvstore (Range requests, no listings); with fsspec options set for the URL (headers,
+    auth, which TensorStore would not send) it falls back to zarr-python and says so."""
+    srv, root = served
+    url = f"{srv.url}/ds.zarr"
+    remote, local = open_dataset(url), open_dataset(root / "ds.zarr")
+    a, b = remote.torch_dataset("L3"), local.torch_dataset("L3")
+    order = np.random.default_rng(1).permutation(len(a)).tolist()
+    assert a.reader.engine == "tensorstore"
+    srv.reset()
+    got = a.__getitems__(order)
+    assert 403 not in srv.statuses and any(s == 206 for s in srv.statuses)
+    want = b.__getitems__(order)
+    assert all(torch.equal(got[k], want[k]) for k in want)
+    monkeypatch.setenv("GRASPSRL_STORAGE_OPTIONS", '{"headers": {"X-Token": "t"}}')
+    fallback = open_dataset(url).torch_dataset("L3")
+    assert fallback.reader.engine == "zarr" and "fallback" in fallback.reader.note
+    assert torch.equal(fallback.__getitems__(order[:8])["x"], want["x"][:8])
