@@ -7,7 +7,9 @@ Without ``--data`` it collects and preprocesses a tiny dataset first. Measures: 
 ``inspect`` over HTTP agrees with the local one on every field but ``url``; bytes and
 requests to open the dataset and per random frame (raw rgb+mask via ``frame``, and an L3
 tensor via ``level``), after each shard's small per-frame arrays are cached; random-frame
-reads per second from the directory, over HTTP and from the pack; pack size vs directory.
+reads per second from the directory, over HTTP and from the pack (one frame per call, and
+random L3 batches of 64 through the fast reader, with the engine each used); pack size vs
+directory.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -49,6 +52,19 @@ def _rate(url: str, idx: np.ndarray, level: str | None) -> float:
     for i in idx:
         ds.level(level, int(i)) if level else ds.frame(int(i))
     return len(idx) / (time.perf_counter() - t0)
+
+
+def _batch_rate(url: str, idx: np.ndarray, batch: int = 64) -> dict[str, Any]:
+    """Random L3 batches through the fast reader (``torch_dataset(...).__getitems__``):
+    frames/s and the engine that served them."""
+    from graspsrl.datasets import open_dataset
+
+    td = open_dataset(url).torch_dataset("L3")
+    td.__getitems__(idx[:batch].tolist())  # open the arrays, cache the small vectors
+    t0 = time.perf_counter()
+    for lo in range(0, len(idx), batch):
+        td.__getitems__(idx[lo : lo + batch].tolist())
+    return {"fps": len(idx) / (time.perf_counter() - t0), "engine": td.reader.engine}
 
 
 def _dir_bytes(path: Path) -> int:
@@ -108,6 +124,17 @@ def main() -> None:
                 r["http_over_dir"] = r["http"] / r["dir"]
                 r["zip_over_dir"] = r["zip"] / r["dir"]
                 rates[kind] = r
+            if level:
+                items = len(open_dataset(url).torch_dataset("L3"))
+                bidx = rng.permutation(items)[: max(args.frames, 640)]
+                b = {k: _batch_rate(u, bidx) for k, u in (("dir", str(src)), ("http", url),
+                                                           ("zip", str(zpath)))}  # fmt: skip
+                rates["L3_batches_of_64"] = {
+                    **{f"{k}_fps": v["fps"] for k, v in b.items()},
+                    **{f"{k}_engine": v["engine"] for k, v in b.items()},
+                    "http_over_dir": b["http"]["fps"] / b["dir"]["fps"],
+                    "zip_over_dir": b["zip"]["fps"] / b["dir"]["fps"],
+                }
         dir_bytes = _dir_bytes(src)
         out = {
             "dataset": {"episodes": local["episodes"], "frames": local["frames"],

@@ -87,6 +87,21 @@ def pick_engine(url: str, engine: str = "auto") -> tuple[str, str]:
     return engine, engine
 
 
+def _gather_slices(arr: Any, spans: list[tuple[int, int]]) -> list[np.ndarray]:
+    """``[arr[lo:hi] for lo, hi in spans]`` for a zarr-python array, the reads concurrent
+    (``asyncio.gather`` on zarr's own loop: latency-bound stores, S3 and HTTP, gain most)."""
+    import asyncio
+
+    from zarr.core.sync import sync
+
+    aa = arr.async_array
+
+    async def read_all() -> list[Any]:
+        return await asyncio.gather(*(aa.getitem(slice(lo, hi)) for lo, hi in spans))
+
+    return [np.asarray(x) for x in sync(read_all())]
+
+
 def _has(module: str) -> bool:
     import importlib.util
 
@@ -154,8 +169,13 @@ class SlabReader:
                 return np.asarray(sel.read().result())
             if contiguous:
                 return np.asarray(arr[lo:hi])
+            # zarr-python: one slice per run of consecutive rows, all awaited together on
+            # zarr's event loop (its orthogonal selection on these sharded arrays measured
+            # 93 frames/s on random rows, sequential slices ~500, gathered ones ~650-1,000)
             uniq, inverse = np.unique(rows, return_inverse=True)
-            return np.asarray(arr.get_orthogonal_selection((uniq,)))[inverse]
+            runs = np.split(uniq, np.flatnonzero(np.diff(uniq) != 1) + 1)
+            parts = _gather_slices(arr, [(int(r[0]), int(r[-1]) + 1) for r in runs])
+            return np.concatenate(parts)[inverse]
         except Exception as exc:  # noqa: BLE001 - a damaged chunk: one line
             raise DatasetError(
                 f"corrupt data in {shard}/{name}: {type(exc).__name__}; run `graspsrl validate`"
