@@ -56,6 +56,15 @@ COSTS: dict[str, dict[str, float | None]] = {
     "rl_updates_per_s": {"tiny": 300.0, "cpu": 58.7, "paper": None},
     "preprocess_frames_per_s": {"tiny": 200.0, "cpu": 200.0, "paper": 200.0},
 }
+#: Seconds per learner update of the variants that train the conv (interleaved: FM+AE+D4PG;
+#: pure: D4PG end to end), one thread, by (variant, conv network) and batch size:
+#: ``python bench/rl.py --preset cpu --robot-steps 0 --variant-updates 3 --variant-batch B
+#: --variant-nets tiny`` (B = 32 and 256). Other batches scale linearly from the nearest
+#: measured one; other conv networks are extrapolated (4x tiny per step up, stated).
+PIXEL_UPDATE_S: dict[tuple[str, str], dict[int, float]] = {
+    ("interleaved", "tiny"): {32: 2.365, 256: 34.28},
+    ("pure", "tiny"): {32: 0.404, 256: 4.742},
+}
 COST_SOURCES = (
     "env step: bench/env_step.py (paper world 120 ms of CPU per step with 2 processes; tiny "
     "from `graspsrl rollout --preset tiny`); SRL: bench/srl_step.py at 1 thread; learner: "
@@ -481,6 +490,11 @@ class Plan:
         transitions = c.rl.steps / c.rl.updates_per_transition
         robot_h = transitions * step_s * (1 + EVAL_SHARE) / 3600
         learner_h = c.rl.steps / float(upd) / 3600
+        if cell.variant != "frozen":
+            net = c.srl.network if c.srl is not None else "tiny"
+            per_update, note = pixel_update_s(cell.variant, net, c.rl.batch_size)
+            learner_h = c.rl.steps * per_update / 3600
+            notes.append(note)
         eval_h = c.eval_episodes * 2 * 10 * step_s / 3600  # actor ~10 steps + its baselines
         cpu_h = srl_h + robot_h + learner_h + eval_h
         gpu_h = (srl_h + learner_h) / GPU_SPEEDUP_ASSUMED
@@ -510,6 +524,23 @@ class Plan:
 
 
 # -- the commands' library functions --------------------------------------------------------
+
+
+def pixel_update_s(variant: str, network: str, batch: int) -> tuple[float, str]:
+    """Seconds of one core per update of a conv-training variant, and how it was had."""
+    order = ("tiny", "cpu", "paper")
+    table = PIXEL_UPDATE_S.get((variant, network))
+    factor, how = 1.0, f"{variant} {network} conv"
+    if table is None:
+        table = PIXEL_UPDATE_S[(variant, "tiny")]
+        factor = 4.0 ** (order.index(network) if network in order else 1)
+        how += f": extrapolated ({factor:g}x tiny)"
+    near = min(table, key=lambda b: abs(b - batch))
+    if near != batch:
+        how += f", batch {batch} scaled from {near}"
+    return table[
+        near
+    ] * batch / near * factor, f"{how}: {table[near] * batch / near * factor:.2f} s/update"
 
 
 def run_experiment(

@@ -3,7 +3,7 @@
 #
 #   bash scripts/learning_experiment.sh [OUT=runs/learn] [STAGE=all]
 #
-# STAGE: data | rl (SRL and RL jobs, two at a time) | eval | plot | all. Every stage resumes (re-running skips what is done),
+# STAGE: data | rl (SRL and RL jobs, two at a time) | srl6k | eval | plot | all. Every stage resumes (re-running skips what is done),
 # and every artifact is reproducible from the seeds below.
 #
 # Layout: a cpu-preset dataset of scripted episodes on train objects (the SRL data *and* the
@@ -138,6 +138,15 @@ if stage srl || stage rl; then
   export OUT SRL_STEPS RL_STEPS
   # SKIP="regex" leaves out jobs already running elsewhere (e.g. SKIP="srl_job L3").
   printf '%s\n' "${jobs[@]}" | grep -Ev "^(${SKIP:-__none__})\$" | xargs -P 2 -I{} bash -c '{}'
+fi
+
+if stage srl6k; then  # round 4: the L3 encoder trained on to 6000 steps (its probe R2 at 3000: 0.866)
+  run="$OUT/srl_fm_ae_L3_6k"
+  [[ -d "$run" ]] || cp -r "$OUT/srl_fm_ae_L3" "$run"
+  graspsrl srl train "$OUT/data" --model fm_ae --level L3 --out "$run" --preset cpu \
+    --config "$OUT/srl.yaml" --steps 6000 --resume > "$run.log" 2>&1
+  graspsrl srl eval "$run" "$OUT/test" --json > "$run/eval_test.json"
+  touch "$run.done"
 fi
 
 if stage eval; then

@@ -76,6 +76,23 @@ def test_dry_run_plans_every_panel_at_paper_scale(tmp_path):
     assert "assumed" in json.dumps(c["assumptions"]).lower()
 
 
+def test_dry_run_prices_conv_training_variants_by_their_measured_update_cost(tmp_path):
+    """interleaved and pure train the conv every update: their learner hours come from
+    PIXEL_UPDATE_S (seconds per update at the cell's batch), not the latent learner's rate."""
+    from graspsrl.experiment import PIXEL_UPDATE_S, pixel_update_s
+
+    plan = plan_table("fig_f", scale="cpu", root=tmp_path)
+    rows = {r["cell"]: r for r in plan["cells"]}
+    frozen, pure = rows["fm_ae/L3/d4pg/frozen/s0"], rows["fm_ae/L3/d4pg/pure/s0"]
+    inter = rows["fm_ae/L3/d4pg/interleaved/s0"]
+    steps = 16000  # fig_f's cpu scale, batch 256 (the cpu RL preset)
+    assert pure["learner_cpu_h"] == pytest.approx(
+        steps * PIXEL_UPDATE_S[("pure", "tiny")][256] / 3600, rel=0.01
+    )
+    assert inter["learner_cpu_h"] > pure["learner_cpu_h"] > 100 * frozen["learner_cpu_h"]
+    assert pixel_update_s("pure", "tiny", 128)[0] == pytest.approx(0.404 * 4, rel=1e-6)
+    assert pixel_update_s("pure", "cpu", 32)[0] == pytest.approx(0.404 * 4, rel=1e-6)
+
 def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path):
     root = tmp_path / "exp"
     cells = "fm_ae/L3/d4pg/frozen/s0,fm_ae/L0/d4pg/frozen/s0"
