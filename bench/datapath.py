@@ -219,11 +219,12 @@ def passes(data: Path, args: argparse.Namespace) -> dict[str, dict[str, float]]:
 
 
 def _floor_worker(path: str, blocks: list[tuple[str, int, int]]) -> int:
-    """Preprocessing minus the transform: slab reads of rgb, mask, target per episode and
-    one whole-slot L3 write, through the engines preprocess uses."""
+    """Preprocessing minus the transform, as preprocess does it: one read of rgb, mask and
+    target per block (its episodes' committed frames) and one L3 write of its whole slots,
+    through the same engines."""
     from graspsrl.datasets import open_dataset
     from graspsrl.datasets.disentangle import LEVEL_CHANNELS
-    from graspsrl.datasets.fastread import SlabReader
+    from graspsrl.datasets.fastread import SlabReader, committed_rows
     from graspsrl.datasets.preprocess import _open_level_writer, write_engine
 
     ds = open_dataset(path)
@@ -235,16 +236,16 @@ def _floor_worker(path: str, blocks: list[tuple[str, int, int]]) -> int:
     for shard, lo, hi in blocks:
         if shard not in writers:
             writers[shard] = _open_level_writer(path, shard, "L3", write_engine())
-        for k in range(lo, hi):
-            ep = by_slot[(shard, k)]
-            rgb, mask = r.episode(ep, "rgb"), r.episode(ep, "mask")
-            r.episode(ep, "target")
-            size = min(128, rgb.shape[1])
-            out = np.zeros((s, c, 128, 128), np.uint8)  # raw pixels where the level's go
-            out[: len(rgb), :3, :size, :size] = rgb[:, :size, :size].transpose(0, 3, 1, 2)
-            out[: len(mask), 3, :size, :size] = mask[:, :size, :size].astype(np.uint8)
-            writers[shard][k * s : (k + 1) * s] = out
-            n += len(rgb)
+        rows = committed_rows(ds, [by_slot[(shard, k)] for k in range(lo, hi)])
+        rgb, mask = r.rows(shard, "rgb", rows), r.rows(shard, "mask", rows)
+        r.rows(shard, "target", rows)
+        size = min(128, rgb.shape[1])
+        out = np.zeros(((hi - lo) * s, c, 128, 128), np.uint8)  # raw pixels where L3's go
+        at = rows - lo * s
+        out[at, :3, :size, :size] = rgb[:, :size, :size].transpose(0, 3, 1, 2)
+        out[at, 3, :size, :size] = mask[:, :size, :size].astype(np.uint8)
+        writers[shard][lo * s : hi * s] = out
+        n += len(rows)
     return n
 
 

@@ -156,9 +156,10 @@ def write_engine() -> str:
 
 
 def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> None:
-    """Compute the levels of the payload's blocks; one slab read per raw array and episode,
-    one whole-slot (= one Zarr shard) write per level and episode."""
-    from graspsrl.datasets.fastread import SlabReader
+    """Compute the levels of the payload's blocks: one read per raw array and block (its
+    episodes' committed frames), one write per level and block (its whole slots, each one
+    Zarr shard, encoded concurrently)."""
+    from graspsrl.datasets.fastread import SlabReader, committed_rows
     from graspsrl.datasets.reader import open_dataset
 
     ds = open_dataset(payload["path"])
@@ -175,25 +176,26 @@ def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> Non
                 writers[(shard, lv)] = _open_level_writer(
                     payload["path"], shard, lv, payload.get("write_engine", "zarr")
                 )
-        for e in range(lo, hi):
-            ep = by_shard[(shard, e)]
-            rgb, mask = reader.episode(ep, "rgb"), reader.episode(ep, "mask")
-            target = reader.episode(ep, "target")
-            bufs = {lv: np.zeros((slot, LEVEL_CHANNELS[lv], size, size), np.uint8) for lv in levels}
-            for t in range(ep.length + 1):
-                out = disentangle_many(
-                    rgb[t],
-                    mask[t],
-                    robot_ids=robot_ids,
-                    target_id=int(target[t]),
-                    levels=levels,
-                    size=size,
-                    margin=margin,
-                )
-                for lv in levels:
-                    bufs[lv][t] = out[lv]
+        eps = [by_shard[(shard, e)] for e in range(lo, hi)]
+        rows = committed_rows(ds, eps)  # the block's committed frames: one read per array
+        rgb, mask = reader.rows(shard, "rgb", rows), reader.rows(shard, "mask", rows)
+        target = reader.rows(shard, "target", rows)
+        n = (hi - lo) * slot
+        bufs = {lv: np.zeros((n, LEVEL_CHANNELS[lv], size, size), np.uint8) for lv in levels}
+        for i, row in enumerate(rows - lo * slot):  # position inside the block's slots
+            out = disentangle_many(
+                rgb[i],
+                mask[i],
+                robot_ids=robot_ids,
+                target_id=int(target[i]),
+                levels=levels,
+                size=size,
+                margin=margin,
+            )
             for lv in levels:
-                writers[(shard, lv)][e * slot : (e + 1) * slot] = bufs[lv]
+                bufs[lv][row] = out[lv]
+        for lv in levels:  # the block's whole slots (= Zarr shards) in one call
+            writers[(shard, lv)][lo * slot : hi * slot] = bufs[lv]
         outbox.put({"event": "block", "shard": shard, "lo": lo, "hi": hi, "frames": 0})
 
 
