@@ -3,7 +3,7 @@
 #
 #   bash scripts/learning_experiment.sh [OUT=runs/learn] [STAGE=all]
 #
-# STAGE: data | rl (SRL and RL jobs, two at a time) | srl6k | eval | plot | all. Every stage resumes (re-running skips what is done),
+# STAGE: data | rl (SRL and RL jobs, two at a time) | eval | plot | all. Every stage resumes (re-running skips what is done),
 # and every artifact is reproducible from the seeds below.
 #
 # Layout: a cpu-preset dataset of scripted episodes on train objects (the SRL data *and* the
@@ -91,6 +91,20 @@ srl_job() {  # LEVEL: FM+AE on the train dataset, then its probes on the test ob
   fi
 }
 
+srl6k_job() {  # round 4: the L3 encoder trained on from 3000 to 6000 steps (probe R2 0.866 at 3000)
+  local run="$OUT/srl_fm_ae_L3_6k"
+  rm -f "$run.failed"
+  while [[ ! -f "$OUT/srl_fm_ae_L3.done" ]]; do sleep 10; done
+  [[ -d "$run" ]] || cp -r "$OUT/srl_fm_ae_L3" "$run"
+  if graspsrl srl train "$OUT/data" --model fm_ae --level L3 --out "$run" --preset cpu \
+      --config "$OUT/srl.yaml" --steps 6000 --resume > "$run.log" 2>&1 &&
+    graspsrl srl eval "$run" "$OUT/test" --json > "$run/eval_test.json"; then
+    touch "$run.done"
+  else
+    touch "$run.failed"
+  fi
+}
+
 rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
   local name="$1" encoder="$2" level="$3" seed="$4"
   shift 4
@@ -133,26 +147,21 @@ if stage srl || stage rl; then
     # round 4 (RL_STEPS=16000): bc_weight 0.2
     "rl_job truth_bc02_s0 truth L3 0"
     "rl_job fm_ae_bc02_L3_s0 $OUT/srl_fm_ae_L3 L3 0"
+    # round 4: round 3's settings on the L3 encoder trained on to 6000 steps
+    "srl6k_job"
+    "rl_job fm_ae6k_bc_L3_s0 $OUT/srl_fm_ae_L3_6k L3 0"
+    "rl_job fm_ae6k_bc_L3_s1 $OUT/srl_fm_ae_L3_6k L3 1"
   )
-  export -f srl_job rl_job
+  export -f srl_job srl6k_job rl_job
   export OUT SRL_STEPS RL_STEPS
   # SKIP="regex" leaves out jobs already running elsewhere (e.g. SKIP="srl_job L3").
   printf '%s\n' "${jobs[@]}" | grep -Ev "^(${SKIP:-__none__})\$" | xargs -P 2 -I{} bash -c '{}'
 fi
 
-if stage srl6k; then  # round 4: the L3 encoder trained on to 6000 steps (its probe R2 at 3000: 0.866)
-  run="$OUT/srl_fm_ae_L3_6k"
-  [[ -d "$run" ]] || cp -r "$OUT/srl_fm_ae_L3" "$run"
-  graspsrl srl train "$OUT/data" --model fm_ae --level L3 --out "$run" --preset cpu \
-    --config "$OUT/srl.yaml" --steps 6000 --resume > "$run.log" 2>&1
-  graspsrl srl eval "$run" "$OUT/test" --json > "$run/eval_test.json"
-  touch "$run.done"
-fi
-
 if stage eval; then
   for name in truth2_s0 truth2_s1 fm_ae2_L3_s0 fm_ae2_L3_s1 fm_ae2_L0_s0 random2_L3_s0 truth2_n5_s0 \
     truth_bc_s0 truth_bc_s1 truth_bc_n5_s0 fm_ae_bc_L3_s0 fm_ae_bc_L3_s1 fm_ae_bc_L0_s0 random_bc_L3_s0 \
-    truth_bc02_s0 fm_ae_bc02_L3_s0; do
+    truth_bc02_s0 fm_ae_bc02_L3_s0 fm_ae6k_bc_L3_s0 fm_ae6k_bc_L3_s1; do
     [[ -d "$OUT/$name" ]] || continue
     [[ -f "$OUT/$name/eval_actor.json" ]] || graspsrl rl eval "$OUT/$name" \
       --episodes "$EVAL_EPISODES" --seed 7 --json > "$OUT/$name/eval_actor.json"
