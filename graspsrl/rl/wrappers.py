@@ -133,9 +133,14 @@ class TruthObservation(_InfoObservation):
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
+        # positions [m] unbounded (an object can leave the bin); sin/cos in [-1, 1]; flags {0, 1}
+        inf = np.inf
+        low = np.array([-inf] * 3 + [-1.0] * 2 + [-inf] * 3 + [-1.0] * 2 + [0.0] * 2, np.float32)
+        high = np.array([inf] * 3 + [1.0] * 2 + [inf] * 3 + [1.0] * 2 + [1.0] * 2, np.float32)
+        assert low.shape == (TRUTH_DIM,)
         self.observation_space = spaces.Dict(
             {
-                "truth": spaces.Box(-np.inf, np.inf, (TRUTH_DIM,), np.float32),
+                "truth": spaces.Box(low, high, dtype=np.float32),
                 "state": self._state_space(),
             }
         )
