@@ -407,11 +407,25 @@ class Plan:
         _mark(data_dir, to_dict(cfg), cfg.seed, levels=sorted(have | set(need)))
         return data_dir
 
+    def ensure_srl(self, cell: Cell, say: Callable[[str], None]) -> Path | None:
+        """Train (or resume) the SRL model ``cell`` stands on, unless done; its directory.
+        Cells of one (model, level, seed) share it (e.g. fig_f's frozen and interleaved)."""
+        from graspsrl.srl.train import train as srl_train
+
+        c = self.configs(cell)
+        if c.srl_dir is None or c.srl is None:
+            return None
+        if not _done(c.srl_dir):
+            say(f"{cell.id}: srl train {c.srl.model} on {cell.level}")
+            resume = (c.srl_dir / "config.json").is_file()
+            srl_train(c.srl, c.data_dir, c.srl_dir, resume=resume)
+            _mark(c.srl_dir, to_dict(c.srl), c.srl.seed)
+        return c.srl_dir
+
     def run_cell(self, cell: Cell, say: Callable[[str], None], backend: str = "process") -> dict:
         """Run the unfinished stages of ``cell``; returns its evaluation (JSON)."""
         from graspsrl.rl.evaluate import evaluate as rl_evaluate
         from graspsrl.rl.train import train as rl_train
-        from graspsrl.srl.train import train as srl_train
 
         c = self.configs(cell)
         if c.eval_file.is_file():
@@ -421,11 +435,7 @@ class Plan:
                        **cell.model.srl}.get("network", "tiny"))  # fmt: skip
         if c.srl_dir is not None:
             encoder = c.srl_dir
-            if not _done(c.srl_dir):
-                say(f"{cell.id}: srl train {c.srl.model} on {cell.level}")
-                resume = (c.srl_dir / "config.json").is_file()
-                srl_train(c.srl, c.data_dir, c.srl_dir, resume=resume)
-                _mark(c.srl_dir, to_dict(c.srl), c.srl.seed)
+            self.ensure_srl(cell, say)
             network = c.srl.network
         if not _done(c.rl_dir):
             say(f"{cell.id}: rl train {cell.algo} ({cell.variant})")
@@ -586,12 +596,29 @@ def _run_cells_on_ray(
     ray = connect(address)
 
     @ray.remote(num_cpus=1)
+    def srl(index: int) -> str | None:
+        import torch
+
+        torch.set_num_threads(1)
+        path = plan.ensure_srl(cells[index], lambda line: None)
+        return None if path is None else str(path)
+
+    @ray.remote(num_cpus=1)
     def one(index: int) -> dict[str, Any]:
         import torch
 
         torch.set_num_threads(1)
         return plan.run_cell(cells[index], lambda line: None, backend="serial")
 
+    # The SRL stages first, one task per distinct artifact: cells sharing one (fig_f's
+    # frozen and interleaved at a seed) must not train it twice at once.
+    first: dict[Path, int] = {}
+    for i, cell in enumerate(cells):
+        srl_dir = plan.configs(cell).srl_dir
+        if srl_dir is not None and not _done(srl_dir):
+            first.setdefault(srl_dir, i)
+    for path in ray.get([srl.remote(i) for i in first.values()]):
+        say(f"srl: {path} done")
     refs = {cells[i].id: one.remote(i) for i in range(len(cells))}
     out = {}
     for cid, ref in refs.items():

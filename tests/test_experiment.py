@@ -93,6 +93,7 @@ def test_dry_run_prices_conv_training_variants_by_their_measured_update_cost(tmp
     assert pixel_update_s("pure", "tiny", 128)[0] == pytest.approx(0.404 * 4, rel=1e-6)
     assert pixel_update_s("pure", "cpu", 32)[0] == pytest.approx(0.404 * 4, rel=1e-6)
 
+
 def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path):
     root = tmp_path / "exp"
     cells = "fm_ae/L3/d4pg/frozen/s0,fm_ae/L0/d4pg/frozen/s0"
@@ -130,3 +131,25 @@ def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path):
     assert png.stat().st_size > 10_000
     md = Path(png.with_suffix(".md")).read_text()
     assert "| fm_ae L3 d4pg frozen | 1 |" in md and "71.9%" in md and "scripted" in md
+
+
+def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parallel(tmp_path):
+    """fig_f's frozen and pure cells of one seed stand on one SRL artifact: on a local Ray
+    it is trained once (one done marker, written before either RL stage), then both cells
+    run as parallel tasks and finish."""
+    root = tmp_path / "exp"
+    cells = "fm_ae/L3/d4pg/frozen/s0,fm_ae/L3/d4pg/pure/s0"
+    argv = [sys.executable, "-m", "graspsrl", "experiment", "run", "fig_f", "--scale", "tiny",
+            "--cells", cells, "--root", str(root), "--backend", "ray"]  # fmt: skip
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    exp = load_experiment("fig_f")
+    plan = Plan(exp, "tiny", root)
+    frozen, pure = (plan.configs(c) for c in exp.cells(cells.split(",")))
+    assert frozen.srl_dir == pure.srl_dir and len(list((root / "srl").iterdir())) == 1
+    srl_done = (frozen.srl_dir / ".graspsrl-done.json").stat().st_mtime_ns
+    for c in (frozen, pure):
+        assert c.eval_file.is_file()
+        assert (c.rl_dir / "config.json").stat().st_mtime_ns > srl_done  # RL after the SRL
+    states = dict(cell_states("fig_f", scale="tiny", root=root, cells=cells.split(",")))
+    assert set(states.values()) == {"done"}
