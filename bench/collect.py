@@ -16,11 +16,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.s3_server
 
 from graspsrl.collect import ClutterGraspEnv, ScriptedPolicy
 from graspsrl.collect.collector import collect, collect_config, episode_seed
@@ -105,36 +108,17 @@ def compare_backends(args) -> dict:
 def compare_stores(args) -> dict:
     """The same episodes collected to a local directory and to a real S3 server (moto's
     server mode on 127.0.0.1, through s3fs and Zarr's fsspec store), process backend."""
-    import os
-    import socket
+    from tests.s3_server import s3_server
 
-    import s3fs
-    from moto.server import ThreadedMotoServer
-
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
-    server = ThreadedMotoServer(ip_address="127.0.0.1", port=port, verbose=False)
-    server.start()
-    endpoint = f"http://127.0.0.1:{port}"
-    import logging
-
-    logging.getLogger("werkzeug").setLevel(logging.ERROR)  # moto's per-request lines
-    aws = {"AWS_ACCESS_KEY_ID": "bench", "AWS_SECRET_ACCESS_KEY": "bench"}
-    os.environ.update({**aws, "AWS_DEFAULT_REGION": "us-east-1", "AWS_ENDPOINT_URL": endpoint})
-    s3fs.S3FileSystem(endpoint_url=endpoint).mkdir("bench")
     base = collect_config(args.preset)
     kw = {"episodes": args.episodes, "workers": args.workers, "backend": "process"}
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            local_1 = timed_collect(base, f"{tmp}/l1", **kw)
-            on_s3 = timed_collect(base, "s3://bench/ds", **kw)
-            local_2 = timed_collect(base, f"{tmp}/l2", **kw)
+    with s3_server("bench", "bench", "bench"), tempfile.TemporaryDirectory() as tmp:
+        local_1 = timed_collect(base, f"{tmp}/l1", **kw)
+        on_s3 = timed_collect(base, "s3://bench/ds", **kw)
+        local_2 = timed_collect(base, f"{tmp}/l2", **kw)
         info = __import__("graspsrl.datasets.inspection", fromlist=["summary"]).summary(
             "s3://bench/ds"
         )
-    finally:
-        server.stop()
     local_rate = (local_1["episodes_per_s"] + local_2["episodes_per_s"]) / 2
     return {
         "preset": args.preset,

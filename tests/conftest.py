@@ -30,34 +30,7 @@ def s3_server():
     Yields ``{"endpoint": url, "bucket": name, "env": {...}}``: the AWS variables a client
     (s3fs in this process or a ``graspsrl`` subprocess) needs to reach it.
     """
-    import socket
+    from tests.s3_server import s3_server as serve
 
-    from moto.server import ThreadedMotoServer
-
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
-    server = ThreadedMotoServer(ip_address="127.0.0.1", port=port, verbose=False)
-    server.start()
-    endpoint = f"http://127.0.0.1:{port}"
-    env = {
-        "AWS_ACCESS_KEY_ID": "graspsrl-test-key",
-        "AWS_SECRET_ACCESS_KEY": "graspsrl-test-SECRET-value",
-        "AWS_DEFAULT_REGION": "us-east-1",
-        "AWS_ENDPOINT_URL": endpoint,
-    }
-    saved = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    import s3fs
-
-    fs = s3fs.S3FileSystem(endpoint_url=endpoint)
-    fs.mkdir("graspsrl-test")
-    try:
-        yield {"endpoint": endpoint, "bucket": "graspsrl-test", "env": env, "fs": fs}
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-        server.stop()
+    with serve("graspsrl-test", "graspsrl-test-key", "graspsrl-test-SECRET-value") as server:
+        yield server
