@@ -20,7 +20,8 @@ Each measurement drains one loader for ``--epochs`` epochs (``set_epoch`` betwee
 a training run does: its workers are persistent, so their start is paid once. ``_fps`` is
 frames/s over all epochs (the spawned workers' start included); ``_after_first_fps`` counts
 from the first batch on (``_first_s`` is the time to it), which leaves out the workers'
-start but also the first read unit or batch. Each has its
+start but also the first read unit or batch; ``_steady_fps`` (``--epochs`` >= 2) counts from
+the second epoch on, what a training run of many epochs sees. Each has its
 ``_ratio`` to the same pass's floor. ``_cpu_share`` is the CPU seconds this process and its
 workers got per wall second (2 = both cores throughout): on a shared machine a low share
 says the rate measured the scheduler more than the code (a loader worker's CPU counts
@@ -29,6 +30,8 @@ only once the worker is reaped, so with workers the share is a lower bound).
 Then preprocessing L3 on a copy of the dataset without its levels, against its floor: the
 same slab reads (rgb, mask, target) and whole-slot L3 writes through the same engines and
 worker count, without the transform; both timed with their workers' start, both cold.
+``--preprocess-data DIR`` measures it on another dataset (a cpu-preset one has the paper's
+360 px frames; on a ~1,000-frame tiny dataset the workers' ~2 s start is most of the time).
 ``--srl-steps N`` adds ``srl train`` samples/s (fm_ae, tiny networks, one thread) reading the
 store in-process, with 2 loader workers, and from RAM, with the share of time spent waiting
 on the loader; ``--srl-before DIR`` (e.g. ``git worktree add /tmp/before d3eb5d3``, the
@@ -186,10 +189,16 @@ def measure(make: Any, epochs: int, cold: Path | None) -> dict[str, float]:
         head = runs[0]["frames"] - runs[0]["steady_frames"]
         got["first_s"] = first
         got["after_first_fps"] = (tot["frames"] - head) / (tot["s"] - first)
+    if len(runs) > 1:  # from the second epoch on: a long training run's rate
+        got["steady_fps"] = sum(r["frames"] for r in runs[1:]) / sum(r["s"] for r in runs[1:])
     return got
 
 
 def passes(data: Path, args: argparse.Namespace) -> dict[str, dict[str, float]]:
+    """Cold then warm: every measurement ``--repeats`` times, interleaved (floor, loaders,
+    floor, loaders, ...), each reported as its median; a ratio is the median of each
+    repeat's rate over the floor measured just before it (on a shared machine the rates
+    drift by tens of percent between minutes; adjacent ones drift together)."""
     url = str(data)
     jobs: dict[str, Any] = {"floor": lambda: lambda e: floor(url)}
     for w in (0, 1, 2):
@@ -200,20 +209,22 @@ def passes(data: Path, args: argparse.Namespace) -> dict[str, dict[str, float]]:
     for phase in ("cold", "warm"):
         if phase == "warm":
             floor(url)  # the page cache holds the dataset
+        seen: dict[str, list[float]] = {}
+        for rep in range(args.repeats):
+            for name, fn in jobs.items():
+                log(f"{phase} {name} ({rep + 1}/{args.repeats})")
+                got = measure(fn, args.epochs, data if phase == "cold" else None)
+                if name == "floor":
+                    base = got["fps"]
+                for key, value in got.items():
+                    seen.setdefault(f"{name}_{key}", []).append(value)
+                    if name != "floor" and key.endswith("fps"):
+                        ratio = f"{name}_{key.replace('fps', 'ratio')}"
+                        seen.setdefault(ratio, []).append(value / base)
         row: dict[str, float] = {}
-        for name, fn in jobs.items():
-            log(f"{phase} {name}")
-            got = measure(fn, args.epochs, data if phase == "cold" else None)
-            row[f"{name}_fps"] = round(got["fps"], 1)
-            row[f"{name}_cpu_share"] = round(got["cpu_share"], 2)
-            if "first_s" in got:
-                row[f"{name}_first_s"] = round(got["first_s"], 2)
-                row[f"{name}_after_first_fps"] = round(got["after_first_fps"], 1)
-        for name in jobs:
-            for key in (f"{name}_fps", f"{name}_after_first_fps"):
-                if name != "floor":
-                    ratio = key.replace("_fps", "_ratio")
-                    row[ratio] = round(row[key] / row["floor_fps"], 3)
+        for key, values in seen.items():
+            digits = 3 if key.endswith("ratio") else 2 if key.endswith(("_s", "share")) else 1
+            row[key] = round(float(np.median(values)), digits)
         out[phase] = row
     return out
 
@@ -345,11 +356,19 @@ def main() -> None:
     ap.add_argument("--buffer", type=int, default=256)
     ap.add_argument("--epochs", type=int, default=1, help="epochs per loader measurement")
     ap.add_argument("--workers", type=int, default=2, help="collect/preprocess workers")
+    ap.add_argument("--repeats", type=int, default=1, help="interleaved repeats (medians)")
     ap.add_argument("--srl-steps", type=int, default=0, help="srl train steps per run (0: none)")
     ap.add_argument(
         "--srl-before",
         default=None,
         help="a checkout of older code (git worktree) whose srl train runs beside HEAD's",
+    )
+    ap.add_argument(
+        "--preprocess-data",
+        default=None,
+        help="measure preprocessing on this dataset instead (e.g. a cpu-preset one: 360 px "
+        "frames, the realistic transform cost; a small tiny-preset dataset mostly times the "
+        "workers' start)",
     )
     args = ap.parse_args()
     from graspsrl.datasets import open_dataset
@@ -374,6 +393,7 @@ def main() -> None:
         "buffer": args.buffer,
         "batch": args.batch,
         "epochs": args.epochs,
+        "repeats": args.repeats,
         "cpus": os.cpu_count(),
         "load_avg_start": round(load0, 2),
         "dataset_build_s": None if built is None else round(built, 1),
@@ -381,16 +401,24 @@ def main() -> None:
     t_bench = time.perf_counter()
     out.update(passes(data, args))
     with tempfile.TemporaryDirectory(prefix="datapath_") as tmp:
-        out.update(preprocess_rates(data, args.workers, Path(tmp)))
+        pre = Path(args.preprocess_data) if args.preprocess_data else data
+        pds = open_dataset(pre)
+        out["preprocess_data"] = str(pre)
+        world = dict(pds.config.get("world") or {})
+        out["preprocess_image"] = [world.get("height"), world.get("width")]  # [px]
+        out.update(preprocess_rates(pre, args.workers, Path(tmp)))
         if args.srl_steps:
             out.update(srl_rate(data, args.srl_steps, Path(tmp), args.srl_before))
     warm = out["warm"]
+    kinds = ("fps", "after_first_fps", "steady_fps")
     out["targets_met"] = {
-        "warm stream_w2 >= 2000 frames/s (epoch, after first batch)": [
-            warm[k] >= 2000 for k in ("stream_w2_fps", "stream_w2_after_first_fps")
+        "warm stream_w2 >= 2000 frames/s (all epochs, after first batch, from epoch 2)": [
+            warm[f"stream_w2_{k}"] >= 2000 for k in kinds if f"stream_w2_{k}" in warm
         ],
-        "warm stream_w2 >= 0.6 of the floor (epoch, after first batch)": [
-            warm[k] >= 0.6 for k in ("stream_w2_ratio", "stream_w2_after_first_ratio")
+        "warm stream_w2 >= 0.6 of the floor (all epochs, after first batch, from epoch 2)": [
+            warm[f"stream_w2_{k.replace('fps', 'ratio')}"] >= 0.6
+            for k in kinds
+            if f"stream_w2_{k}" in warm
         ],
         "preprocess L3 >= 400 frames/s": out["preprocess_fps"] >= 400,
     }

@@ -118,9 +118,13 @@ def committed_rows(ds: GraspDataset, episodes: Iterable[EpisodeRecord]) -> np.nd
 class SlabReader:
     """Reads row sets of one dataset's arrays; one instance per process (not picklable)."""
 
-    def __init__(self, ds: GraspDataset, engine: str = "auto") -> None:
+    def __init__(self, ds: GraspDataset, engine: str = "auto", threads: int | None = None) -> None:
+        """``threads``: TensorStore's decode threads (its ``data_copy_concurrency``; default
+        one per core). Several reader processes on one machine should split the cores."""
         self.ds = ds
         self.engine, self.note = pick_engine(ds.url, engine)
+        self.threads = threads
+        self._ctx: Any = None
         self._arrays: dict[tuple[str, str], Any] = {}
         self._small: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
 
@@ -131,6 +135,18 @@ class SlabReader:
             self._arrays[key] = self._open(shard, name)
         return self._arrays[key]
 
+    def _context(self) -> Any:
+        """One TensorStore context per reader: its thread pools and cache are shared by
+        every array it opens."""
+        import tensorstore as ts
+
+        if self._ctx is None:
+            spec = (
+                {} if self.threads is None else {"data_copy_concurrency": {"limit": self.threads}}
+            )
+            self._ctx = ts.Context(spec)
+        return self._ctx
+
     def _open(self, shard: str, name: str) -> Any:
         from graspsrl.datasets import schema
 
@@ -140,7 +156,7 @@ class SlabReader:
                 import tensorstore as ts
 
                 spec = {"driver": "zarr3", "kvstore": tensorstore_kvstore(self.ds.url, path)}
-                return ts.open(spec, read=True, open=True).result()
+                return ts.open(spec, read=True, open=True, context=self._context()).result()
             if self.engine == "zarrs":
                 import zarr
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import multiprocessing
 import multiprocessing.context
+import os
 from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -40,6 +41,13 @@ if TYPE_CHECKING:
     from graspsrl.datasets.reader import GraspDataset
 
 KINDS = ("frames", "transitions")
+
+UNIT_FRAMES = 64
+"""A stream's default read unit [frames], capped at a quarter of its buffer (so the buffer
+mixes at least four units). 64 L3 frames are one ~12.5 MB read: large enough that per-call
+overhead vanishes (the floor reads one ~7-frame episode per call), small enough that the
+allocator reuses its memory; 256-frame units (~50 MB, fresh pages per read) measured
+3,500-4,000 frames/s in one process against 4,100-5,300 for 64 (bench/datapath.py data)."""
 
 
 def _shared_int(value: int) -> Any:
@@ -104,6 +112,17 @@ def worker_options(workers: int) -> dict[str, Any]:
     return {"prefetch_factor": 4, "persistent_workers": True, "multiprocessing_context": "spawn"}
 
 
+def _worker_threads() -> int | None:
+    """Decode threads for a DataLoader worker's reader: the cores split between the
+    workers (each would otherwise start one per core and they would fight over them);
+    ``None`` (the engine's default) outside a worker."""
+    info = get_worker_info()
+    if info is None:
+        return None
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, (cores or 1) // info.num_workers)
+
+
 class _Source:
     """What map-style and streaming views share: the reader, reopened lazily per process."""
 
@@ -139,7 +158,7 @@ class _Source:
     @property
     def reader(self) -> SlabReader:
         if self._reader is None:
-            self._reader = SlabReader(self.ds, self.engine)
+            self._reader = SlabReader(self.ds, self.engine, threads=_worker_threads())
         return self._reader
 
     @property
@@ -227,10 +246,13 @@ class LevelStream(_Source, IterableDataset):
     """Buffered-shuffle batches of a level (see the module docstring).
 
     Each epoch: the units (runs of whole episodes of one shard, ``unit_frames`` frames or
-    one episode at least) are put in an order seeded by ``(seed, epoch)``, dealt to the
-    DataLoader workers round-robin, read one call per unit, and their items shuffled in a
-    buffer of ``buffer`` items per worker; a batch is drawn when the buffer is full, the
-    rest drained at the end (the last batch of a worker may be short unless ``drop_last``).
+    one episode at least; default :data:`UNIT_FRAMES`, at most ``buffer // 4``) are put in
+    an order seeded by ``(seed, epoch)``, dealt to the DataLoader workers round-robin, read
+    one call per unit, and their items shuffled in a buffer of ``buffer`` items per worker;
+    a batch is drawn when the buffer is full, the rest drained at the end (the last batch
+    of a worker may be short unless ``drop_last``). In a worker, the reader's decode
+    threads are the cores split between the workers, and each batch is gathered straight
+    into one shared-memory block (:class:`_Buffer`, :func:`_empty_batch`).
     Call :meth:`set_epoch` between epochs (as with ``DistributedSampler``).
     """
 
@@ -243,7 +265,7 @@ class LevelStream(_Source, IterableDataset):
         episodes: Sequence[int] | None = None,
         batch_size: int = 64,
         buffer: int = 1024,
-        unit_frames: int = 256,
+        unit_frames: int | None = None,
         seed: int = 0,
         drop_last: bool = False,
         engine: str = "auto",
@@ -251,6 +273,8 @@ class LevelStream(_Source, IterableDataset):
         self._setup(ds, level, kind, engine)
         if batch_size < 1 or buffer < batch_size:
             raise ConfigError(f"need 1 <= batch_size <= buffer, got {batch_size}, {buffer}")
+        if unit_frames is None:
+            unit_frames = max(1, min(UNIT_FRAMES, buffer // 4))
         eps = self.episodes
         chosen = sorted(range(len(eps)) if episodes is None else episodes)
         units: list[list[int]] = []
@@ -320,42 +344,91 @@ class LevelStream(_Source, IterableDataset):
         order = rng.permutation(len(self.units))  # same in every worker
         mine = [self.units[i] for i in order[wid::nw]]
         rng = np.random.default_rng([self.seed, self.epoch, wid])
-        buf: dict[str, np.ndarray] | None = None
-        n = 0
+        buf: _Buffer | None = None
         for ks in mine:
             part = self._unit(ks)
-            m = len(part["episode"])
             if buf is None:  # below `buffer` items after each draw, so a unit always fits
-                cap = self.buffer + self.unit_max
-                buf = {k: np.empty((cap, *v.shape[1:]), v.dtype) for k, v in part.items()}
-            for k, v in part.items():
-                buf[k][n : n + m] = v
-            n += m
-            while n >= self.buffer:
-                yield self._draw(buf, n, rng)
-                n -= self.batch_size
+                buf = _Buffer(part, self.buffer + self.unit_max, shared=info is not None)
+            buf.put(part)
+            while buf.n >= self.buffer:
+                yield buf.take(rng.choice(buf.n, size=self.batch_size, replace=False))
         if buf is None:
             return
-        rest = rng.permutation(n)
-        for lo in range(0, n, self.batch_size):
-            sel = rest[lo : lo + self.batch_size]
-            if self.drop_last and sel.size < self.batch_size:
+        while buf.n:
+            if self.drop_last and buf.n < self.batch_size:
                 break
-            yield {k: torch.from_numpy(v[sel]) for k, v in buf.items()}
+            take = min(self.batch_size, buf.n)
+            yield buf.take(rng.choice(buf.n, size=take, replace=False))
 
-    def _draw(
-        self, buf: dict[str, np.ndarray], n: int, rng: np.random.Generator
-    ) -> dict[str, torch.Tensor]:
-        """A batch of random buffer items; the tail refills their places (O(batch) copies)."""
-        b = self.batch_size
-        sel = rng.choice(n, size=b, replace=False)
-        out = {k: torch.from_numpy(v[sel]) for k, v in buf.items()}
-        keep = n - b
-        holes = np.sort(sel[sel < keep])
-        mask = np.ones(b, bool)
-        mask[sel[sel >= keep] - keep] = False
-        tail = keep + np.flatnonzero(mask)
-        if holes.size:
-            for v in buf.values():
-                v[holes] = v[tail]
+
+class _Buffer:
+    """A shuffle buffer of ``cap`` items that never moves an item once stored.
+
+    Items live in fixed slots; ``slots[:n]`` are the occupied ones, ``slots[n:]`` the free.
+    A unit is scattered into free slots (one copy), a batch gathered from chosen slots
+    straight into its output tensors (one copy) -- in a DataLoader worker, tensors in shared
+    memory, so handing the batch to the trainer copies nothing more (as ``default_collate``
+    does in workers). Only the small index array is compacted after a draw.
+    """
+
+    def __init__(self, like: dict[str, np.ndarray], cap: int, *, shared: bool) -> None:
+        self.arrays = {k: np.empty((cap, *v.shape[1:]), v.dtype) for k, v in like.items()}
+        self.slots = np.arange(cap, dtype=np.int64)
+        self.n = 0
+        self.shared = shared
+
+    def put(self, part: dict[str, np.ndarray]) -> None:
+        m = len(next(iter(part.values())))
+        where = self.slots[self.n : self.n + m]
+        for k, v in part.items():
+            self.arrays[k][where] = v
+        self.n += m
+
+    def take(self, pos: np.ndarray) -> dict[str, torch.Tensor]:
+        """The items at occupied positions ``pos`` (distinct, < n), which become free."""
+        ids = self.slots[pos]
+        shapes = {k: (len(ids), *v.shape[1:]) for k, v in self.arrays.items()}
+        out = _empty_batch(shapes, {k: v.dtype for k, v in self.arrays.items()}, self.shared)
+        for k, v in self.arrays.items():
+            np.take(v, ids, axis=0, out=out[k].numpy(), mode="clip")  # "raise" buffers `out`
+        # free the taken slots: move them past the occupied ones, keep the rest in [0, n-b)
+        keep = self.n - len(pos)
+        taken = np.zeros(self.n, bool)
+        taken[pos] = True
+        holes = np.flatnonzero(taken[:keep])  # taken, inside the kept range
+        movers = keep + np.flatnonzero(~taken[keep:])  # kept, past it
+        self.slots[holes], self.slots[movers] = self.slots[movers], self.slots[holes]
+        self.n = keep
         return out
+
+
+def _torch_dtype(dtype: np.dtype[Any]) -> torch.dtype:
+    return torch.from_numpy(np.empty(0, dtype)).dtype
+
+
+def _empty_batch(
+    shapes: dict[str, tuple[int, ...]], dtypes: dict[str, np.dtype[Any]], shared: bool
+) -> dict[str, torch.Tensor]:
+    """Uninitialised contiguous tensors of the given shapes and dtypes. ``shared``: all of
+    them views of *one* shared-memory block (each in its own 64-byte aligned region), so a
+    DataLoader worker's batch crosses to the trainer without a copy and with one file
+    descriptor, not one per field: measured 7.3-8.0k -> 10.2-10.9k frames/s through
+    2 workers for 64 x 196 KB batches of five fields (the descriptor hand-over is a socket
+    round trip each). ``torch.save`` of one field would save the whole block: clone first."""
+    if not shared:
+        return {k: torch.empty(shp, dtype=_torch_dtype(dtypes[k])) for k, shp in shapes.items()}
+    layout, end = {}, 0
+    for k, shp in shapes.items():
+        nbytes = int(np.prod(shp, dtype=np.int64)) * np.dtype(dtypes[k]).itemsize
+        layout[k] = end
+        end += -(-nbytes // 64) * 64
+    storage = torch.UntypedStorage._new_shared(max(end, 1))
+    out = {}
+    for k, shp in shapes.items():
+        dt = np.dtype(dtypes[k])
+        strides = [1] * len(shp)
+        for i in range(len(shp) - 2, -1, -1):
+            strides[i] = strides[i + 1] * shp[i + 1]
+        t = torch.empty(0, dtype=_torch_dtype(dt))
+        out[k] = t.set_(storage, layout[k] // dt.itemsize, shp, tuple(strides))
+    return out

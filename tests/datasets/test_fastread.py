@@ -66,13 +66,21 @@ def test_persistent_workers_follow_set_epoch(tiny_dataset: str) -> None:
     dl = loader(stream, workers=2)
     assert dl.persistent_workers
     ref = ds.torch_dataset("L3")
+    every = ref.__getitems__(list(range(len(ref))))
+    by_x = {every["x"][i].numpy().tobytes(): i for i in range(len(ref))}
     orders = {}
     for epoch in (0, 1, 2, 1):
         stream.set_epoch(epoch)
         batches = list(dl)
         x = torch.cat([b["x"] for b in batches])
         assert x.shape[0] == len(ref)
-        assert _digest(x) == _digest(ref.__getitems__(list(range(len(ref))))["x"])
+        assert _digest(x) == _digest(every["x"])
+        for b in batches:  # a worker's batch is one shared block; its fields stay paired
+            assert b["x"].is_shared() and b["x"].is_contiguous()
+            assert b["state"].untyped_storage().data_ptr() == b["x"].untyped_storage().data_ptr()
+            at = [by_x[row.numpy().tobytes()] for row in b["x"]]
+            for key in ("state", "gripper_pos", "target_pos", "episode"):
+                assert torch.equal(b[key], every[key][at]), key
         order = torch.cat([b["episode"] for b in batches])
         if epoch in orders:
             assert torch.equal(order, orders[epoch])  # the workers saw epoch 1 again
