@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -17,6 +18,23 @@ from graspsrl.errors import ConfigError
 from graspsrl.experiment import Plan, cell_states, load_experiment, plan_table
 
 PANELS = ("fig_a", "fig_b", "fig_c", "fig_d", "fig_e", "fig_f", "baselines")
+
+
+@pytest.fixture(scope="module")
+def tiny_panel_data(tmp_path_factory) -> Path:
+    """The tiny panels' shared dataset (every panel names the same one at tiny scale),
+    collected and materialized once through the experiment's own ``ensure_data``."""
+    root = tmp_path_factory.mktemp("panel-data")
+    plan = Plan(load_experiment("fig_c"), "tiny", root)
+    assert plan.data_dir() == Plan(load_experiment("fig_f"), "tiny", root).data_dir()
+    plan.ensure_data(["L0", "L1", "L2", "L3"], 2, "process", lambda line: None)
+    return root / "data"
+
+
+def _with_data(root: Path, data: Path) -> Path:
+    """An experiment root that starts with the shared dataset (a copy: runs write cards)."""
+    shutil.copytree(data, root / "data")
+    return root
 
 
 def test_every_panel_loads_with_the_papers_cells():
@@ -94,8 +112,8 @@ def test_dry_run_prices_conv_training_variants_by_their_measured_update_cost(tmp
     assert pixel_update_s("pure", "cpu", 32)[0] == pytest.approx(0.404 * 4, rel=1e-6)
 
 
-def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path):
-    root = tmp_path / "exp"
+def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path, tiny_panel_data):
+    root = _with_data(tmp_path / "exp", tiny_panel_data)
     cells = "fm_ae/L3/d4pg/frozen/s0,fm_ae/L0/d4pg/frozen/s0"
     args = [sys.executable, "-m", "graspsrl", "experiment", "run", "fig_c", "--scale", "tiny",
             "--cells", cells, "--root", str(root)]  # fmt: skip
@@ -133,11 +151,13 @@ def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path):
     assert "| fm_ae L3 d4pg frozen | 1 |" in md and "71.9%" in md and "scripted" in md
 
 
-def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parallel(tmp_path):
+def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parallel(
+    tmp_path, tiny_panel_data
+):
     """fig_f's frozen and pure cells of one seed stand on one SRL artifact: on a local Ray
     it is trained once (one done marker, written before either RL stage), then both cells
     run as parallel tasks and finish."""
-    root = tmp_path / "exp"
+    root = _with_data(tmp_path / "exp", tiny_panel_data)
     cells = "fm_ae/L3/d4pg/frozen/s0,fm_ae/L3/d4pg/pure/s0"
     argv = [sys.executable, "-m", "graspsrl", "experiment", "run", "fig_f", "--scale", "tiny",
             "--cells", cells, "--root", str(root), "--backend", "ray"]  # fmt: skip
