@@ -677,12 +677,15 @@ def report(
     plan = Plan(exp, scale, Path(root))
     groups: dict[str, list[Path]] = {}
     finals: dict[str, list[dict[str, Any]]] = {}
+    unfinished: dict[str, str] = {}
     for cell in exp.cells(scale=scale):
         c = plan.configs(cell)
         if (c.rl_dir / "metrics.jsonl").is_file():
             groups.setdefault(cell.group, []).append(c.rl_dir)
         if c.eval_file.is_file():
             finals.setdefault(cell.group, []).append(json.loads(c.eval_file.read_text()))
+        else:
+            unfinished[cell.id] = plan.state(cell)
     if not groups:
         raise ArtifactError(
             f"{exp.name} at scale {scale} has no RL run under {root}: run "
@@ -707,14 +710,16 @@ def report(
             "successes": k, "episodes": n, "success_rate": k / n if n else None,
             "ci95": [lo, hi], "paper": exp.paper.get(key),
         })  # fmt: skip
-    md = _markdown(exp, scale, rows, baselines, Path(png), root)
+    md = _markdown(exp, scale, rows, baselines, Path(png), root, unfinished)
     md_path = Path(out).with_suffix(".md")
     md_path.write_text(md)
-    return {"png": str(png), "markdown": str(md_path), "rows": rows, "baselines": baselines}
+    return {"png": str(png), "markdown": str(md_path), "rows": rows, "baselines": baselines,
+            "unfinished": unfinished}  # fmt: skip
 
 
 def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],
-              baselines: Mapping[str, float], png: Path, root: str | Path) -> str:  # fmt: skip
+              baselines: Mapping[str, float], png: Path, root: str | Path,
+              unfinished: Mapping[str, str] | None = None) -> str:  # fmt: skip
     lines = [
         f"### {exp.title} (`{exp.name}`, scale `{scale}`)",
         "",
@@ -737,6 +742,10 @@ def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],
         lines.append(f"| {r['group']} | {r['seeds']} | {rate} | {ci} | {paper} |")
     for name, value in baselines.items():
         lines.append(f"| {name} (no learning) | – | {value:.1%} | – | ~15% (text) |")
+    if unfinished:
+        states = ", ".join(f"`{cid}` ({state})" for cid, state in unfinished.items())
+        lines += ["", f"Not yet evaluated (last finished stage): {states}. Curves of RL runs "
+                  "still training are drawn as far as they go."]  # fmt: skip
     if exp.paper_ordering:
         lines += ["", f"The paper's ordering: {exp.paper_ordering}"]
     ordered = sorted((r for r in rows if r["success_rate"] is not None),

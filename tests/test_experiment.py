@@ -149,6 +149,7 @@ def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path, tiny_panel_
     assert png.stat().st_size > 10_000
     md = Path(png.with_suffix(".md")).read_text()
     assert "| fm_ae L3 d4pg frozen | 1 |" in md and "71.9%" in md and "scripted" in md
+    assert "Not yet evaluated" in md and "`fm_ae/L1/d4pg/frozen/s0` (data)" in md  # data done
 
 
 def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parallel(
