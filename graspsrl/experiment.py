@@ -232,14 +232,16 @@ def _check(exp: Experiment) -> None:
         if m.model not in (*MODELS, *BASELINE_MODELS):
             known = ", ".join((*MODELS, *BASELINE_MODELS))
             raise ConfigError(f"{exp.source}: unknown model {m.model!r}; known: {known}")
-    for values, known, what in (
+    choices: tuple[tuple[Sequence[str], Sequence[str], str], ...] = (
         (exp.levels, LEVELS, "level"),
         (exp.algos, ALGOS, "algo"),
         (exp.variants, VARIANTS, "variant"),
-    ):
+    )
+    for values, allowed, what in choices:
         for v in values:
-            if v not in known:
-                raise ConfigError(f"{exp.source}: unknown {what} {v!r}; known: {', '.join(known)}")
+            if v not in allowed:
+                names = ", ".join(allowed)
+                raise ConfigError(f"{exp.source}: unknown {what} {v!r}; known: {names}")
     for scale in exp.scales:
         if scale not in PRESETS:
             raise ConfigError(f"{exp.source}: unknown scale {scale!r}; known: {', '.join(PRESETS)}")
@@ -433,7 +435,7 @@ class Plan:
         encoder: str | Path = cell.model.model
         network = str({**self.exp.srl, **dict(self.overrides.get("srl") or {}),
                        **cell.model.srl}.get("network", "tiny"))  # fmt: skip
-        if c.srl_dir is not None:
+        if c.srl_dir is not None and c.srl is not None:
             encoder = c.srl_dir
             self.ensure_srl(cell, say)
             network = c.srl.network

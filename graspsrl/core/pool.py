@@ -159,7 +159,7 @@ class Pool:
         self.target = target
         self.payloads = list(payloads)
         self.backend = backend
-        self.ray_options = {
+        self.ray_options: dict[str, Any] = {
             "address": address,
             "cpus_per_worker": cpus_per_worker,
             "max_restarts": max_restarts,

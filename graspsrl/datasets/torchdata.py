@@ -27,8 +27,8 @@ from __future__ import annotations
 import multiprocessing
 import multiprocessing.context
 import os
-from collections.abc import Iterator, Sequence
-from typing import TYPE_CHECKING, Any
+from collections.abc import Iterator, Sequence, Sized
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch
@@ -84,10 +84,11 @@ def loader(
     if isinstance(dataset, IterableDataset):
         return DataLoader(dataset, batch_size=None, num_workers=workers, pin_memory=pin, **extra)
     gen = torch.Generator().manual_seed(seed)
+    sized = cast(Sized, dataset)  # a LevelDataset has __len__
     sampler = torch.utils.data.BatchSampler(
-        torch.utils.data.RandomSampler(dataset, generator=gen)
+        torch.utils.data.RandomSampler(sized, generator=gen)
         if shuffle
-        else torch.utils.data.SequentialSampler(dataset),
+        else torch.utils.data.SequentialSampler(sized),
         batch_size,
         drop_last=False,
     )

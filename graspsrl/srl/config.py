@@ -11,6 +11,7 @@ paper's learning rate; ``tiny`` (micro networks, 200 steps, for tests and the de
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from graspsrl.config import check_preset, require
 from graspsrl.core.levels import LEVELS as LEVELS  # re-export: one definition
@@ -116,4 +117,7 @@ def srl_config(preset: str) -> SRLConfig:
     """Preset: ``tiny`` (tests, demo), ``cpu`` (a workstation), ``paper`` (a GPU box)."""
     check_preset(preset)
     column = ("paper", "cpu", "tiny").index(preset)
-    return SRLConfig(**{k: v[column] for k, v in _PRESET_TABLE.items() if v[column] is not None})
+    values: dict[str, Any] = {
+        k: v[column] for k, v in _PRESET_TABLE.items() if v[column] is not None
+    }
+    return SRLConfig(**values)

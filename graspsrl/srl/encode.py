@@ -89,10 +89,14 @@ def encode(
 ) -> EncodeResult:
     """Write ``latents/<run id>`` for every committed frame of ``data`` (idempotent)."""
     from graspsrl.datasets.fastread import SlabReader
+    from graspsrl.datasets.reader import GraspDataset
     from graspsrl.srl.checkpoint import load_encoder, read_run_info
     from graspsrl.srl.data import open_source
 
-    ds = open_source(data)
+    src = open_source(data)
+    if not isinstance(src, GraspDataset):
+        raise DatasetError(f"srl encode needs a stored dataset, not a {type(src).__name__}")
+    ds = src
     info = read_run_info(run)
     level = info.config.level
     ds._require_level(level)
@@ -221,7 +225,7 @@ def find_latents(ds: Any, run: str | Path, level: str | None = None) -> Latents 
             except KeyError:
                 ok = False
                 break
-            if meta.get("run_id") != rid or int(meta.get("episodes", 0)) < n:
+            if meta.get("run_id") != rid or int(meta.get("episodes", 0) or 0) < n:  # type: ignore[arg-type]
                 ok = False
                 break
             if level is not None and meta.get("level") != level:
