@@ -450,7 +450,7 @@ class Plan:
                 world=c.collect.world,
                 resume=resume,
                 backend="process" if backend == "process" else "serial",
-                prefill=None if resume else prefill,
+                prefill=prefill,  # used only until the run's first checkpoint
                 network=network,
             )
             _mark(c.rl_dir, to_dict(c.rl), c.rl.seed, cell=cell.id)

@@ -99,14 +99,16 @@ def train(
     objects for evaluation). ``encoder`` may also be ``"truth"`` or ``"random"`` (the
     baselines of :mod:`graspsrl.rl.encoders`; ``network`` is the random encoder's preset).
     ``prefill`` is a dataset of scripted episodes inserted into the replay before any robot
-    acts (:mod:`graspsrl.rl.prefill`; a new run only). See the module doc for the run
+    acts (:mod:`graspsrl.rl.prefill`), unless the run resumes from a checkpoint, whose
+    replay already holds it. See the module doc for the run
     directory, resuming and the backends (``address``, ``max_restarts``: ray only).
     """
     pool_options = _pool_options(backend, address, max_restarts)
     run_dir = Path(out)
-    if prefill is not None and not (run_dir / CONFIG_FILE).is_file():
-        from graspsrl.datasets import open_dataset
+    from graspsrl.datasets import open_dataset
 
+    prefill_ds = None
+    if prefill is not None and not (run_dir / CONFIG_FILE).is_file():
         prefill_ds = open_dataset(prefill)  # a bad dataset fails before the run exists
     run = prepare_run(config, encoder, run_dir, world, resume, network)
     config = run.config
@@ -120,9 +122,13 @@ def train(
     else:
         learner, replay = new_learner(run, device)
         state = new_state(config.robots)
-        if prefill is not None and not run.has_checkpoint and run.spec is None:
+        # No checkpoint yet: a new run, or one killed before its first checkpoint (during
+        # the prefill itself), which fills the replay again from the start.
+        if prefill is not None and prefill_ds is None:
+            prefill_ds = open_dataset(prefill)
+        if prefill_ds is not None and run.spec is None:
             state["prefill"] = _prefill(replay, run, prefill_ds, run_dir)
-        elif prefill is not None:
+        elif prefill_ds is not None:
             raise ConfigError("--prefill fills a latent replay: use it with --variant frozen")
     state["learner_threads"] = torch.get_num_threads()
     driver = LearnerLoop(config, run_dir, learner, replay, state, callback)

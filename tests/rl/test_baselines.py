@@ -338,3 +338,23 @@ def test_n_step_targets_by_hand() -> None:
     same = n_step_transitions(ep, 1, g)
     for k in ep:
         np.testing.assert_array_equal(same[k], ep[k])
+
+
+def test_a_run_killed_before_its_first_checkpoint_prefills_on_resume(
+    tiny_dataset: str, tmp_path: Path
+) -> None:
+    """The run directory exists (config.json written) but no checkpoint does, as after a
+    kill during the prefill: resuming with the dataset fills the replay again, the same way
+    a new run does, and records it."""
+    from graspsrl.rl.run_dir import prepare_run
+
+    out = tmp_path / "run"
+    cfg = small_config(steps=20, warmup=16)
+    prepare_run(cfg, "truth", out, WORLD, False)  # what train() does first
+    assert (out / CONFIG_FILE).is_file() and not (out / CHECKPOINT_DIR).exists()
+    train(cfg, "truth", out, world=WORLD, backend="serial", prefill=tiny_dataset, resume=True)
+    record = json.loads((out / CONFIG_FILE).read_text())["prefill"]
+    ds = open_dataset(tiny_dataset)
+    assert record["transitions"] == sum(e.length for e in ds.episodes)
+    state = json.loads((out / CHECKPOINT_DIR / STATE_FILE).read_text())
+    assert state["prefill"]["transitions"] == record["transitions"]
