@@ -51,6 +51,13 @@ def eval_curve(run: str | Path, x: str = "steps") -> tuple[np.ndarray, np.ndarra
     return np.asarray(xs), np.asarray(rates)
 
 
+def default_window(points: int) -> int:
+    """The moving average's default window for a curve of ``points`` evaluations: a tenth
+    of it, but at least 3 (a cpu-scale run with one robot has ~10-30 evaluations, where a
+    tenth would not smooth at all), and never more than the curve."""
+    return max(1, min(points, max(3, points // 10)))
+
+
 def moving_average(values: np.ndarray, window: int) -> np.ndarray:
     """Trailing mean over ``window`` points (fewer at the start): ``(N,) -> (N,)``."""
     if len(values) == 0:
@@ -74,9 +81,9 @@ def plot_runs(
 ) -> Path:
     """Draw the runs' success curves into PNG ``out`` (960 × 600); returns its path.
 
-    ``window``: points in the moving average (default: a tenth of the longest curve,
-    >= 1). ``baseline`` draws one dashed line labelled "scripted"; ``baselines`` any number
-    of labelled ones.
+    ``window``: points in the moving average (default: :func:`default_window`).
+    ``baseline`` draws one dashed line labelled "scripted"; ``baselines`` any number of
+    labelled ones.
     """
     if not runs:
         raise ArtifactError("plot needs at least one RL run")
@@ -137,7 +144,7 @@ def plot_groups(
         raise ArtifactError(f"{out_path}: expected a .png path")
     curves = {name: mean_curve([eval_curve(r, x) for r in runs]) for name, runs in groups.items()}
     longest = max(len(c[0]) for c in curves.values())
-    window = window or max(1, longest // 10)
+    window = window or default_window(longest)
     lines = dict(baselines or {})
 
     fig, ax = plt.subplots(figsize=SIZE_INCHES, dpi=DPI)

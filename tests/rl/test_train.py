@@ -158,3 +158,12 @@ def test_cli_train_with_robot_processes_then_eval_and_plot(
     with pytest.raises(SystemExit) as exit_info:
         main(["rl", "eval", str(tmp_path / "missing")])
     assert exit_info.value.code == 2
+
+
+def test_default_smoothing_window_smooths_short_curves() -> None:
+    """A tenth of the curve, at least 3 points, never more than the curve."""
+    from graspsrl.rl.plot import default_window, moving_average
+
+    assert [default_window(n) for n in (1, 2, 11, 30, 100, 400)] == [1, 2, 3, 3, 10, 40]
+    smooth = moving_average(np.array([0.0, 0.3, 0.0, 0.3]), default_window(4))
+    np.testing.assert_allclose(smooth, [0.0, 0.15, 0.1, 0.2])
