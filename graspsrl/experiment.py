@@ -693,11 +693,14 @@ def report(
             f"{exp.name} at scale {scale} has no RL run under {root}: run "
             f"`graspsrl experiment run {exp.name} --scale {scale}` first"
         )
-    baselines = {}
+    baselines: dict[str, float] = {}
+    baseline_ci: dict[str, list[float]] = {}
     for policy in ("scripted", "scripted-clean"):
         path = plan.baseline_file(policy)
         if path.is_file():
-            baselines[policy] = float(json.loads(path.read_text())["success_rate"])
+            got = json.loads(path.read_text())
+            baselines[policy] = float(got["success_rate"])
+            baseline_ci[policy] = [float(x) for x in got.get("ci95", [])]
     png = plot_groups(groups, out, baselines=baselines, window=window,
                       title=f"{exp.title} — scale {scale}")  # fmt: skip
     rows = []
@@ -707,21 +710,38 @@ def report(
         n = sum(int(e["episodes"]) for e in evals)
         lo, hi = wilson_interval(k, n) if n else (float("nan"), float("nan"))
         key = "/".join(group.split(" ")[:4])
+        target = sum(round(float(e["target_success_rate"]) * int(e["episodes"])) for e in evals)
+        anyobj = sum(round(float(e["any_success_rate"]) * int(e["episodes"])) for e in evals)
+        rule = "any object" if any(_any_object_run(r) for r in groups[group]) else "target"
         rows.append({
             "group": group, "seeds": len(groups[group]), "evaluated": len(evals),
             "successes": k, "episodes": n, "success_rate": k / n if n else None,
-            "ci95": [lo, hi], "paper": exp.paper.get(key),
+            "ci95": [lo, hi], "paper": exp.paper.get(key), "rule": rule,
+            "target_success_rate": target / n if n else None,
+            "any_success_rate": anyobj / n if n else None,
         })  # fmt: skip
-    md = _markdown(exp, scale, rows, baselines, Path(png), root, unfinished)
+    md = _markdown(exp, scale, rows, baselines, Path(png), root, unfinished, baseline_ci)
     md_path = Path(out).with_suffix(".md")
     md_path.write_text(md)
     return {"png": str(png), "markdown": str(md_path), "rows": rows, "baselines": baselines,
             "unfinished": unfinished}  # fmt: skip
 
 
+def _any_object_run(run_dir: Path) -> bool:
+    """Whether an RL run trained (and is scored) on any-object success: L0's rule."""
+    try:
+        meta = json.loads((run_dir / "config.json").read_text())
+    except (OSError, ValueError):
+        return False
+    rl = dict(meta.get("rl") or {})
+    explicit = rl.get("any_object_success")
+    return bool(explicit) if explicit is not None else rl.get("level") == "L0"
+
+
 def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],
               baselines: Mapping[str, float], png: Path, root: str | Path,
-              unfinished: Mapping[str, str] | None = None) -> str:  # fmt: skip
+              unfinished: Mapping[str, str] | None = None,
+              baseline_ci: Mapping[str, Sequence[float]] | None = None) -> str:  # fmt: skip
     lines = [
         f"### {exp.title} (`{exp.name}`, scale `{scale}`)",
         "",
@@ -730,8 +750,9 @@ def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],
         f"Reproduce: `graspsrl experiment run {exp.name} --scale {scale} --root {root}` then "
         f"`graspsrl experiment report {exp.name} --scale {scale} --root {root} --out {png}`.",
         "",
-        "| cell | seeds | final success (paired test bins, pooled over seeds) | 95% CI | paper |",
-        "|---|---|---|---|---|",
+        "| cell | seeds | final success (paired test bins, pooled over seeds) | 95% CI "
+        "| success rule | target / any object | paper |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         rate = (
@@ -740,10 +761,20 @@ def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],
             else f"{r['success_rate']:.1%} ({r['successes']}/{r['episodes']})"
         )
         ci = "–" if r["success_rate"] is None else f"[{r['ci95'][0]:.1%}, {r['ci95'][1]:.1%}]"
+        both = (
+            "–"
+            if r.get("target_success_rate") is None
+            else f"{r['target_success_rate']:.0%} / {r['any_success_rate']:.0%}"
+        )
         paper = "–" if r["paper"] is None else f"{r['paper']:.1%}"
-        lines.append(f"| {r['group']} | {r['seeds']} | {rate} | {ci} | {paper} |")
+        rule = r.get("rule", "target")
+        lines.append(f"| {r['group']} | {r['seeds']} | {rate} | {ci} | {rule} | {both} | {paper} |")
     for name, value in baselines.items():
-        lines.append(f"| {name} (no learning) | – | {value:.1%} | – | ~15% (text) |")
+        got = list((baseline_ci or {}).get(name, []))
+        ci = f"[{got[0]:.1%}, {got[1]:.1%}]" if len(got) == 2 else "–"
+        lines.append(
+            f"| {name} (no learning) | – | {value:.1%} | {ci} | target | – | ~15% (text) |"
+        )
     if unfinished:
         states = ", ".join(f"`{cid}` ({state})" for cid, state in unfinished.items())
         lines += ["", f"Not yet evaluated (last finished stage): {states}. Curves of RL runs "
