@@ -729,13 +729,11 @@ def report(
 
 def _any_object_run(run_dir: Path) -> bool:
     """Whether an RL run trained (and is scored) on any-object success: L0's rule."""
-    try:
-        meta = json.loads((run_dir / "config.json").read_text())
-    except (OSError, ValueError):
-        return False
-    rl = dict(meta.get("rl") or {})
-    explicit = rl.get("any_object_success")
-    return bool(explicit) if explicit is not None else rl.get("level") == "L0"
+    from graspsrl.config import from_dict
+    from graspsrl.rl.config import RLConfig, success_rule
+    from graspsrl.rl.run_dir import read_run_config
+
+    return success_rule(from_dict(RLConfig, read_run_config(run_dir)["rl"]))
 
 
 def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],
