@@ -21,15 +21,21 @@ SRL_STEPS="${SRL_STEPS:-3000}"
 SRL_NETWORK="${SRL_NETWORK:-tiny}"
 RL_STEPS="${RL_STEPS:-6000}"
 EVAL_EPISODES="${EVAL_EPISODES:-100}"
+# COLLECT_CONFIG=file: a `collect --config` file whose `world:` section changes the world (round 5:
+# scripts/world_grip12.yaml); the RL runs get the same world (`rl train --world`).
+COLLECT_CONFIG="${COLLECT_CONFIG:-}"
+WORLD_ARGS=()
+[[ -n "$COLLECT_CONFIG" ]] && WORLD_ARGS=(--config "$COLLECT_CONFIG")
 mkdir -p "$OUT"
 export OMP_NUM_THREADS=1
 
 stage() { [[ "$STAGE" == all || "$STAGE" == "$1" ]]; }
 
 if stage data; then
-  graspsrl collect "$OUT/data" --preset cpu --episodes "$EPISODES" --workers 2 --seed 0 --resume
-  graspsrl collect "$OUT/test" --preset cpu --split test --episodes "$TEST_EPISODES" --workers 2 \
-    --seed 1 --resume
+  graspsrl collect "$OUT/data" --preset cpu "${WORLD_ARGS[@]}" --episodes "$EPISODES" --workers 2 \
+    --seed 0 --resume
+  graspsrl collect "$OUT/test" --preset cpu "${WORLD_ARGS[@]}" --split test \
+    --episodes "$TEST_EPISODES" --workers 2 --seed 1 --resume
   graspsrl preprocess "$OUT/data" --levels L0,L3 --workers 2
   graspsrl preprocess "$OUT/test" --levels L0,L3 --workers 2
   graspsrl inspect "$OUT/data" --json > "$OUT/data.json"
@@ -117,7 +123,9 @@ rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
       sleep 10
     done
   fi
-  graspsrl rl train --encoder "$encoder" --level "$level" --algo d4pg --out "$OUT/$name" \
+  local world=()
+  [[ -n "$COLLECT_CONFIG" ]] && world=(--world "$COLLECT_CONFIG")
+  graspsrl rl train --encoder "$encoder" --level "$level" --algo d4pg --out "$OUT/$name" "${world[@]}" \
     --preset cpu --config "$config" --robots 1 --backend serial --learner-threads 1 \
     --prefill "$OUT/data" --seed "$seed" --steps "$RL_STEPS" --resume "$@" \
     > "$OUT/$name.log" 2>&1
@@ -152,22 +160,29 @@ if stage srl || stage rl; then
     "rl_job fm_ae6k_bc_L3_s0 $OUT/srl_fm_ae_L3_6k L3 0"
     "rl_job fm_ae6k_bc_L3_s1 $OUT/srl_fm_ae_L3_6k L3 1"
   )
+  # JOBS_FILE=path replaces the list above with its lines (round 5: scripts/learning_round5.jobs).
+  if [[ -n "${JOBS_FILE:-}" ]]; then mapfile -t jobs < <(grep -Ev '^\s*(#|$)' "$JOBS_FILE"); fi
   export -f srl_job srl6k_job rl_job
-  export OUT SRL_STEPS RL_STEPS
+  export OUT SRL_STEPS RL_STEPS COLLECT_CONFIG
   # SKIP="regex" leaves out jobs already running elsewhere (e.g. SKIP="srl_job L3").
   printf '%s\n' "${jobs[@]}" | grep -Ev "^(${SKIP:-__none__})\$" | xargs -P 2 -I{} bash -c '{}'
 fi
 
 if stage eval; then
-  for name in truth2_s0 truth2_s1 fm_ae2_L3_s0 fm_ae2_L3_s1 fm_ae2_L0_s0 random2_L3_s0 truth2_n5_s0 \
+  # EVAL_RUNS="a b" evaluates those runs instead of the list below; the scripted policies are
+  # evaluated through the first run of the list, on the same bins.
+  names="${EVAL_RUNS:-truth2_s0 truth2_s1 fm_ae2_L3_s0 fm_ae2_L3_s1 fm_ae2_L0_s0 random2_L3_s0 truth2_n5_s0 \
     truth_bc_s0 truth_bc_s1 truth_bc_n5_s0 fm_ae_bc_L3_s0 fm_ae_bc_L3_s1 fm_ae_bc_L0_s0 random_bc_L3_s0 \
-    truth_bc02_s0 fm_ae_bc02_L3_s0 fm_ae6k_bc_L3_s0 fm_ae6k_bc_L3_s1; do
+    truth_bc02_s0 fm_ae_bc02_L3_s0 fm_ae6k_bc_L3_s0 fm_ae6k_bc_L3_s1}"
+  ref=""
+  for name in $names; do
     [[ -d "$OUT/$name" ]] || continue
+    ref="${ref:-$name}"
     [[ -f "$OUT/$name/eval_actor.json" ]] || graspsrl rl eval "$OUT/$name" \
       --episodes "$EVAL_EPISODES" --seed 7 --json > "$OUT/$name/eval_actor.json"
   done
   for policy in scripted scripted-clean; do  # the same 100 bins (paired by seed 7)
-    [[ -f "$OUT/eval_$policy.json" ]] || graspsrl rl eval "$OUT/truth2_s0" --policy "$policy" \
+    [[ -z "$ref" || -f "$OUT/eval_$policy.json" ]] || graspsrl rl eval "$OUT/$ref" --policy "$policy" \
       --episodes "$EVAL_EPISODES" --seed 7 --json > "$OUT/eval_$policy.json"
   done
 fi

@@ -58,6 +58,12 @@ def train_cmd(
     ),
     device: str = typer.Option(None, "--device", help="Learner device: auto, cpu, cuda[:N]."),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
+    world: Path = typer.Option(
+        None,
+        "--world",
+        help="YAML/JSON file overriding the preset's world (its fields, or a `world:` section "
+        "as `collect --config` takes): the world a --prefill dataset was collected in.",
+    ),
     backend: str = typer.Option("process", "--backend", help="process, serial or ray."),
     address: str = typer.Option(
         None, "--address", help="With --backend ray: auto or ray://HOST:PORT (default: local)."
@@ -75,6 +81,7 @@ def train_cmd(
     Evaluations go to RUN/metrics.jsonl.
     """
     from graspsrl.collect import world_config
+    from graspsrl.collect.config import world_from_file
     from graspsrl.config import resolve
     from graspsrl.rl import rl_config
     from graspsrl.rl.train import TrainProgress, train
@@ -115,7 +122,7 @@ def train_cmd(
             cfg,
             encoder,
             out,
-            world=world_config(preset),
+            world=world_config(preset) if world is None else world_from_file(preset, world),
             resume=resume,
             backend=backend,
             address=address,

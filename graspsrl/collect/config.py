@@ -15,6 +15,7 @@ same in both; ``bench/env_step.py`` times the two side by side.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 from graspsrl.config import check_preset, require
@@ -142,3 +143,20 @@ def world_config(preset: str = "paper", legacy: bool = False) -> WorldConfig:
 def legacy_world(cfg: WorldConfig) -> WorldConfig:
     """``cfg`` with the legacy simulation settings (:data:`LEGACY`): the old, slower world."""
     return replace(cfg, **LEGACY)
+
+
+def world_from_file(preset: str, path: str | Path) -> WorldConfig:
+    """The world of ``preset`` overridden by a YAML/JSON file (e.g. ``rl train --world``).
+
+    The file holds :class:`WorldConfig` fields, or a ``world:`` section beside other keys (the
+    shape ``graspsrl collect --config`` takes), so the file a dataset was collected with gives
+    the same world to a run that prefills from it. Unknown fields are a ConfigError.
+    """
+    from graspsrl.config import load_file
+    from graspsrl.config import replace as replace_config
+
+    data = load_file(path)
+    section = data.get("world")
+    if isinstance(section, dict):
+        data = section
+    return replace_config(world_config(preset), data)

@@ -72,7 +72,7 @@ def check_world(
         if theirs.get(key) != ours[key]:
             raise DatasetError(
                 f"--prefill {url} was collected in another world: {key} = {theirs.get(key)!r}, "
-                f"the run's is {ours[key]!r}"
+                f"the run's is {ours[key]!r} (give the run that world with --world FILE)"
             )
     if dataset_world.get("split", "train") != "train":
         raise DatasetError(

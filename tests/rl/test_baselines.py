@@ -221,6 +221,45 @@ def test_prefill_refuses_another_world_and_missing_level(tiny_dataset: str) -> N
         next(prefill_episodes(ds, desc, "L9", WORLD, any_object=False))
 
 
+def test_world_file_overrides_the_preset_flat_or_as_a_collect_section(tmp_path: Path) -> None:
+    from graspsrl.collect.config import world_from_file
+
+    flat = tmp_path / "world.yaml"
+    flat.write_text("gripper_force: 12\nfinger_friction: 0.7\n")
+    section = tmp_path / "collect.yaml"
+    section.write_text("episodes: 5\nworld:\n  gripper_force: 12.0\n  finger_friction: 0.7\n")
+    for path in (flat, section):
+        w = world_from_file("tiny", path)
+        assert (w.gripper_force, w.finger_friction) == (12.0, 0.7)
+        assert (w.width, w.renderer) == (WORLD.width, WORLD.renderer)  # the rest is the preset's
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("grip: 3\n")
+    with pytest.raises(ConfigError, match="unknown config key 'grip'"):
+        world_from_file("tiny", bad)
+
+
+def test_cli_train_takes_its_world_from_a_file_and_refuses_a_prefill_of_another(
+    tiny_dataset: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from graspsrl.cli.main import main
+
+    world = tmp_path / "world.yaml"
+    world.write_text("gripper_force: 12.0\n")
+    base = ["rl", "train", "--encoder", "truth", "--level", "L3", "--world", str(world)]
+    with pytest.raises(SystemExit) as exit_info:  # the dataset's gripper is the preset's 8 N
+        main([*base, "--out", str(tmp_path / "refused"), "--prefill", tiny_dataset])
+    assert exit_info.value.code != 0
+    err = capsys.readouterr().err
+    assert "gripper_force = 8.0" in err and "--world" in err and "Traceback" not in err
+    config = tmp_path / "rl.json"
+    config.write_text(json.dumps({"warmup": 8, "eval_every_attempts": 50, "log_every": 2}))
+    run = tmp_path / "run"
+    main([*base, "--out", str(run), "--steps", "2", "--robots", "1", "--backend", "serial",
+          "--config", str(config)])  # fmt: skip
+    saved = json.loads((run / CONFIG_FILE).read_text())["world"]
+    assert saved["gripper_force"] == 12.0 and saved["finger_friction"] == WORLD.finger_friction
+
+
 def test_prefill_encodes_levels_like_the_robot(tiny_dataset: str, encoder_run: Path) -> None:
     from graspsrl.srl import load_encoder
 
