@@ -15,6 +15,8 @@ own rule (any-object for a run on L0).
 from __future__ import annotations
 
 import dataclasses
+import os
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -31,6 +33,7 @@ from graspsrl.collect import (
 )
 from graspsrl.collect.scripted import NOISE_STD
 from graspsrl.config import from_dict, require
+from graspsrl.core.files import recover_swap, swap_dir
 from graspsrl.datasets.recorder import EpisodeRecorder
 from graspsrl.datasets.writer import ShardWriter, create_dataset
 from graspsrl.rl.actors import play_episode
@@ -86,6 +89,14 @@ class EvalResult:
 
 
 RECORDING_DIR = "episodes"
+
+
+def recording_dir(run: str | Path, policy: str = "actor") -> Path:
+    """Where ``rl eval`` records ``policy``'s episodes: ``RUN/episodes`` for the actor (what
+    ``graspsrl export lerobot RUN`` and ``graspsrl view`` read), ``RUN/episodes-<policy>`` for
+    a scripted one, so evaluating the scripts beside an actor never replaces its recording."""
+    name = RECORDING_DIR if policy == "actor" else f"{RECORDING_DIR}-{policy}"
+    return Path(run) / name
 
 
 def _recording(
@@ -216,9 +227,11 @@ def evaluate(
     """Play ``episodes`` test episodes of ``policy`` in the world of RL run ``run``.
 
     With ``record`` the episodes (frames, masks, actions, rewards, truth) are written as a
-    graspsrl dataset at ``RUN/episodes`` (replacing an earlier recording), which
-    ``graspsrl export lerobot RUN`` and ``graspsrl view`` read. See the module doc for
-    ``paired``.
+    graspsrl dataset at :func:`recording_dir` (``RUN/episodes`` for the actor, which
+    ``graspsrl export lerobot RUN`` and ``graspsrl view`` read). It is staged in a directory of
+    its own and replaces the earlier recording of that policy only once every episode is in:
+    an evaluation that is killed, fails, or runs beside another leaves the last complete
+    recording as it was. See the module doc for ``paired``.
     """
     from graspsrl.rl.actors import load_acting
 
@@ -239,18 +252,27 @@ def evaluate(
     else:
         act, observe = scripted_acting(policy, seed)  # type: ignore[assignment]
     config = {"source": "rl eval", "run": str(run), "policy": policy, "learner_step": learner_step}
-    out = play_policy(
-        world,
-        act,
-        observe,  # type: ignore[arg-type]
-        episodes=episodes,
-        seed=seed,
-        paired=paired,
-        record_to=Path(run) / RECORDING_DIR if record else None,
-        record_config=config,
-        timings=timings,
-        on_episode=on_episode,
-    )
+    final = recording_dir(run, policy)
+    recover_swap(final)  # a swap was killed between its renames: the previous one is whole
+    staged = final.with_name(f".{final.name}.{os.getpid()}.tmp") if record else None
+    try:
+        out = play_policy(
+            world,
+            act,
+            observe,  # type: ignore[arg-type]
+            episodes=episodes,
+            seed=seed,
+            paired=paired,
+            record_to=staged,
+            record_config=config,
+            timings=timings,
+            on_episode=on_episode,
+        )
+        if staged is not None:
+            swap_dir(staged, final)
+    finally:
+        if staged is not None:
+            shutil.rmtree(staged, ignore_errors=True)
     return EvalResult(
         policy,
         learner_step,

@@ -24,7 +24,7 @@ from graspsrl.rl.encoders import (
     random_encoder,
     truth_state,
 )
-from graspsrl.rl.evaluate import episode_seed, evaluate
+from graspsrl.rl.evaluate import episode_seed, evaluate, recording_dir
 from graspsrl.rl.prefill import any_object_rewards, check_world, prefill_episodes
 from graspsrl.rl.train import CHECKPOINT_DIR, CONFIG_FILE, REPLAY_DIR, STATE_FILE, train
 
@@ -202,13 +202,26 @@ def test_paired_evaluation_gives_every_policy_the_same_bins(encoder_run: Path, t
     firsts = []
     for policy in ("actor", "scripted", "scripted-clean"):
         evaluate(out, episodes=2, seed=11, policy=policy)
-        ds = open_dataset(out / "episodes")
+        ds = open_dataset(recording_dir(out, policy))
+        assert ds.config["policy"] == policy
         assert [e.seed for e in ds.episodes] == [episode_seed(11, 0), episode_seed(11, 1)]
         firsts.append([ds.frame(e.start)["rgb"] for e in ds.episodes])
     for other in firsts[1:]:
         for a, b in zip(firsts[0], other, strict=True):
             np.testing.assert_array_equal(a, b)  # the same bin before the first action
     assert episode_seed(11, 0) != episode_seed(11, 1) != episode_seed(12, 1)
+    # the scripts' evaluations left the actor's recording (what export and view read) alone
+    assert open_dataset(out / "episodes").config["policy"] == "actor"
+
+    def killed(index: int, success: bool) -> None:
+        if index == 1:
+            raise KeyboardInterrupt  # a Ctrl-C after the first episode of a second evaluation
+
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(out, episodes=3, seed=5, policy="actor", on_episode=killed)
+    ds = open_dataset(out / "episodes")  # still the complete recording of seed 11
+    assert [e.seed for e in ds.episodes] == [episode_seed(11, 0), episode_seed(11, 1)]
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
 
 
 def test_prefill_refuses_another_world_and_missing_level(tiny_dataset: str) -> None:
