@@ -54,6 +54,16 @@ PLANNED = ("offset_retry", "slow_lift", "retry_slow_lift")
 LIFT_STEPS = [8]  # --lift-steps
 
 
+def outcome_of(info: dict, held_after_close: int) -> str:
+    """The episode's class (see :func:`play`) from its last ``info`` and what the pads held
+    right after the (last) close."""
+    if info["success"]:
+        return "success"
+    if held_after_close < 0:
+        return "empty_close"
+    return "target_lost" if held_after_close == int(info["target_id"]) else "other_object"
+
+
 def play(env: ClutterGraspEnv, mode: str, seed: int, k: int) -> tuple[bool, bool, str, int]:
     """(target success, whether a second grasp ran, outcome, steps) of paired episode ``k``.
 
@@ -83,15 +93,7 @@ def play(env: ClutterGraspEnv, mode: str, seed: int, k: int) -> tuple[bool, bool
             action[3] = np.clip(yaw / WORKSPACE.yaw_range, -1.0, 1.0)
         obs, _, term, trunc, info = env.step(action)
         done = term or trunc
-    if info["success"]:
-        outcome = "success"
-    elif held_after_close < 0:
-        outcome = "empty_close"
-    elif held_after_close == int(info["target_id"]):
-        outcome = "target_lost"
-    else:
-        outcome = "other_object"
-    return bool(info["success"]), offset > 0, outcome, int(info["step"])
+    return bool(info["success"]), offset > 0, outcome_of(info, held_after_close), int(info["step"])
 
 
 def _play_planned(  # noqa: C901 (one straight sequence of grasp phases)
@@ -142,15 +144,7 @@ def _play_planned(  # noqa: C901 (one straight sequence of grasp phases)
         run(hold + [act(xy, float(z), False, i == last) for i, z in enumerate(lift)])
     while not done:  # the env ends the episode at T at the latest
         run([act(xy, float(plan[-1, 2]), False, True)])
-    if info["success"]:
-        outcome = "success"
-    elif held_after_close < 0:
-        outcome = "empty_close"
-    elif held_after_close == int(info["target_id"]):
-        outcome = "target_lost"
-    else:
-        outcome = "other_object"
-    return bool(info["success"]), retried, outcome, int(info["step"])
+    return bool(info["success"]), retried, outcome_of(info, held_after_close), int(info["step"])
 
 
 def main() -> None:
