@@ -8,12 +8,17 @@ success (Wilson 95 %) in four equal-width bins of ``cos 2Δ``, and the rate acro
 (``cos 2Δ < 0``) against along. The script draws its yaw uniformly, independent of the
 state, so these bins are a randomized comparison: their difference is the most a policy
 that only chooses the yaw (from the truth state) can gain over the script in this world.
+
+A second randomized comparison: the script's first lift after the close goes to a random
+height (the lowest of two uniform draws), so success by quartile of that height says
+whether a slower start of the lift keeps more targets.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 
 import numpy as np
 
@@ -22,13 +27,14 @@ from graspsrl.datasets.reader import open_dataset
 from graspsrl.rl.encoders import truth_state
 
 
-def close_alignment(ds_url: str) -> tuple[np.ndarray, np.ndarray, int]:
+def close_alignment(ds_url: str) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
     """``(cos 2Δ at each episode's first close (E,), success (E,) bool, episodes that ended
-    before any close)``; those last are left out of the first two (the script never ends an
-    episode before its close, so they ended in a collision of the robot with the bin)."""
+    before any close, first lift height (E,) in action units, NaN where the episode ended at
+    the close)``; episodes that ended before a close are left out of the arrays (the script
+    never ends an episode before its close, so they ended in a collision with the bin)."""
     ds = open_dataset(ds_url)
     names = ["state", "action", "truth/gripper_pose", "truth/target_pose"]
-    c2, ok, early = [], [], 0
+    c2, ok, early, lift = [], [], 0, []
     for k, ep in enumerate(ds.episodes):
         a = ds.episode_arrays(k, names)
         closing = np.flatnonzero((a["action"][:-1, 4] <= 0) & (a["state"][:-1, 0] > 0.5))
@@ -39,7 +45,8 @@ def close_alignment(ds_url: str) -> tuple[np.ndarray, np.ndarray, int]:
         s = truth_state(a["truth/gripper_pose"][t], a["truth/target_pose"][t], 1.0)
         c2.append(float(s[4]))
         ok.append(bool(ep.success))
-    return np.asarray(c2), np.asarray(ok), early
+        lift.append(float(a["action"][t + 1, 2]) if t + 1 < ep.length else math.nan)
+    return np.asarray(c2), np.asarray(ok), early, np.asarray(lift)
 
 
 def rate(ok: np.ndarray) -> dict[str, object]:
@@ -53,7 +60,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dataset")
     args = ap.parse_args()
-    c2, ok, early = close_alignment(args.dataset)
+    c2, ok, early, lift = close_alignment(args.dataset)
+    has_lift = ~np.isnan(lift)
+    q = np.quantile(lift[has_lift], [0.0, 0.25, 0.5, 0.75, 1.0])
+    lift_bin = np.clip(np.digitize(lift, q[1:-1]), 0, 3)
     edges = np.linspace(-1.0, 1.0, 5)
     which = np.clip(np.digitize(c2, edges[1:-1]), 0, 3)
     out = {
@@ -66,6 +76,10 @@ def main() -> None:
         },
         "across (cos 2Δ < 0)": rate(ok[c2 < 0]),
         "along (cos 2Δ ≥ 0)": rate(ok[c2 >= 0]),
+        "by_first_lift_height": {
+            f"[{q[b]:+.2f}, {q[b + 1]:+.2f}]": rate(ok[has_lift & (lift_bin == b)])
+            for b in range(4)
+        },
     }
     print(json.dumps(out, ensure_ascii=False))
 
