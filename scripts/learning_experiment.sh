@@ -83,6 +83,10 @@ YAML
   # alpha / mean|Q| with alpha = 2.5; with |Q| ~ 0.3-0.5 here that is a BC weight of ~0.1-0.2
   # relative to Q, where round 3's bc_weight 1 anchored the actor on the script.
   sed 's/^bc_weight: 1.0$/bc_weight: 0.2/' "$OUT/rl_bc.yaml" > "$OUT/rl_bc02.yaml"
+  # Round 6: bc_weight 10. At bc_weight 1 the truth actor places the gripper 2.3 cm (median)
+  # from the target, where the script's mean action is on it: ||pi - a||^2 at 2 cm is
+  # ~0.01 in action units, too weak against the critic's gradient to pin the placement.
+  sed 's/^bc_weight: 1.0$/bc_weight: 10.0/' "$OUT/rl_bc.yaml" > "$OUT/rl_bc10.yaml"
 }
 
 srl_job() {  # LEVEL: FM+AE on the train dataset, then its probes on the test objects
@@ -117,6 +121,7 @@ rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
   local config="$OUT/rl.yaml"
   [[ "$name" == *_bc_* ]] && config="$OUT/rl_bc.yaml"
   [[ "$name" == *_bc02_* ]] && config="$OUT/rl_bc02.yaml"
+  [[ "$name" == *_bc10_* ]] && config="$OUT/rl_bc10.yaml"
   if [[ "$encoder" == "$OUT"/srl_* ]]; then
     while [[ ! -f "$encoder.done" ]]; do  # its encoder is still training
       [[ -f "$encoder.failed" ]] && { echo "skip $name: $encoder failed" >&2; return 1; }

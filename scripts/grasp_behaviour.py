@@ -1,0 +1,74 @@
+"""How a policy grasps, from its recorded episodes: `grasp_behaviour.py DATASET [DATASET ...]`.
+
+Reads any graspsrl dataset: a collected one, or the recording ``rl eval`` leaves in
+``RUN/episodes`` (the actor) and ``RUN/episodes-<policy>`` (a script), truth vectors only.
+For each episode's first close (the first ``action[4] <= 0.5`` with the gripper open) it
+takes the frame right after the close and prints one JSON line per dataset:
+
+- ``closes``: the share of episodes that reach a close (the rest ended earlier: a collision
+  with the bin, or the policy's own termination);
+- ``close_height_cm``: median tool-point height above the bin floor at the close (table
+  level is 3.5 cm);
+- ``xy_to_target_cm``: median and 90th percentile of the horizontal distance between the
+  tool point at the close and the target's position one frame earlier;
+- ``held_after_close``: the share of closes after which the pads hold a body;
+- ``success`` and ``success_given_held`` (target success).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from graspsrl.collect.world import FLOOR_Z
+from graspsrl.datasets.reader import open_dataset
+
+NAMES = ["state", "action", "truth/gripper_pose", "truth/target_pose", "truth/held_id"]
+
+
+def behaviour(url: str) -> dict[str, object]:
+    """The figures of the module doc for one dataset."""
+    ds = open_dataset(url)
+    closes, height, dxy, held, ok = 0, [], [], [], []
+    for k, ep in enumerate(ds.episodes):
+        a = ds.episode_arrays(k, NAMES)
+        c = np.flatnonzero((a["action"][:-1, 4] <= 0.5) & (a["state"][:-1, 0] > 0.5))
+        if len(c):
+            t = int(c[0])
+            closes += 1
+            grip = a["truth/gripper_pose"][t + 1]
+            height.append((grip[2] - FLOOR_Z) * 100)
+            dxy.append(float(np.linalg.norm(grip[:2] - a["truth/target_pose"][t, :2])) * 100)
+            held.append(bool(a["truth/held_id"][t + 1] >= 0))
+            ok.append(bool(ep.success))
+    n = len(ds.episodes)
+    wins = sum(1 for ep in ds.episodes if ep.success)
+    held_ok = [s for s, h in zip(ok, held, strict=True) if h]
+    return {
+        "dataset": url,
+        "episodes": n,
+        "closes": round(closes / n, 3),
+        "close_height_cm": round(float(np.median(height)), 2) if height else None,
+        "xy_to_target_cm": [
+            round(float(np.median(dxy)), 2),
+            round(float(np.percentile(dxy, 90)), 2),
+        ]
+        if dxy
+        else None,
+        "held_after_close": round(float(np.mean(held)), 3) if held else None,
+        "success": round(wins / n, 3),
+        "success_given_held": round(float(np.mean(held_ok)), 3) if held_ok else None,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("datasets", nargs="+")
+    for url in ap.parse_args().datasets:
+        print(json.dumps(behaviour(url)))
+
+
+if __name__ == "__main__":
+    main()
