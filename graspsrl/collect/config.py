@@ -71,6 +71,11 @@ class WorldConfig:
     """Force of each finger's position motor [N] (a weak gripper: see ``world``'s calibration)."""
     finger_friction: float = 0.4
     """Lateral friction of the (hard) finger pads; pybullet multiplies it by the object's 1.0."""
+    object_scale: float = 1.0
+    """Uniform scale of every object (pybullet's ``globalScaling``; 1.0 = the ``random_urdfs``
+    as shipped, whose tumbled boxes span ~12–16 cm against the pads' 8.5 cm stroke). Masses
+    stay as the URDFs give them. Not one of the paper's settings: a world variant for
+    studying which grasps a policy can choose (``docs/results.md``, round 6)."""
     split_seed: int = 0
     """Seed of the permutation of the 1000 ``random_urdfs`` that makes the object split."""
     num_train_objects: int = 200
@@ -111,6 +116,10 @@ class WorldConfig:
         require(self.gripper_force > 0, f"gripper_force must be > 0 N, got {self.gripper_force}")
         require(
             self.finger_friction > 0, f"finger_friction must be > 0, got {self.finger_friction}"
+        )
+        require(
+            0.3 <= self.object_scale <= 2.0,
+            f"object_scale must be in 0.3..2.0, got {self.object_scale}",
         )
         require(
             self.num_train_objects >= 1 and self.num_test_objects >= 1,

@@ -220,7 +220,9 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         self._objects = []
         while not self._objects:  # (all of a drop bouncing out of the bin is rare but possible)
             chosen = self.np_random.choice(len(names), size=self.config.num_objects, replace=False)
-            self._objects = world.spawn_objects(c, [names[int(i)] for i in chosen], self.np_random)
+            self._objects = world.spawn_objects(
+                c, [names[int(i)] for i in chosen], self.np_random, self.config.object_scale
+            )
         self._go_home()
 
     @staticmethod

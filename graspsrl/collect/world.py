@@ -224,9 +224,12 @@ SETTLE_SUBSTEPS = 120
 """Substeps after the last batch so the pile comes to rest."""
 
 
-def spawn_objects(client: int, names: list[str], rng: np.random.Generator) -> list[int]:
+def spawn_objects(
+    client: int, names: list[str], rng: np.random.Generator, scale: float = 1.0
+) -> list[int]:
     """Drop ``names`` into the bin in batches at random poses; returns the body ids that stayed in.
 
+    ``scale`` is pybullet's ``globalScaling`` of each URDF (``WorldConfig.object_scale``).
     Objects that bounce out of the bin are removed again.
     """
     ids: list[int] = []
@@ -238,7 +241,11 @@ def spawn_objects(client: int, names: list[str], rng: np.random.Generator) -> li
             y = BIN_CENTER[1] + rng.uniform(-half, half)
             z = FLOOR_Z + 0.15 + 0.07 * k
             quat = _random_quaternion(rng)
-            ids.append(p.loadURDF(object_urdf(name), (x, y, z), quat, physicsClientId=client))
+            ids.append(
+                p.loadURDF(
+                    object_urdf(name), (x, y, z), quat, globalScaling=scale, physicsClientId=client
+                )
+            )
         for _ in range(DROP_SUBSTEPS):
             p.stepSimulation(physicsClientId=client)
     for _ in range(SETTLE_SUBSTEPS):

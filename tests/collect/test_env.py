@@ -209,3 +209,28 @@ def test_solver_iterations_reach_the_engine(env):
         assert params["numSolverIterations"] == 50
     finally:
         old.close()
+
+
+def _mean_object_extent(e: ClutterGraspEnv) -> float:
+    """Mean largest side of the objects' axis-aligned boxes in the bin [m]."""
+    sides = []
+    for body in e._objects:
+        lo, hi = p.getAABB(body, physicsClientId=e.client)
+        sides.append(max(h - lo_ for h, lo_ in zip(hi, lo, strict=True)))
+    return float(np.mean(sides))
+
+
+def test_object_scale_shrinks_every_object_and_is_validated(env):
+    assert TINY.object_scale == 1.0  # the random_urdfs as shipped, in every preset
+    env.reset(seed=3)
+    full = _mean_object_extent(env)
+    small = ClutterGraspEnv(config=dataclasses.replace(TINY, object_scale=0.5))
+    try:
+        small.reset(seed=3)
+        half = _mean_object_extent(small)
+    finally:
+        small.close()
+    # globalScaling halves every mesh; the AABB margin (a few mm) keeps the ratio a bit above
+    assert 0.4 < half / full < 0.65
+    with pytest.raises(ConfigError, match="object_scale"):
+        dataclasses.replace(TINY, object_scale=0.1)
