@@ -410,3 +410,16 @@ def test_a_run_killed_before_its_first_checkpoint_prefills_on_resume(
     assert record["transitions"] == sum(e.length for e in ds.episodes)
     state = json.loads((out / CHECKPOINT_DIR / STATE_FILE).read_text())
     assert state["prefill"]["transitions"] == record["transitions"]
+
+
+def test_object_scale_is_part_of_the_world_a_prefill_must_match():
+    """A dataset without the field (recorded before it existed) is the as-shipped scale; a
+    dataset of smaller objects is another world's, refused in one line naming the field."""
+    from graspsrl.config import to_dict
+
+    world = world_config("tiny")
+    older = to_dict(world)
+    del older["object_scale"]
+    check_world(older, world, "old-dataset", (1, 2))  # accepted: 1.0 is what it was
+    with pytest.raises(DatasetError, match=r"object_scale = 0\.8, the run's is 1\.0"):
+        check_world(to_dict(dataclasses.replace(world, object_scale=0.8)), world, "ds", (1, 2))
