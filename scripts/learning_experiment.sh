@@ -87,6 +87,11 @@ YAML
   # from the target, where the script's mean action is on it: ||pi - a||^2 at 2 cm is
   # ~0.01 in action units, too weak against the critic's gradient to pin the placement.
   sed 's/^bc_weight: 1.0$/bc_weight: 10.0/' "$OUT/rl_bc.yaml" > "$OUT/rl_bc10.yaml"
+  # Round 7: bc_weight 30 and 100. At 10 the truth actor still places the gripper 2.0-2.15 cm
+  # from the target (the script: 1.0 cm); the BC gradient at a 2 cm error, 2*lambda*0.1 in
+  # action units, is still of the order of the critic's.
+  sed 's/^bc_weight: 1.0$/bc_weight: 30.0/' "$OUT/rl_bc.yaml" > "$OUT/rl_bc30.yaml"
+  sed 's/^bc_weight: 1.0$/bc_weight: 100.0/' "$OUT/rl_bc.yaml" > "$OUT/rl_bc100.yaml"
 }
 
 srl_job() {  # LEVEL: FM+AE on the train dataset, then its probes on the test objects
@@ -122,6 +127,8 @@ rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
   [[ "$name" == *_bc_* ]] && config="$OUT/rl_bc.yaml"
   [[ "$name" == *_bc02_* ]] && config="$OUT/rl_bc02.yaml"
   [[ "$name" == *_bc10_* ]] && config="$OUT/rl_bc10.yaml"
+  [[ "$name" == *_bc30_* ]] && config="$OUT/rl_bc30.yaml"
+  [[ "$name" == *_bc100_* ]] && config="$OUT/rl_bc100.yaml"
   if [[ "$encoder" == "$OUT"/srl_* ]]; then
     while [[ ! -f "$encoder.done" ]]; do  # its encoder is still training
       [[ -f "$encoder.failed" ]] && { echo "skip $name: $encoder failed" >&2; return 1; }
