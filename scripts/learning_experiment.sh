@@ -92,6 +92,9 @@ YAML
   # action units, is still of the order of the critic's.
   sed 's/^bc_weight: 1.0$/bc_weight: 30.0/' "$OUT/rl_bc.yaml" > "$OUT/rl_bc30.yaml"
   sed 's/^bc_weight: 1.0$/bc_weight: 100.0/' "$OUT/rl_bc.yaml" > "$OUT/rl_bc100.yaml"
+  # Round 8: bc_weight 10 without BatchNorm in the actor and critic: cloning alone aims
+  # 1.43 cm off with it and 1.11 cm without (scripts/bc_aim_probe.py).
+  { cat "$OUT/rl_bc10.yaml"; echo "batch_norm: false"; } > "$OUT/rl_bc10nobn.yaml"
 }
 
 srl_job() {  # LEVEL: FM+AE on the train dataset, then its probes on the test objects
@@ -129,6 +132,7 @@ rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
   [[ "$name" == *_bc10_* ]] && config="$OUT/rl_bc10.yaml"
   [[ "$name" == *_bc30_* ]] && config="$OUT/rl_bc30.yaml"
   [[ "$name" == *_bc100_* ]] && config="$OUT/rl_bc100.yaml"
+  [[ "$name" == *_bc10nobn_* ]] && config="$OUT/rl_bc10nobn.yaml"
   if [[ "$encoder" == "$OUT"/srl_* ]]; then
     while [[ ! -f "$encoder.done" ]]; do  # its encoder is still training
       [[ -f "$encoder.failed" ]] && { echo "skip $name: $encoder failed" >&2; return 1; }
