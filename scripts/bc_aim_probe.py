@@ -3,9 +3,10 @@
 `python scripts/bc_aim_probe.py DATASET [--steps N] [--lr LR] [--normalize] [--no-batch-norm]`
 
 Trains the truth baseline's actor network (:class:`graspsrl.rl.networks.Actor`, the `cpu`
-preset's 256-256 with BatchNorm, on the (12,) truth state of
-:func:`graspsrl.rl.encoders.truth_state` plus the gripper state) by plain regression on the
-stored scripted actions, ``‖π(s) − a‖²`` with Adam, no critic at all. The last tenth of the
+preset's 256-256 with BatchNorm) on the (12,) truth state of
+:func:`graspsrl.rl.encoders.truth_state` (as the prefill computes it) plus the gripper
+state, by plain regression on the stored scripted actions, ``‖π(s) − a‖²`` with Adam, no
+critic at all. The last tenth of the
 episodes is held out. Every ``steps / 6`` updates it prints one JSON line with the
 training loss and the **aim error** on the held-out episodes' first steps: the horizontal
 distance [cm] between where the actor's action ``(x, y)`` puts the tool point
@@ -28,7 +29,7 @@ import torch
 
 from graspsrl.collect.world import WORKSPACE
 from graspsrl.datasets.reader import open_dataset
-from graspsrl.rl.encoders import truth_state
+from graspsrl.rl.encoders import encode_frames
 from graspsrl.rl.networks import Actor
 
 NAMES = ["state", "action", "truth/gripper_pose", "truth/target_pose", "truth/held_id"]
@@ -41,11 +42,7 @@ def load(url: str) -> tuple[np.ndarray, ...]:
     for k in range(len(ds.episodes)):
         arr = ds.episode_arrays(k, NAMES)
         n = len(arr["action"])
-        held = (arr["truth/held_id"] >= 0).astype(np.float64)
-        full = truth_state(
-            arr["truth/gripper_pose"], arr["truth/target_pose"], arr["state"][:, 0], held
-        )
-        s.append(full[:n])
+        s.append(encode_frames(None, arr, "L3")[:n])  # the truth state, as the prefill computes it
         st.append(arr["state"][:n])
         a.append(arr["action"])
         ep.append(np.full(n, k))

@@ -89,7 +89,8 @@ YAML
   sed 's/^bc_weight: 1.0$/bc_weight: 10.0/' "$OUT/rl_bc.yaml" > "$OUT/rl_bc10.yaml"
   # Round 7: bc_weight 30 and 100. At 10 the truth actor still places the gripper 2.0-2.15 cm
   # from the target (the script: 1.0 cm); the BC gradient at a 2 cm error, 2*lambda*0.1 in
-  # action units, is still of the order of the critic's.
+  # action units, is still of the order of the critic's. (Round 7 found it is not the critic:
+  # cloning alone aims as loosely, scripts/bc_aim_probe.py.)
   sed 's/^bc_weight: 1.0$/bc_weight: 30.0/' "$OUT/rl_bc.yaml" > "$OUT/rl_bc30.yaml"
   sed 's/^bc_weight: 1.0$/bc_weight: 100.0/' "$OUT/rl_bc.yaml" > "$OUT/rl_bc100.yaml"
   # Round 8: bc_weight 10 without BatchNorm in the actor and critic: cloning alone aims
