@@ -96,6 +96,9 @@ YAML
   # Round 8: bc_weight 10 without BatchNorm in the actor and critic: cloning alone aims
   # 1.43 cm off with it and 1.11 cm without (scripts/bc_aim_probe.py).
   { cat "$OUT/rl_bc10.yaml"; echo "batch_norm: false"; } > "$OUT/rl_bc10nobn.yaml"
+  # Round 9: round 8 with the truth inputs standardised by the prefill's statistics
+  # (truth_standardize): cloning alone aims 0.96 cm off so, against 1.11 cm raw.
+  { cat "$OUT/rl_bc10nobn.yaml"; echo "truth_standardize: true"; } > "$OUT/rl_bc10nobnstd.yaml"
 }
 
 srl_job() {  # LEVEL: FM+AE on the train dataset, then its probes on the test objects
@@ -134,6 +137,7 @@ rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
   [[ "$name" == *_bc30_* ]] && config="$OUT/rl_bc30.yaml"
   [[ "$name" == *_bc100_* ]] && config="$OUT/rl_bc100.yaml"
   [[ "$name" == *_bc10nobn_* ]] && config="$OUT/rl_bc10nobn.yaml"
+  [[ "$name" == *_bc10nobnstd_* ]] && config="$OUT/rl_bc10nobnstd.yaml"
   if [[ "$encoder" == "$OUT"/srl_* ]]; then
     while [[ ! -f "$encoder.done" ]]; do  # its encoder is still training
       [[ -f "$encoder.failed" ]] && { echo "skip $name: $encoder failed" >&2; return 1; }

@@ -171,6 +171,12 @@ class RLConfig:
     """With ``bc_weight`` > 0: True keeps Nair et al.'s Q filter; False clones every replay
     action (TD3+BC's unfiltered term, Fujimoto & Gu 2021), which an overestimating critic
     cannot switch off."""
+    truth_standardize: bool = False
+    """``--encoder truth`` only: standardise each of the 12 truth dimensions by its mean and
+    std over the ``--prefill`` dataset's frames (frozen at the run's start, stored in
+    config.json's ``"encoder"``). The truth state is in metres, so without it the target's
+    few-cm offsets are small inputs next to its other dimensions. Not in the paper (its
+    encoders' latents are already standardised by the SRL losses): off in every preset."""
     n_step: int = 1
     """Steps per TD target (:mod:`graspsrl.rl.adder`); Acme's D4PG uses 5, the paper does
     not say, so every preset keeps 1."""

@@ -110,8 +110,10 @@ def train(
     prefill_ds = None
     if prefill is not None and not (run_dir / CONFIG_FILE).is_file():
         prefill_ds = open_dataset(prefill)  # a bad dataset fails before the run exists
+    _check_new_run(config, encoder, prefill, run_dir)
     run = prepare_run(config, encoder, run_dir, world, resume, network)
     config = run.config
+    run = _standardize_truth(run, prefill_ds, prefill, run_dir)
     device = resolve_device(config.device)
     threads_before = torch.get_num_threads()
     robots_in_process = 0 if backend == "serial" else config.robots
@@ -179,6 +181,46 @@ def _pool_options(backend: str, address: str | None, max_restarts: int | None) -
     connect(address)  # no Ray, or no cluster at ``address``: fail before the run dir exists
     restarts = ROBOT_RESTARTS if max_restarts is None else max_restarts
     return {"backend": "ray", "address": address, "max_restarts": restarts}
+
+
+def _check_new_run(
+    config: RLConfig, encoder: str | Path | None, prefill: str | Path | None, run_dir: Path
+) -> None:
+    """Refuse a new run's ``truth_standardize`` without its encoder or data, before the run
+    directory exists."""
+    if not config.truth_standardize or (run_dir / CONFIG_FILE).is_file():
+        return
+    if str(encoder) != "truth":
+        raise ConfigError("truth_standardize is for --encoder truth runs")
+    if prefill is None:
+        raise ConfigError(
+            "truth_standardize needs --prefill DATASET (its frames give the mean and std)"
+        )
+
+
+def _standardize_truth(
+    run: RunSpec, dataset: Any, prefill: str | Path | None, run_dir: Path
+) -> RunSpec:
+    """A ``truth_standardize`` run's encoder description with the prefill's statistics.
+
+    Computed once, when the run is new, and written into config.json before any robot
+    acts; a resumed run reads them back with the rest of its description.
+    """
+    if not run.config.truth_standardize or run.encoder.get("standardize"):
+        return run
+    if encoders.kind(run.encoder) != "truth" or prefill is None:
+        raise ConfigError(
+            "truth_standardize needs --encoder truth and --prefill DATASET (its frames give "
+            "the mean and std)"
+        )
+    from graspsrl.datasets import open_dataset
+    from graspsrl.rl.prefill import truth_statistics_of
+
+    ds = dataset if dataset is not None else open_dataset(prefill)
+    desc = {**run.encoder, "standardize": truth_statistics_of(ds)}
+    meta = {**run.meta, "encoder": desc}
+    write_json_atomic(run_dir / CONFIG_FILE, meta)
+    return run._replace(encoder=desc, meta=meta)
 
 
 def _prefill(replay: RingReplay, run: RunSpec, dataset: Any, run_dir: Path) -> dict[str, Any]:

@@ -12,7 +12,10 @@
   exactly the same function.
 - ``truth``: no pixels at all. The (12,) ground-truth state from ``info`` (never from the
   image), see :func:`truth_state`. It is the upper reference: what RL does when the state
-  representation is perfect.
+  representation is perfect. With ``truth_standardize`` (an :class:`~graspsrl.rl.config.
+  RLConfig` field) every dimension is standardised by the mean and std of the prefill
+  dataset's frames, frozen at the start of the run and stored in the description
+  (``"standardize"``), so robots, the prefill, ``rl eval`` and ``load_policy`` agree.
 
 Each kind is described by one JSON dict (``config.json``'s ``"encoder"``), and
 :func:`make_observer` turns such a description into the ``(obs, info) -> (latent, state)``
@@ -81,6 +84,32 @@ def truth_state(
         np.asarray(held, np.float64)[..., None] * np.ones_like(g[..., :1]),
     ]
     return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+STD_FLOOR = 1e-2
+"""Smallest std :func:`truth_statistics` returns (a 1 cm or 0.01 floor: a dimension that
+hardly varies in the data is not blown up online)."""
+
+
+def truth_statistics(states: np.ndarray) -> dict[str, list[float]]:
+    """``{"mean": [12], "std": [12]}`` of truth states ``(N, 12)``, std floored at 0.01."""
+    x = np.asarray(states, np.float64)
+    if x.ndim != 2 or len(x) < 2:
+        raise ConfigError(f"truth statistics need (N >= 2, D) states, got shape {x.shape}")
+    std = np.maximum(x.std(axis=0), STD_FLOOR)
+    return {"mean": [float(v) for v in x.mean(axis=0)], "std": [float(v) for v in std]}
+
+
+def standardize(states: np.ndarray, desc: Mapping[str, Any] | None) -> np.ndarray:
+    """``(states - mean) / std`` with the description's ``"standardize"`` statistics, as
+    float32 ``(..., D)``; the states unchanged where the description has none."""
+    stats = None if desc is None else desc.get("standardize")
+    if not stats:
+        return np.asarray(states, np.float32)
+    d = np.asarray(states).shape[-1]
+    mean = np.asarray(stats["mean"], np.float64)[:d]
+    std = np.asarray(stats["std"], np.float64)[:d]
+    return ((np.asarray(states, np.float64) - mean) / std).astype(np.float32)
 
 
 def random_encoder(network: str, level: str, seed: int) -> nn.Module:
@@ -256,20 +285,28 @@ class TruthObserver:
     """``(obs, info) -> (truth_state (12,), state (2,))``: the ``truth`` baseline's observer.
 
     Reads ``info["gripper_pose"]``, ``info["target_pose"]``, ``info["held_id"]`` and the
-    open flag of ``obs["state"]``; never the pixels.
+    open flag of ``obs["state"]``; never the pixels. ``desc`` is the run's encoder
+    description: its ``"standardize"`` statistics, if any, are applied (:func:`standardize`).
     """
 
-    def __init__(self, timings: Timings | None = None, *, dim: int = TRUTH_DIM) -> None:
+    def __init__(
+        self,
+        timings: Timings | None = None,
+        *,
+        dim: int = TRUTH_DIM,
+        desc: Mapping[str, Any] | None = None,
+    ) -> None:
         self.timings = timings if timings is not None else Timings()
         self.dim = dim
         """12, or 11 for runs made before the held flag was added (it is left out)."""
+        self.desc = desc
 
     def __call__(self, obs: Obs, info: Info) -> tuple[np.ndarray, np.ndarray]:
         t0 = time.perf_counter()
         state = np.asarray(obs["state"], dtype=np.float32)
         held = float(int(info.get("held_id", -1)) >= 0)
         latent = truth_state(info["gripper_pose"], info["target_pose"], state[0], held)
-        latent = latent[: self.dim]
+        latent = standardize(latent[: self.dim], self.desc)
         self.timings.encode += time.perf_counter() - t0
         return latent, state
 
@@ -279,7 +316,7 @@ def make_observer(
 ) -> Observer | TruthObserver:
     """The observer of an encoder description (loads the frozen encoder when there is one)."""
     if kind(desc) == "truth":
-        return TruthObserver(timings, dim=latent_dim(desc))
+        return TruthObserver(timings, dim=latent_dim(desc), desc=desc)
     return Observer(load_frozen(desc), level, timings)
 
 
@@ -289,18 +326,21 @@ def encode_frames(
     level: str,
     *,
     batch_size: int = 256,
+    desc: Mapping[str, Any] | None = None,
 ) -> np.ndarray:
     """Latents of stored frames: ``(N, L)`` float32, the same function robots apply online.
 
     ``arrays`` holds the frames' ``levels/<level>`` (N, C, 128, 128) uint8 for an image
     encoder, or ``truth/gripper_pose``, ``truth/target_pose``, ``truth/held_id`` and
-    ``state`` for ``truth`` (``encoder=None``). Images are encoded ``batch_size`` at a time.
+    ``state`` for ``truth`` (``encoder=None``; ``desc``'s ``"standardize"`` statistics, if
+    any, are applied as online). Images are encoded ``batch_size`` at a time.
     """
     if encoder is None:
         held = (np.asarray(arrays["truth/held_id"]) >= 0).astype(np.float64)
-        return truth_state(
+        raw = truth_state(
             arrays["truth/gripper_pose"], arrays["truth/target_pose"], arrays["state"][:, 0], held
         )
+        return standardize(raw, desc)
     images = arrays[f"levels/{level}"]
     out = []
     with torch.no_grad():

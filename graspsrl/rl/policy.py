@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from graspsrl.errors import ConfigError
-from graspsrl.rl.encoders import Timings, kind
+from graspsrl.rl.encoders import Timings, kind, standardize
 
 
 class LoadedPolicy:
@@ -48,7 +48,7 @@ class LoadedPolicy:
         if "truth" in obs:
             if self.encoder_kind != "truth":
                 raise ConfigError(f"{self.run} acts on {self.encoder_kind} latents, not truth")
-            return np.asarray(obs["truth"], np.float32)
+            return standardize(obs["truth"], self.meta.get("encoder"))
         if "level" in obs:
             encoder = getattr(self.observe, "encoder", None)
             if encoder is None:

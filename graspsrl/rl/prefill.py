@@ -141,9 +141,34 @@ def prefill_episodes(
         pending.append((ep, arrays))
         frames += ep.length + 1
         if frames >= batch_size:
-            yield from _flush(pending, encoder, level, world, any_object, batch_size)
+            yield from _flush(pending, encoder, encoder_desc, level, world, any_object, batch_size)
             pending, frames = [], 0
-    yield from _flush(pending, encoder, level, world, any_object, batch_size)
+    yield from _flush(pending, encoder, encoder_desc, level, world, any_object, batch_size)
+
+
+def truth_statistics_of(dataset: Any) -> dict[str, Any]:
+    """The ``"standardize"`` entry of a truth run whose prefill is ``dataset``.
+
+    Mean and std (:func:`~graspsrl.rl.encoders.truth_statistics`) of the truth state over
+    every stored frame of every committed episode, with the dataset's id and frame count.
+    """
+    from graspsrl.rl.encoders import truth_statistics
+
+    if "truth/held_id" not in dataset.frame_arrays:
+        major, minor = dataset.format_version
+        raise DatasetError(
+            f"--prefill {dataset.url} is format {major}.{minor} without truth/held_id: the "
+            "truth state needs it; collect it again"
+        )
+    names = ["state", "truth/gripper_pose", "truth/target_pose", "truth/held_id"]
+    parts = [
+        encode_frames(None, dataset.episode_arrays(ep.index, names), "L0")
+        for ep in dataset.episodes
+    ]
+    if not parts:
+        raise DatasetError(f"--prefill {dataset.url} holds no committed episode")
+    states = np.concatenate(parts)
+    return {**truth_statistics(states), "dataset_id": dataset.id, "frames": int(len(states))}
 
 
 def cached_latents(dataset: Any, encoder_desc: Mapping[str, Any], level: str) -> Any:
@@ -161,6 +186,7 @@ def cached_latents(dataset: Any, encoder_desc: Mapping[str, Any], level: str) ->
 def _flush(
     pending: list[tuple[Any, dict[str, np.ndarray]]],
     encoder: Any,
+    desc: Mapping[str, Any],
     level: str,
     world: WorldConfig,
     any_object: bool,
@@ -173,7 +199,7 @@ def _flush(
     if "latent" in stacked:
         latents = stacked["latent"]
     else:
-        latents = encode_frames(encoder, stacked, level, batch_size=batch_size)
+        latents = encode_frames(encoder, stacked, level, batch_size=batch_size, desc=desc)
     lo = 0
     for ep, arrays in pending:
         n = ep.length

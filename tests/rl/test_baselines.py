@@ -423,3 +423,74 @@ def test_object_scale_is_part_of_the_world_a_prefill_must_match():
     check_world(older, world, "old-dataset", (1, 2))  # accepted: 1.0 is what it was
     with pytest.raises(DatasetError, match=r"object_scale = 0\.8, the run's is 1\.0"):
         check_world(to_dict(dataclasses.replace(world, object_scale=0.8)), world, "ds", (1, 2))
+
+
+# -- standardised truth ------------------------------------------------------------------
+
+
+def test_truth_statistics_floor_and_standardize_by_hand() -> None:
+    from graspsrl.rl.encoders import STD_FLOOR, standardize, truth_statistics
+
+    x = np.array([[0.0, 1.0, 5.0], [2.0, 1.0, 7.0], [4.0, 1.0, 9.0]])
+    stats = truth_statistics(x)
+    np.testing.assert_allclose(stats["mean"], [2.0, 1.0, 7.0])
+    # population std; the constant column is floored, not divided by zero
+    np.testing.assert_allclose(stats["std"], [np.sqrt(8 / 3), STD_FLOOR, np.sqrt(8 / 3)])
+    z = standardize(x, {"standardize": stats})
+    assert z.dtype == np.float32
+    np.testing.assert_allclose(z[:, 0], [-np.sqrt(1.5), 0.0, np.sqrt(1.5)], rtol=1e-6)
+    np.testing.assert_array_equal(z[:, 1], [0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(standardize(x, {"kind": "truth"}), x.astype(np.float32))
+    with pytest.raises(ConfigError, match="N >= 2"):
+        truth_statistics(x[:1])
+
+
+def test_standardized_truth_run_agrees_online_offline_and_in_eval(
+    tiny_dataset: str, tmp_path: Path
+) -> None:
+    from graspsrl.rl import load_policy
+    from graspsrl.rl.encoders import make_observer, standardize
+
+    out = tmp_path / "run"
+    cfg = small_config(steps=4, warmup=16, truth_standardize=True)
+    train(cfg, "truth", out, world=WORLD, backend="serial", prefill=tiny_dataset)
+    meta = json.loads((out / CONFIG_FILE).read_text())
+    stats = meta["encoder"]["standardize"]
+    ds = open_dataset(tiny_dataset)
+    names = ["state", "truth/gripper_pose", "truth/target_pose", "truth/held_id"]
+    raw = np.concatenate(
+        [encode_frames(None, ds.episode_arrays(e.index, names), "L3") for e in ds.episodes]
+    )
+    assert stats["dataset_id"] == ds.id and stats["frames"] == len(raw)
+    np.testing.assert_allclose(stats["mean"], raw.mean(0), atol=1e-6)
+    # The prefilled rows are the standardised states: mean 0, std 1 where the data varies.
+    arrays = Replay.load_any(out / CHECKPOINT_DIR / REPLAY_DIR).arrays()
+    first = ds.episodes[0]
+    z = standardize(
+        encode_frames(None, ds.episode_arrays(first.index, names), "L3"), meta["encoder"]
+    )
+    np.testing.assert_allclose(arrays["latent"][: first.length], z[:-1], atol=1e-5)
+    # Online, the robot's observer applies the same statistics.
+    gripper = np.array([0.1, -0.05, 0.2, 0.3])
+    target = np.array([0.12, -0.02, 0.03, 0.0, 0.0, 0.0, 1.0])
+    info = {"gripper_pose": gripper, "target_pose": target, "held_id": -1}
+    obs = {"state": np.array([1.0, 0.2], np.float32)}
+    online, _ = make_observer(meta["encoder"], "L3")(obs, info)
+    expect = (truth_state(gripper, target, 1.0, 0.0) - np.array(stats["mean"])) / np.array(
+        stats["std"]
+    )
+    np.testing.assert_allclose(online, expect, rtol=1e-5, atol=1e-5)
+    # load_policy standardises a wrapped {"truth", "state"} observation the same way.
+    policy = load_policy(out)
+    wrapped = {"truth": truth_state(gripper, target, 1.0, 0.0), "state": obs["state"]}
+    np.testing.assert_allclose(policy.latent(wrapped, None), online, rtol=1e-6)
+    np.testing.assert_array_equal(policy.act(wrapped), policy.act(obs, info))
+
+
+def test_truth_standardize_needs_truth_and_a_prefill(tiny_dataset: str, tmp_path: Path) -> None:
+    cfg = small_config(steps=2, truth_standardize=True)
+    with pytest.raises(ConfigError, match="needs --prefill"):
+        train(cfg, "truth", tmp_path / "a", world=WORLD, backend="serial")
+    with pytest.raises(ConfigError, match="for --encoder truth"):
+        train(cfg, "random", tmp_path / "b", world=WORLD, backend="serial", prefill=tiny_dataset)
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
