@@ -1,9 +1,11 @@
 """Paired comparison of policies on the same bins: `paired_compare.py --a REC... --b REC...`.
 
 Each ``REC`` is an ``rl eval`` recording (``RUN/episodes`` for an actor,
-``RUN/episodes-<policy>`` for a script), played with the same ``--seed``: episode *k* of
-every recording starts from the same bin (``episode_seed(seed, k)``, checked here). Several
-recordings on one side (e.g. two seeds of one configuration) are averaged per bin.
+``RUN/episodes-<policy>`` for a script). Episodes are matched by bin: episode *k* of a
+recording played with ``--seed S`` starts from the bin ``episode_seed(S, k)``, and each
+stored episode keeps its reset seed. Several recordings on one side (two seeds of one
+configuration, or ``--seed 7`` and ``--seed 8`` recordings covering more bins) are averaged
+per bin; only the bins both sides played count.
 
 Prints one JSON object:
 
@@ -11,8 +13,8 @@ Prints one JSON object:
 - ``difference``: ``a_rate - b_rate`` (percentage points / 100), with a 95 % interval from
   a paired bootstrap over bins (10,000 resamples of the bin indices, seeded); the bins are
   the unit, so two seeds on the same bins are not counted as independent trials;
-- ``discordant``: for one recording per side, the bins only ``a`` wins and only ``b`` wins,
-  with McNemar's exact two-sided p-value (a binomial test on the discordant bins).
+- ``discordant``: where each side played each bin once, the bins only ``a`` wins and only
+  ``b`` wins, with McNemar's exact two-sided p-value (a binomial test on those bins).
 """
 
 from __future__ import annotations
@@ -33,15 +35,13 @@ def successes(url: str) -> tuple[np.ndarray, np.ndarray]:
     return seeds, np.array([float(e.success) for e in ds.episodes])
 
 
-def side(urls: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """The per-bin mean success of recordings on the same bins, truncated to the shortest."""
-    runs = [successes(u) for u in urls]
-    n = min(len(s) for s, _ in runs)
-    seeds = runs[0][0][:n]
-    for (s, _), u in zip(runs, urls, strict=True):
-        if not np.array_equal(s[:n], seeds):
-            raise SystemExit(f"error: {u} was not played on the same bins as {urls[0]}")
-    return seeds, np.mean([ok[:n] for _, ok in runs], axis=0)
+def side(urls: list[str]) -> dict[int, float]:
+    """Bin seed → mean success over the recordings that played that bin."""
+    wins: dict[int, list[float]] = {}
+    for u in urls:
+        for seed, ok in zip(*successes(u), strict=True):
+            wins.setdefault(int(seed), []).append(float(ok))
+    return {k: float(np.mean(v)) for k, v in wins.items()}
 
 
 def mcnemar_p(b: int, c: int) -> float:
@@ -61,12 +61,13 @@ def main() -> None:
     ap.add_argument("--resamples", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    seeds_a, a = side(args.a)
-    seeds_b, b = side(args.b)
-    n = min(len(a), len(b))
-    if not np.array_equal(seeds_a[:n], seeds_b[:n]):
-        raise SystemExit("error: the two sides were not played on the same bins (--seed)")
-    a, b = a[:n], b[:n]
+    side_a, side_b = side(args.a), side(args.b)
+    common = sorted(set(side_a) & set(side_b))
+    if not common:
+        raise SystemExit("error: the two sides share no bin (were they played with --seed?)")
+    a = np.array([side_a[k] for k in common])
+    b = np.array([side_b[k] for k in common])
+    n = len(common)
     rng = np.random.default_rng(args.seed)
     idx = rng.integers(0, n, size=(args.resamples, n))
     diffs = a[idx].mean(axis=1) - b[idx].mean(axis=1)
@@ -81,7 +82,7 @@ def main() -> None:
         "difference_ci95": [round(float(lo), 4), round(float(hi), 4)],
         "p_difference_le_0": round(float((diffs <= 0).mean()), 4),
     }
-    if len(args.a) == 1 and len(args.b) == 1:
+    if set(a) <= {0.0, 1.0} and set(b) <= {0.0, 1.0}:  # one play per bin and side
         only_a, only_b = int(((a == 1) & (b == 0)).sum()), int(((a == 0) & (b == 1)).sum())
         out["discordant"] = {
             "only_a": only_a,
