@@ -117,12 +117,8 @@ def prefill_episodes(
             f"--prefill {dataset.url} has no level {level} (have: {have}); "
             f"run `graspsrl preprocess {dataset.url} --levels {level}`"
         )
-    if (any_object or truth) and "truth/held_id" not in dataset.frame_arrays:
-        major, minor = dataset.format_version
-        raise DatasetError(
-            f"--prefill {dataset.url} is format {major}.{minor} without truth/held_id: the "
-            "any-object (L0) reward and the truth state need it; collect it again"
-        )
+    if any_object or truth:
+        _require_held_id(dataset, "the any-object (L0) reward and the truth state need it")
     cached = None if truth else cached_latents(dataset, encoder_desc, level)
     encoder = None if truth or cached is not None else load_frozen(encoder_desc)
     names = ["state", "action", "reward", "done"]
@@ -146,6 +142,16 @@ def prefill_episodes(
     yield from _flush(pending, encoder, encoder_desc, level, world, any_object, batch_size)
 
 
+def _require_held_id(dataset: Any, why: str) -> None:
+    """Refuse a dataset older than format 1.1, which lacks ``truth/held_id`` (one line)."""
+    if "truth/held_id" not in dataset.frame_arrays:
+        major, minor = dataset.format_version
+        raise DatasetError(
+            f"--prefill {dataset.url} is format {major}.{minor} without truth/held_id: "
+            f"{why}; collect it again"
+        )
+
+
 def truth_statistics_of(dataset: Any) -> dict[str, Any]:
     """The ``"standardize"`` entry of a truth run whose prefill is ``dataset``.
 
@@ -154,12 +160,7 @@ def truth_statistics_of(dataset: Any) -> dict[str, Any]:
     """
     from graspsrl.rl.encoders import truth_statistics
 
-    if "truth/held_id" not in dataset.frame_arrays:
-        major, minor = dataset.format_version
-        raise DatasetError(
-            f"--prefill {dataset.url} is format {major}.{minor} without truth/held_id: the "
-            "truth state needs it; collect it again"
-        )
+    _require_held_id(dataset, "the truth state needs it")
     names = ["state", "truth/gripper_pose", "truth/target_pose", "truth/held_id"]
     parts = [
         encode_frames(None, dataset.episode_arrays(ep.index, names), "L0")
