@@ -148,7 +148,12 @@ def load_model(
     info = read_run_info(run)
     cfg = info.config
     model = build_model(
-        cfg.model, network=cfg.network, channels=info.in_channels, beta=cfg.beta, alpha=cfg.alpha
+        cfg.model,
+        network=cfg.network,
+        channels=info.in_channels,
+        beta=cfg.beta,
+        alpha=cfg.alpha,
+        coord_conv=cfg.coord_conv,
     )
     path = run / CHECKPOINT_FILE
     tensors, meta = read_checkpoint(path)

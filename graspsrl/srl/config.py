@@ -39,6 +39,10 @@ class SRLConfig:
     """KL weight of beta_vae and fm_beta_vae (paper: 0.1; 2 for its comparison); vae uses 1."""
     alpha: float = 0.1
     """Weight of the reconstruction loss in fm_ae / fm_beta_vae: L_FM + alpha·L_AE (paper: 0.1)."""
+    coord_conv: bool = False
+    """Append x and y coordinate channels in [-1, 1] to the encoder's input (CoordConv, Liu
+    et al. 2018; not in the paper, off in every preset). Table I's encoder ends in a global
+    average pool; with the coordinates a position is one filter away. Not for ``sae``."""
     val_fraction: float = 0.2
     """Fraction of episodes held out for validation and evaluation (at least one)."""
     log_every: int = 10
@@ -83,6 +87,10 @@ class SRLConfig:
         )
         require(self.beta >= 0, f"beta must be >= 0, got {self.beta}")
         require(self.alpha >= 0, f"alpha must be >= 0, got {self.alpha}")
+        require(
+            not (self.coord_conv and self.model == "sae"),
+            "coord_conv applies to the Table I encoder; sae has none",
+        )
         require(
             0 < self.val_fraction < 1, f"val_fraction must be in (0, 1), got {self.val_fraction}"
         )

@@ -144,10 +144,12 @@ class SRLModel(nn.Module):
 class AutoEncoder(SRLModel):
     """``ae`` (deterministic: decode the mean), ``vae`` (β = 1), ``beta_vae`` (β configurable)."""
 
-    def __init__(self, name: str, network: str, channels: int, beta: float | None) -> None:
+    def __init__(
+        self, name: str, network: str, channels: int, beta: float | None, coord_conv: bool = False
+    ) -> None:
         super().__init__()
         self.name, self.beta = name, beta
-        self.encoder: Encoder = make_encoder(network, channels)
+        self.encoder: Encoder = make_encoder(network, channels, coord_conv=coord_conv)
         self.decoder: Decoder = make_decoder(network, channels)
 
     def encode(self, x: Tensor) -> Tensor:
@@ -203,11 +205,12 @@ class ForwardModel(SRLModel):
         reconstruction: str | None,
         alpha: float,
         beta: float,
+        coord_conv: bool = False,
     ) -> None:
         super().__init__()
         self.name, self.alpha = name, alpha
         self.beta = beta if reconstruction == "beta_vae" else None
-        self.encoder: Encoder = make_encoder(network, channels)
+        self.encoder: Encoder = make_encoder(network, channels, coord_conv=coord_conv)
         self.decoder: Decoder | None = (
             make_decoder(network, channels) if reconstruction is not None else None
         )
@@ -268,21 +271,24 @@ def _reconstruction_objective(
     return LossOutput(recon + beta * kl, parts)
 
 
-ModelFactory = Callable[[str, int, float, float], SRLModel]
+ModelFactory = Callable[[str, int, float, float, bool], SRLModel]
+"""``(network, channels, beta, alpha, coord_conv) -> model``."""
 
 REGISTRY: dict[str, ModelFactory] = {
-    "ae": lambda net, c, beta, alpha: AutoEncoder("ae", net, c, beta=None),
-    "vae": lambda net, c, beta, alpha: AutoEncoder("vae", net, c, beta=1.0),
-    "beta_vae": lambda net, c, beta, alpha: AutoEncoder("beta_vae", net, c, beta=beta),
-    "sae": lambda net, c, beta, alpha: SpatialAutoEncoder(net, c),
-    "fm": lambda net, c, beta, alpha: ForwardModel(
-        "fm", net, c, reconstruction=None, alpha=alpha, beta=beta
+    "ae": lambda net, c, beta, alpha, cc: AutoEncoder("ae", net, c, beta=None, coord_conv=cc),
+    "vae": lambda net, c, beta, alpha, cc: AutoEncoder("vae", net, c, beta=1.0, coord_conv=cc),
+    "beta_vae": lambda net, c, beta, alpha, cc: AutoEncoder(
+        "beta_vae", net, c, beta=beta, coord_conv=cc
     ),
-    "fm_ae": lambda net, c, beta, alpha: ForwardModel(
-        "fm_ae", net, c, reconstruction="ae", alpha=alpha, beta=beta
+    "sae": lambda net, c, beta, alpha, cc: SpatialAutoEncoder(net, c),
+    "fm": lambda net, c, beta, alpha, cc: ForwardModel(
+        "fm", net, c, reconstruction=None, alpha=alpha, beta=beta, coord_conv=cc
     ),
-    "fm_beta_vae": lambda net, c, beta, alpha: ForwardModel(
-        "fm_beta_vae", net, c, reconstruction="beta_vae", alpha=alpha, beta=beta
+    "fm_ae": lambda net, c, beta, alpha, cc: ForwardModel(
+        "fm_ae", net, c, reconstruction="ae", alpha=alpha, beta=beta, coord_conv=cc
+    ),
+    "fm_beta_vae": lambda net, c, beta, alpha, cc: ForwardModel(
+        "fm_beta_vae", net, c, reconstruction="beta_vae", alpha=alpha, beta=beta, coord_conv=cc
     ),
 }
 
@@ -302,10 +308,19 @@ def uses_transitions(name: str) -> bool:
 
 
 def build_model(
-    name: str, *, network: str, channels: int, beta: float = 0.1, alpha: float = 0.1
+    name: str,
+    *,
+    network: str,
+    channels: int,
+    beta: float = 0.1,
+    alpha: float = 0.1,
+    coord_conv: bool = False,
 ) -> SRLModel:
-    """The registered model ``name`` with ``network``-preset nets for ``channels`` inputs."""
+    """The registered model ``name`` with ``network``-preset nets for ``channels`` inputs;
+    ``coord_conv`` gives its Table I encoder two coordinate input channels (not ``sae``)."""
     factory = REGISTRY.get(name)
     if factory is None:
         raise ConfigError(f"unknown model {name!r}; known: {', '.join(REGISTRY)}")
-    return factory(network, channels, beta, alpha)
+    if coord_conv and name == "sae":
+        raise ConfigError("coord_conv applies to the Table I encoder; sae has none")
+    return factory(network, channels, beta, alpha, coord_conv)

@@ -176,18 +176,36 @@ class Head(nn.Module):
         return self.conv(x).mean(dim=(2, 3))
 
 
+def coordinate_channels(size: int) -> Tensor:
+    """(2, size, size): x (along the width) and y (along the height), each in [-1, 1]."""
+    axis = torch.linspace(-1.0, 1.0, size)
+    ys, xs = torch.meshgrid(axis, axis, indexing="ij")
+    return torch.stack((xs, ys))
+
+
 class Encoder(nn.Module):
     """Table I: (B,C,128,128) in [-1,1] -> (mean, log_sigma), each (B,256).
 
     ``rows`` holds the table's rows in order (``conv0``, ``conv1``, ``res1``, …, ``res5``);
     each row's output size is listed by :func:`encoder_rows`.
+
+    ``coord_conv`` (not in the paper; off by default) appends the two
+    :func:`coordinate_channels` to the input before ``conv0`` (CoordConv, Liu et al. 2018),
+    so ``conv0`` reads ``C + 2`` channels. Table I ends in a global average pool, which
+    leaves a position to the padding's edge effects; with the coordinates in the input a
+    few filters can carry ``mask · x`` and ``mask · y``, whose pooled means are the
+    centroid of what the mask shows.
     """
 
-    def __init__(self, spec: NetSpec, in_channels: int) -> None:
+    def __init__(self, spec: NetSpec, in_channels: int, *, coord_conv: bool = False) -> None:
         super().__init__()
         require(in_channels >= 1, f"in_channels must be >= 1, got {in_channels}")
         self.in_channels = in_channels
-        rows: dict[str, nn.Module] = {"conv0": conv_bn_relu(in_channels, spec.stem, 3)}
+        self.coord_conv = coord_conv
+        if coord_conv:  # computed, not stored: the checkpoint holds the weights only
+            self.register_buffer("coords", coordinate_channels(IMAGE_SIZE), persistent=False)
+        c_in = in_channels + (2 if coord_conv else 0)
+        rows: dict[str, nn.Module] = {"conv0": conv_bn_relu(c_in, spec.stem, 3)}
         c = spec.stem
         for i, (w, r) in enumerate(zip(spec.widths, spec.enc_repeats, strict=True), start=1):
             rows[f"conv{i}"] = conv_bn_relu(c, w, 3, stride=2)
@@ -198,6 +216,10 @@ class Encoder(nn.Module):
         self.log_sigma = Head(c, LATENT_DIM)
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        if self.coord_conv:
+            grid: Tensor = self.coords  # type: ignore[assignment]  # a buffer
+            coords = grid.to(x.dtype).expand(x.shape[0], -1, -1, -1)
+            x = torch.cat((x, coords), dim=1)  # (B, C+2, 128, 128)
         h = self.rows(x)  # (B, 512, 4, 4) in the paper preset
         return self.mean(h), self.log_sigma(h)
 
@@ -293,9 +315,10 @@ def spatial_soft_argmax(logits: Tensor, temperature: Tensor) -> Tensor:
     return torch.stack((ex, ey), dim=-1).reshape(b, 2 * k)
 
 
-def make_encoder(preset: str, in_channels: int) -> Encoder:
-    """Table I encoder of ``preset`` for ``in_channels`` (3, 6 or 12)."""
-    return Encoder(net_spec(preset), in_channels)
+def make_encoder(preset: str, in_channels: int, *, coord_conv: bool = False) -> Encoder:
+    """Table I encoder of ``preset`` for ``in_channels`` (3, 6 or 12); see :class:`Encoder`
+    for ``coord_conv``."""
+    return Encoder(net_spec(preset), in_channels, coord_conv=coord_conv)
 
 
 def make_decoder(preset: str, out_channels: int) -> Decoder:

@@ -128,7 +128,12 @@ def init_model(cfg: SRLConfig, channels: int) -> SRLModel:
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
         return build_model(
-            cfg.model, network=cfg.network, channels=channels, beta=cfg.beta, alpha=cfg.alpha
+            cfg.model,
+            network=cfg.network,
+            channels=channels,
+            beta=cfg.beta,
+            alpha=cfg.alpha,
+            coord_conv=cfg.coord_conv,
         )
 
 

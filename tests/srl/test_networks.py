@@ -124,3 +124,44 @@ def test_bad_presets_and_specs_are_config_errors() -> None:
         NetSpec(4, (4, 8, 16, 32, 64), (1, 0, 1, 1, 1), (64, 32, 16, 8, 4), (1,) * 5, 4)
     with pytest.raises(ConfigError, match="in_channels"):
         make_encoder("tiny", 0)
+
+
+def test_coordinate_channels_are_x_along_the_width_and_y_along_the_height() -> None:
+    from graspsrl.srl.networks import coordinate_channels
+
+    c = coordinate_channels(5)
+    assert c.shape == (2, 5, 5)
+    assert torch.allclose(c[0, 3], torch.tensor([-1.0, -0.5, 0.0, 0.5, 1.0]))  # x: a row
+    assert torch.allclose(c[1, :, 2], torch.tensor([-1.0, -0.5, 0.0, 0.5, 1.0]))  # y: a column
+    assert torch.equal(c[0, 0], c[0, 4]) and torch.equal(c[1, :, 0], c[1, :, 4])
+
+
+def test_coord_conv_encoder_reads_two_more_channels_and_stores_no_grid() -> None:
+    plain = make_encoder("tiny", 12).eval()
+    cc = make_encoder("tiny", 12, coord_conv=True).eval()
+    assert plain.rows.conv0[0].weight.shape == (4, 12, 3, 3)
+    assert cc.rows.conv0[0].weight.shape == (4, 14, 3, 3)
+    assert set(cc.state_dict()) == set(plain.state_dict())  # the grid is computed, not saved
+    x = torch.rand(3, 12, 128, 128) * 2 - 1
+    mean, log_sigma = cc(x)
+    assert mean.shape == log_sigma.shape == (3, 256)
+    # conv0 on [x, coords] is conv0's image part on x plus its coordinate part on the grid
+    w = cc.rows.conv0[0].weight
+    coords = cc.coords.expand(3, -1, -1, -1)
+    split = torch.nn.functional.conv2d(x, w[:, :12], padding=1) + torch.nn.functional.conv2d(
+        coords, w[:, 12:], padding=1
+    )
+    whole = cc.rows.conv0[0](torch.cat((x, coords), 1))
+    assert torch.allclose(split, whole, atol=1e-5)
+
+
+def test_coord_conv_is_refused_for_the_sae() -> None:
+    from graspsrl.srl import SRLConfig
+    from graspsrl.srl.models import build_model
+
+    with pytest.raises(ConfigError, match="coord_conv applies to the Table I encoder"):
+        SRLConfig(model="sae", coord_conv=True)
+    with pytest.raises(ConfigError, match="coord_conv applies to the Table I encoder"):
+        build_model("sae", network="tiny", channels=3, coord_conv=True)
+    model = build_model("fm_ae", network="tiny", channels=6, coord_conv=True)
+    assert model.encoder.rows.conv0[0].weight.shape[1] == 8

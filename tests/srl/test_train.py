@@ -132,3 +132,18 @@ def test_training_threads_are_set_for_the_run_and_restored(
     assert SRLConfig().threads == 1
     with pytest.raises(ConfigError, match="threads must be >= 0"):
         SRLConfig(threads=-1)
+
+
+def test_a_coord_conv_run_reloads_with_its_coordinates(tiny_dataset: str, tmp_path: Path) -> None:
+    run = tmp_path / "cc"
+    train(fast_config("fm_ae", steps=2, coord_conv=True), tiny_dataset, run)
+    meta = json.loads((run / "config.json").read_text())
+    assert meta["srl"]["coord_conv"] is True
+    model, info, _ = load_model(run)
+    assert info.config.coord_conv and model.encoder.rows.conv0[0].weight.shape[1] == 14
+    x = torch.randint(0, 256, (2, 12, 128, 128), dtype=torch.uint8)
+    z = load_encoder(run)(x)
+    assert z.shape == (2, 256)
+    assert torch.allclose(z, model.encode(x.float() / 127.5 - 1.0), atol=1e-5)
+    with pytest.raises(ConfigError, match="coord_conv"):  # the architecture is not resumable
+        train(fast_config("fm_ae", steps=4), tiny_dataset, run, resume=True)
