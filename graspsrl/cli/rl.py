@@ -36,6 +36,12 @@ def train_cmd(
         "--network",
         help="Network preset of --encoder random (default: the SRL preset's of --preset).",
     ),
+    coord_conv: bool = typer.Option(
+        False,
+        "--coord-conv",
+        help="With --encoder random: the untrained encoder reads two coordinate channels "
+        "more, like SRL runs trained with coord_conv.",
+    ),
     n_step: int = typer.Option(None, "--n-step", help="n-step TD targets (default 1)."),
     any_object: bool = typer.Option(
         None,
@@ -130,6 +136,7 @@ def train_cmd(
             callback=on_progress,
             prefill=prefill,
             network=network,
+            coord_conv=coord_conv,
         )
     ev = "none yet" if result.mean_success_rate is None else f"{result.mean_success_rate:.1%}"
     console.print(

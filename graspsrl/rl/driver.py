@@ -87,6 +87,7 @@ def train(
     callback: Callable[[TrainProgress], None] | None = None,
     prefill: str | Path | None = None,
     network: str = "tiny",
+    coord_conv: bool = False,
     address: str | None = None,
     max_restarts: int | None = None,
 ) -> TrainResult:
@@ -97,7 +98,8 @@ def train(
     ``config.encoder_network`` names one). ``world`` is the robots' world (default: the
     ``tiny`` world); its ``split`` is set per use (train objects for training, test
     objects for evaluation). ``encoder`` may also be ``"truth"`` or ``"random"`` (the
-    baselines of :mod:`graspsrl.rl.encoders`; ``network`` is the random encoder's preset).
+    baselines of :mod:`graspsrl.rl.encoders`; ``network`` is the random encoder's preset,
+    ``coord_conv`` whether it reads two coordinate channels more).
     ``prefill`` is a dataset of scripted episodes inserted into the replay before any robot
     acts (:mod:`graspsrl.rl.prefill`), unless the run resumes from a checkpoint, whose
     replay already holds it. See the module doc for the run
@@ -110,8 +112,8 @@ def train(
     prefill_ds = None
     if prefill is not None and not (run_dir / CONFIG_FILE).is_file():
         prefill_ds = open_dataset(prefill)  # a bad dataset fails before the run exists
-    _check_new_run(config, encoder, prefill, run_dir)
-    run = prepare_run(config, encoder, run_dir, world, resume, network)
+    _check_new_run(config, encoder, prefill, run_dir, coord_conv)
+    run = prepare_run(config, encoder, run_dir, world, resume, network, coord_conv)
     config = run.config
     run = _standardize_truth(run, prefill_ds, prefill, run_dir)
     device = resolve_device(config.device)
@@ -184,11 +186,21 @@ def _pool_options(backend: str, address: str | None, max_restarts: int | None) -
 
 
 def _check_new_run(
-    config: RLConfig, encoder: str | Path | None, prefill: str | Path | None, run_dir: Path
+    config: RLConfig,
+    encoder: str | Path | None,
+    prefill: str | Path | None,
+    run_dir: Path,
+    coord_conv: bool = False,
 ) -> None:
-    """Refuse a new run's ``truth_standardize`` without its encoder or data, before the run
-    directory exists."""
-    if not config.truth_standardize or (run_dir / CONFIG_FILE).is_file():
+    """Refuse a new run's ``truth_standardize`` without its encoder or data, and
+    ``coord_conv`` on anything but ``--encoder random``, before the run directory exists."""
+    if (run_dir / CONFIG_FILE).is_file():
+        return
+    if coord_conv and str(encoder) != "random":
+        raise ConfigError(
+            "--coord-conv is for --encoder random; an SRL run's encoder keeps its own"
+        )
+    if not config.truth_standardize:
         return
     if str(encoder) != "truth":
         raise ConfigError("truth_standardize is for --encoder truth runs")

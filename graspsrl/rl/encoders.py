@@ -112,8 +112,9 @@ def standardize(states: np.ndarray, desc: Mapping[str, Any] | None) -> np.ndarra
     return ((np.asarray(states, np.float64) - mean) / std).astype(np.float32)
 
 
-def random_encoder(network: str, level: str, seed: int) -> nn.Module:
-    """A frozen, untrained SRL encoder of preset ``network`` for ``level``, seeded.
+def random_encoder(network: str, level: str, seed: int, coord_conv: bool = False) -> nn.Module:
+    """A frozen, untrained SRL encoder of preset ``network`` for ``level``, seeded; with
+    ``coord_conv`` it reads two coordinate channels more, like an SRL run trained so.
 
     ``(B, C, 128, 128)`` uint8 → ``(B, 256)`` latent mean, like :func:`graspsrl.srl.load_encoder`.
     """
@@ -123,7 +124,7 @@ def random_encoder(network: str, level: str, seed: int) -> nn.Module:
     channels = LEVEL_CHANNELS[level]
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        encoder = make_encoder(network, channels)
+        encoder = make_encoder(network, channels, coord_conv=coord_conv)
     return LatentEncoder(encoder, channels)
 
 
@@ -131,7 +132,9 @@ def _load_random_encoder(desc: Mapping[str, Any]) -> nn.Module:
     path = Path(desc["weights"])
     if not path.is_file():
         raise ArtifactError(f"random encoder weights missing: {path}")
-    encoder = random_encoder(desc["network"], desc["level"], int(desc["seed"]))
+    encoder = random_encoder(
+        desc["network"], desc["level"], int(desc["seed"]), bool(desc.get("coord_conv", False))
+    )
     encoder.load_state_dict(load_file(str(path)), strict=True)
     return encoder.eval()
 
@@ -143,11 +146,13 @@ def describe(
     network: str,
     seed: int,
     run_dir: Path,
+    coord_conv: bool = False,
 ) -> dict[str, Any]:
     """The JSON description (``config.json``'s ``"encoder"``) of ``--encoder`` for a new run.
 
     ``encoder`` is ``"truth"``, ``"random"`` or an SRL run directory. ``random`` writes its
-    weights into ``run_dir`` here, once.
+    weights into ``run_dir`` here, once; ``coord_conv`` gives it the two coordinate input
+    channels of an SRL run trained with ``coord_conv`` (see :class:`graspsrl.srl.Encoder`).
     """
     if str(encoder) == "truth":
         return {
@@ -159,7 +164,7 @@ def describe(
             "latent_dim": TRUTH_DIM,
         }
     if str(encoder) == "random":
-        enc = random_encoder(network, level, seed)
+        enc = random_encoder(network, level, seed, coord_conv)
         run_dir.mkdir(parents=True, exist_ok=True)
         path = run_dir / RANDOM_ENCODER_FILE
         save_file({k: v.contiguous() for k, v in enc.state_dict().items()}, str(path))
@@ -171,6 +176,7 @@ def describe(
             "in_channels": LEVEL_CHANNELS[level],
             "latent_dim": 256,
             "network": network,
+            "coord_conv": coord_conv,
             "seed": seed,
             "weights": str(path.resolve()),
         }
@@ -190,6 +196,7 @@ def describe(
         "in_channels": info.in_channels,
         "latent_dim": 256,
         "network": info.config.network,
+        "coord_conv": info.config.coord_conv,
     }
 
 

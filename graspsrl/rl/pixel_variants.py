@@ -113,6 +113,8 @@ class EncoderSpec:
     """β of the SRL model (beta_vae, fm_beta_vae), from the SRL run's config."""
     alpha: float = 0.1
     """α of the SRL model (fm_ae, fm_beta_vae), from the SRL run's config."""
+    coord_conv: bool = False
+    """Table I's conv reads two coordinate channels more (the SRL run's ``coord_conv``)."""
 
     def __post_init__(self) -> None:
         require(
@@ -144,7 +146,9 @@ def encoder_spec(config: RLConfig, encoder_run: str | Path | None) -> EncoderSpe
 
         info = read_run_info(encoder_run)
         srl = info.config
-        return EncoderSpec(srl.network, info.in_channels, srl.model, srl.beta, srl.alpha)
+        return EncoderSpec(
+            srl.network, info.in_channels, srl.model, srl.beta, srl.alpha, srl.coord_conv
+        )
     network = config.encoder_network
     if network == "auto":
         if encoder_run is None:
@@ -154,7 +158,8 @@ def encoder_spec(config: RLConfig, encoder_run: str | Path | None) -> EncoderSpe
             )
         from graspsrl.srl.checkpoint import read_run_info
 
-        network = read_run_info(encoder_run).config.network
+        srl = read_run_info(encoder_run).config
+        return EncoderSpec(srl.network, LEVEL_CHANNELS[config.level], coord_conv=srl.coord_conv)
     return EncoderSpec(network, LEVEL_CHANNELS[config.level])
 
 
@@ -166,7 +171,7 @@ def make_shared_encoder(spec: EncoderSpec) -> nn.Module:
     """
     if spec.srl_model == "sae":
         return make_spatial_encoder(spec.network, spec.channels)
-    return make_encoder(spec.network, spec.channels)
+    return make_encoder(spec.network, spec.channels, coord_conv=spec.coord_conv)
 
 
 def features(encoder: nn.Module, x: torch.Tensor) -> torch.Tensor:
@@ -216,6 +221,7 @@ class PixelLearner:
                     channels=spec.channels,
                     beta=spec.beta,
                     alpha=spec.alpha,
+                    coord_conv=spec.coord_conv,
                 )
                 encoder = self.srl.encoder
                 assert isinstance(encoder, nn.Module)
@@ -341,7 +347,8 @@ class PixelLearner:
         """Inverse of :meth:`state_dict`; a foreign or mismatched checkpoint is an ArtifactError."""
         if meta.get("format") != PIXEL_FORMAT:
             raise ArtifactError("not a graspsrl pixel-learner checkpoint")
-        if meta.get("spec") != to_dict(self.spec):
+        saved = {"coord_conv": False, **(meta.get("spec") or {})}  # older: no coord_conv
+        if saved != to_dict(self.spec):
             raise ArtifactError(
                 f"checkpoint encoder {meta.get('spec')} differs from {to_dict(self.spec)}"
             )
@@ -375,10 +382,12 @@ class PixelLearner:
         if self.srl is None:
             raise ConfigError("init_from_encoder applies to variant 'interleaved' only")
         model, info, _ = load_model(encoder_run)
-        if (info.config.model, info.config.network, info.in_channels) != (
+        cfg = info.config
+        if (cfg.model, cfg.network, info.in_channels, cfg.coord_conv) != (
             self.spec.srl_model,
             self.spec.network,
             self.spec.channels,
+            self.spec.coord_conv,
         ):
             raise ConfigError(
                 f"SRL run {encoder_run} does not match the shared encoder {self.spec}"

@@ -139,6 +139,7 @@ def prepare_run(
     world: WorldConfig | None,
     resume: bool,
     network: str = "tiny",
+    coord_conv: bool = False,
 ) -> RunSpec:
     """Validate and create (or reopen) the run directory; returns what the run uses."""
     if (out / CONFIG_FILE).is_file():
@@ -158,7 +159,12 @@ def prepare_run(
     world = dataclasses.replace(world, any_object_success=bool(config.any_object_success))
     if config.variant == "frozen":
         description = encoders.describe(
-            encoder, level=config.level, network=network, seed=config.seed, run_dir=out
+            encoder,
+            level=config.level,
+            network=network,
+            seed=config.seed,
+            run_dir=out,
+            coord_conv=coord_conv,
         )
     elif encoder is not None:
         description = describe_encoder(encoder, config.level)

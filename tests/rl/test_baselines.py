@@ -103,6 +103,24 @@ def test_random_encoder_is_seeded_frozen_and_reloads(tmp_path: Path) -> None:
     assert loaded is not None and torch.equal(loaded(x), za)
 
 
+def test_random_coord_conv_encoder_reloads_and_is_refused_elsewhere(tmp_path: Path) -> None:
+    from graspsrl.rl.encoders import describe
+
+    desc = describe("random", level="L3", network="tiny", seed=0, run_dir=tmp_path, coord_conv=True)
+    assert desc["coord_conv"] is True
+    loaded = load_frozen(desc)
+    assert loaded is not None
+    assert loaded.encoder.rows.conv0[0].weight.shape == (4, 14, 3, 3)  # C + 2 coordinates
+    x = torch.randint(0, 256, (2, 12, 128, 128), dtype=torch.uint8)
+    assert torch.equal(loaded(x), random_encoder("tiny", "L3", 0, coord_conv=True)(x))
+    plain = describe("random", level="L3", network="tiny", seed=0, run_dir=tmp_path / "p")
+    assert plain["coord_conv"] is False
+    out = tmp_path / "truth"
+    with pytest.raises(ConfigError, match="--coord-conv is for --encoder random"):
+        train(small_config(steps=2), "truth", out, world=WORLD, backend="serial", coord_conv=True)
+    assert not out.exists()
+
+
 def test_random_baseline_run_trains_and_evaluates(tiny_dataset: str, tmp_path: Path) -> None:
     out = tmp_path / "random"
     train(small_config(steps=20), "random", out, world=WORLD, backend="serial", network="tiny")

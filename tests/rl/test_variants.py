@@ -303,6 +303,7 @@ def test_cli_trains_interleaved_then_resumes(encoder_run: Path, tmp_path: Path) 
         "srl_model": "fm_ae",
         "beta": 0.1,
         "alpha": 0.1,
+        "coord_conv": False,
     }
     rows = learner_rows(run)
     assert [r["step"] for r in rows] == [1, 2]
