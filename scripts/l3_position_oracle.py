@@ -14,7 +14,10 @@ not in those images (the target's height, occlusion by the gripper, the box's ma
 perspective).
 
 ``--runs`` adds those SRL runs' probes on the same frames, in xyz and in xy (the table
-plane: what placing the gripper needs). Prints one JSON object; positions in cm.
+plane: what placing the gripper needs). ``--fit-data TRAIN`` also fits each run's probe on
+1,000 … 4,000 frames of another dataset (evenly spaced, say the run's own training data)
+and scores it on the same test frames: how much of a probe's error is its small fit set.
+Prints one JSON object; positions in cm.
 """
 
 from __future__ import annotations
@@ -64,15 +67,22 @@ def scores(zf: np.ndarray, yf: np.ndarray, zt: np.ndarray, yt: np.ndarray) -> di
     }
 
 
-def read(ds: object, episodes: list[int], level: str = "L3") -> dict[str, np.ndarray]:
-    frames = level_dataset(ds, level, "frames", episodes)  # type: ignore[arg-type]
+def arrays(frames: object, idx: list[int]) -> dict[str, np.ndarray]:
+    """Frames ``idx`` of a level dataset: ``x (N, C, 128, 128)`` in [-1, 1], ``target`` and
+    ``gripper`` positions ``(N, 3)`` in m."""
     xs, target, gripper = [], [], []
-    for b in load_all(frames, list(range(len(frames))), 64):  # type: ignore[arg-type]
+    for b in load_all(frames, idx, 64):  # type: ignore[arg-type]
         xs.append(b.x.numpy())
         target.append(b.target_pos.double().numpy())
         gripper.append(b.gripper_pos.double().numpy())
     return {"x": np.concatenate(xs), "target": np.concatenate(target),
             "gripper": np.concatenate(gripper)}  # fmt: skip
+
+
+def read(ds: object, episodes: list[int], level: str = "L3") -> dict[str, np.ndarray]:
+    """Every frame of ``episodes``."""
+    frames = level_dataset(ds, level, "frames", episodes)  # type: ignore[arg-type]
+    return arrays(frames, list(range(len(frames))))  # type: ignore[arg-type]
 
 
 def encode_all(model: object, x: np.ndarray) -> np.ndarray:
@@ -84,10 +94,22 @@ def encode_all(model: object, x: np.ndarray) -> np.ndarray:
     return np.concatenate([p.double().numpy() for p in parts])
 
 
+FIT_SIZES = (1000, 2000, 4000)
+
+
+def read_evenly(ds: object, level: str, n: int) -> dict[str, np.ndarray]:
+    """Up to ``n`` frames of all of ``ds``'s episodes, evenly spaced."""
+    from graspsrl.srl.data import evenly_spaced
+
+    frames = level_dataset(ds, level, "frames", episode_indices(ds))  # type: ignore[arg-type]
+    return arrays(frames, evenly_spaced(len(frames), n))  # type: ignore[arg-type]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("data", help="a dataset with L3 materialized (e.g. the test-object one)")
     ap.add_argument("--runs", nargs="*", default=[], help="SRL runs to probe on the same frames")
+    ap.add_argument("--fit-data", help="a dataset whose frames also fit the runs' probes")
     args = ap.parse_args()
     ds = open_source(args.data)
     fit_eps, test_eps = split_episodes(episode_indices(ds), 0.5, 0)  # srl eval's split
@@ -122,6 +144,14 @@ def main() -> None:
             )
             zf, zt = encode_all(model, f["x"]), encode_all(model, t["x"])
             out[run] = {"level": level, "step": step, **scores(zf, f["target"], zt, t["target"])}
+            if args.fit_data:
+                big = read_evenly(open_source(args.fit_data), level, max(FIT_SIZES))
+                zb = encode_all(model, big["x"])
+                for n in FIT_SIZES:
+                    pick = np.linspace(0, len(zb) - 1, min(n, len(zb))).round().astype(int)
+                    out[run][f"fit_{len(pick)}_frames"] = scores(
+                        zb[pick], big["target"][pick], zt, t["target"]
+                    )
     print(json.dumps(out, indent=1))
 
 
