@@ -37,7 +37,7 @@ from graspsrl.core.files import write_json_atomic as write_json_atomic  # re-exp
 from graspsrl.errors import ArtifactError, DatasetError
 from graspsrl.srl.config import SRLConfig
 from graspsrl.srl.data import scale_images
-from graspsrl.srl.models import SRLModel, build_model
+from graspsrl.srl.models import SRLModel, model_from_config
 from graspsrl.srl.networks import IMAGE_SIZE, Encoder
 
 RUN_FORMAT = "graspsrl.srl.run/1"
@@ -147,14 +147,7 @@ def load_model(
         run = run.parent
     info = read_run_info(run)
     cfg = info.config
-    model = build_model(
-        cfg.model,
-        network=cfg.network,
-        channels=info.in_channels,
-        beta=cfg.beta,
-        alpha=cfg.alpha,
-        coord_conv=cfg.coord_conv,
-    )
+    model = model_from_config(cfg, info.in_channels)
     path = run / CHECKPOINT_FILE
     tensors, meta = read_checkpoint(path)
     load_model_state(model, tensors, path)

@@ -42,7 +42,7 @@ its content.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import torch
 from torch import Tensor, nn
@@ -58,6 +58,9 @@ from graspsrl.srl.networks import (
     make_encoder,
     make_spatial_encoder,
 )
+
+if TYPE_CHECKING:
+    from graspsrl.srl.config import SRLConfig
 
 STATE_DIM = 2
 ACTION_DIM = 6
@@ -324,3 +327,16 @@ def build_model(
     if coord_conv and name == "sae":
         raise ConfigError("coord_conv applies to the Table I encoder; sae has none")
     return factory(network, channels, beta, alpha, coord_conv)
+
+
+def model_from_config(cfg: SRLConfig, channels: int) -> SRLModel:
+    """:func:`build_model` with every architecture field of ``cfg`` (model, network, β, α,
+    coord_conv), for ``channels`` inputs: what a run trains and what reloading it rebuilds."""
+    return build_model(
+        cfg.model,
+        network=cfg.network,
+        channels=channels,
+        beta=cfg.beta,
+        alpha=cfg.alpha,
+        coord_conv=cfg.coord_conv,
+    )

@@ -59,7 +59,7 @@ from graspsrl.srl.data import (
     to_batch,
 )
 from graspsrl.srl.grid import save_recon_grid
-from graspsrl.srl.models import SRLModel, build_model, uses_transitions
+from graspsrl.srl.models import SRLModel, model_from_config, uses_transitions
 from graspsrl.srl.networks import IMAGE_SIZE
 from graspsrl.versions import package_versions
 
@@ -127,14 +127,7 @@ def init_model(cfg: SRLConfig, channels: int) -> SRLModel:
     """The config's model, initialised from ``cfg.seed`` without touching global RNG state."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
-        return build_model(
-            cfg.model,
-            network=cfg.network,
-            channels=channels,
-            beta=cfg.beta,
-            alpha=cfg.alpha,
-            coord_conv=cfg.coord_conv,
-        )
+        return model_from_config(cfg, channels)
 
 
 def _merge_resumed(saved: SRLConfig, new: SRLConfig) -> SRLConfig:
