@@ -24,6 +24,21 @@ def tiny_dataset(tmp_path_factory) -> str:
 
 
 @pytest.fixture(scope="session")
+def other_dataset(tmp_path_factory) -> str:
+    """A second real tiny dataset, another seed (3 episodes, 1 shard), levels L0..L3."""
+    import dataclasses
+
+    from graspsrl.collect.collector import collect, collect_config
+    from graspsrl.datasets.preprocess import PreprocessConfig, preprocess
+
+    path = tmp_path_factory.mktemp("other") / "data"
+    cfg = dataclasses.replace(collect_config("tiny"), episodes=3, workers=1, seed=7)
+    collect(cfg, path)
+    preprocess(PreprocessConfig(workers=1), path)
+    return str(path)
+
+
+@pytest.fixture(scope="session")
 def s3_server():
     """A real S3 protocol server (moto's server mode) on 127.0.0.1, with one bucket.
 

@@ -93,11 +93,17 @@ def eval_cmd(
         2000, "--max-frames", help="Frames per side (fit / test), evenly spaced."
     ),
     device: str = typer.Option("auto", "--device", help="auto, cpu, cuda or cuda:N."),
+    fit_data: str = typer.Option(
+        None,
+        "--fit-data",
+        help="Fit the probes on this dataset's frames (the run's training episodes if it is "
+        "the run's own dataset, else all) and score them on every episode of DATA.",
+    ),
 ) -> None:
     """Reconstruction PSNR, linear-probe R², KNN-MSE and forward-model error of a run."""
     from graspsrl.srl import evaluate
 
-    metrics = evaluate(run, data, max_frames=max_frames, device=device)
+    metrics = evaluate(run, data, max_frames=max_frames, device=device, fit_data=fit_data)
     if as_json:
         print_json(metrics)
         return

@@ -25,6 +25,13 @@ Episodes: when ``data`` is the run's own dataset, *test* = the run's held-out ep
 and *fit* = its training episodes; on any other dataset (say the test-object split) its
 episodes are split in halves (seeded) into fit and test. Frames are subsampled evenly to
 at most ``max_frames`` per side.
+
+``fit_data`` fits the probes on another dataset's frames instead: the run's training
+episodes when it is the run's own dataset, all its episodes otherwise; *test* is then every
+episode of ``data`` (its held-out ones when ``data`` is the run's own dataset). On a
+test-object split of ~100 episodes the halves leave the ridge probe a few hundred frames for
+256 latents; fitted on the training data's frames it reads the latent with up to
+``max_frames`` of them, the usual protocol of a linear probe (fit on train, score on test).
 """
 
 from __future__ import annotations
@@ -37,6 +44,7 @@ import numpy as np
 import torch
 
 from graspsrl.core.device import resolve_device
+from graspsrl.errors import ConfigError
 from graspsrl.srl.checkpoint import load_model
 from graspsrl.srl.data import (
     DatasetLike,
@@ -188,6 +196,36 @@ def _episodes(
     return fit, test, "episode halves of a foreign dataset (fit | test)"
 
 
+def _fit_elsewhere(
+    ds: DatasetLike,
+    data: Any,
+    fit_ds: DatasetLike,
+    fit_data: Any,
+    info_dataset: dict[str, Any],
+    split: dict[str, list[int]],
+) -> tuple[list[int], list[int], str]:
+    """(fit episodes of ``fit_ds``, test episodes of ``ds``, protocol) for ``fit_data``."""
+    own = lambda source: same_source(source, info_dataset) and bool(split.get("val"))  # noqa: E731
+    src, fit_src = describe_source(data, ds), describe_source(fit_data, fit_ds)
+    if same_source(src, fit_src) and not own(src):
+        raise ConfigError(
+            f"--fit-data {fit_data} is the evaluated dataset itself: the probe would be scored "
+            "on the frames it was fitted on (leave --fit-data out to split its episodes)"
+        )
+    if own(fit_src):
+        fit, fit_text = split["train"], "the run's training episodes"
+    else:
+        fit, fit_text = (
+            episode_indices(fit_ds),
+            f"all {len(fit_ds.episodes)} episodes of --fit-data",
+        )
+    if own(src):
+        test, test_text = split["val"], "the run's held-out episodes"
+    else:
+        test, test_text = episode_indices(ds), "all episodes of the evaluated dataset"
+    return fit, test, f"fit: {fit_text} | test: {test_text}"
+
+
 def evaluate(
     run: str | Path,
     data: str | Path | DatasetLike,
@@ -195,15 +233,24 @@ def evaluate(
     max_frames: int = 2000,
     batch_size: int = 32,
     device: str = "auto",
+    fit_data: str | Path | DatasetLike | None = None,
 ) -> dict[str, Any]:
-    """Metrics of ``run``'s latest checkpoint on ``data`` (see the module docstring)."""
+    """Metrics of ``run``'s latest checkpoint on ``data`` (see the module docstring);
+    ``fit_data``: the dataset whose frames fit the probes (default: ``data``'s own)."""
     dev = resolve_device(device)
     model, info, step = load_model(run, device=dev)
     ds = open_source(data)
     cfg = info.config
-    fit_eps, test_eps, protocol = _episodes(ds, data, info.dataset, info.split, cfg.seed)
+    if fit_data is None:
+        fit_ds = ds
+        fit_eps, test_eps, protocol = _episodes(ds, data, info.dataset, info.split, cfg.seed)
+    else:
+        fit_ds = open_source(fit_data)
+        fit_eps, test_eps, protocol = _fit_elsewhere(
+            ds, data, fit_ds, fit_data, info.dataset, info.split
+        )
     frames_test = level_dataset(ds, cfg.level, "frames", test_eps)
-    frames_fit = level_dataset(ds, cfg.level, "frames", fit_eps)
+    frames_fit = level_dataset(fit_ds, cfg.level, "frames", fit_eps)
     idx_test = evenly_spaced(len(frames_test), max_frames)  # type: ignore[arg-type]
     idx_fit = evenly_spaced(len(frames_fit), max_frames)  # type: ignore[arg-type]
     test = _encode_frames(model, frames_test, idx_test, batch_size, dev, recon=True)
@@ -242,6 +289,7 @@ def evaluate(
             "step": step,
             "frames": len(idx_test),
             "fit_frames": len(idx_fit),
+            "fit_source": None if fit_data is None else describe_source(fit_data, fit_ds),
             "transitions": n_trans,
             "test_episodes": len(test_eps),
             "protocol": protocol,

@@ -17,18 +17,9 @@ from graspsrl.errors import ConfigError
 
 
 @pytest.fixture(scope="module")
-def other(tmp_path_factory) -> str:
-    """A second tiny dataset with another seed (3 episodes, 1 shard), levels L0..L3."""
-    import dataclasses
-
-    from graspsrl.collect.collector import collect, collect_config
-    from graspsrl.datasets.preprocess import PreprocessConfig, preprocess
-
-    path = tmp_path_factory.mktemp("other") / "data"
-    cfg = dataclasses.replace(collect_config("tiny"), episodes=3, workers=1, seed=7)
-    collect(cfg, path)
-    preprocess(PreprocessConfig(workers=1), path)
-    return str(path)
+def other(other_dataset: str) -> str:
+    """The second tiny dataset (tests/conftest.py: another seed, 3 episodes)."""
+    return other_dataset
 
 
 @pytest.fixture(scope="module")

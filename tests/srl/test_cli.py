@@ -33,6 +33,18 @@ def test_cli_train_then_eval(
     main(["srl", "eval", str(run), tiny_dataset, "--max-frames", "8"])
     assert "probe_r2_target" in capsys.readouterr().err
 
+    main(["srl", "eval", str(run), tiny_dataset, "--json", "--max-frames", "16",
+          "--fit-data", tiny_dataset])  # fmt: skip
+    fitted = json.loads(capsys.readouterr().out)
+    assert fitted["protocol"].startswith("fit: the run's training episodes")
+    assert fitted["probe_r2_target"] == metrics["probe_r2_target"]
+    missing = str(tmp_path / "no-such-dataset")
+    with pytest.raises(SystemExit) as exc:
+        main(["srl", "eval", str(run), tiny_dataset, "--fit-data", missing])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error:") and "no-such-dataset" in err and "\n" not in err
+
 
 def test_cli_errors_are_one_line(
     tiny_dataset: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]

@@ -71,3 +71,47 @@ def test_evaluate_a_run(
         assert m[key] is None or m[key] <= 1.0
     if name == "ae":
         assert evaluate(run.run_dir, tiny_dataset, device="cpu", max_frames=24) == m
+
+
+def test_probes_fitted_on_another_dataset(
+    srl_run: Callable[[str], TrainResult], tiny_dataset: str, other_dataset: str
+) -> None:
+    """``fit_data``: the run's own dataset fits on its training episodes (the default split,
+    the same probes); a foreign one is scored on all its episodes, fitted on the run's
+    training frames, and the same ridge fit done by hand gives the same R²."""
+    from graspsrl.errors import ConfigError
+    from graspsrl.srl.checkpoint import load_model
+    from graspsrl.srl.data import episode_indices, load_all, open_source
+    from graspsrl.srl.train import level_dataset
+
+    run = srl_run("ae").run_dir
+    base = evaluate(run, tiny_dataset, device="cpu", max_frames=24)
+    own = evaluate(run, tiny_dataset, device="cpu", max_frames=24, fit_data=tiny_dataset)
+    assert own["protocol"] == "fit: the run's training episodes | test: the run's held-out episodes"
+    for key in ("probe_r2_target", "probe_r2_gripper", "probe_err_target_cm", "knn_mse", "mse"):
+        assert own[key] == base[key]
+    assert base["fit_source"] is None and own["fit_source"]["num_episodes"] == 8
+
+    m = evaluate(run, other_dataset, device="cpu", max_frames=24, fit_data=tiny_dataset)
+    assert m["protocol"].endswith("test: all episodes of the evaluated dataset")
+    assert m["test_episodes"] == 3 and m["fit_frames"] == 24
+
+    model, info, _ = load_model(run)
+
+    def frames(url: str, episodes: list[int], n: int) -> tuple[np.ndarray, np.ndarray]:
+        from graspsrl.srl.data import evenly_spaced
+
+        ds = level_dataset(open_source(url), "L3", "frames", episodes)
+        zs, ys = [], []
+        for b in load_all(ds, evenly_spaced(len(ds), n), 32):  # type: ignore[arg-type]
+            zs.append(model.encode(b.x).detach().double().numpy())
+            ys.append(b.target_pos.double().numpy())
+        return np.concatenate(zs), np.concatenate(ys)
+
+    zf, yf = frames(tiny_dataset, info.split["train"], 24)
+    zt, yt = frames(other_dataset, episode_indices(open_source(other_dataset)), 24)
+    assert m["frames"] == len(zt)
+    assert m["probe_r2_target"] == pytest.approx(probe_r2(zf, yf, zt, yt), abs=1e-9)
+
+    with pytest.raises(ConfigError, match="is the evaluated dataset itself"):
+        evaluate(run, other_dataset, device="cpu", max_frames=24, fit_data=other_dataset)
