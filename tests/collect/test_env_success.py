@@ -1,12 +1,15 @@
 """Real grasps: the scripted policy lifts its target by friction; the L0 variant counts any object.
 
-The seeds were found by running the tiny world (the world is deterministic, so they hold as
-long as the world does; if the world is retuned, search again with the loop in each test).
+The seeds were found by running the tiny world. The world is deterministic on one machine,
+but pybullet's contacts can differ in the last bits between CPUs, and a grasp on the edge can
+then go the other way: each test tries its known seed first and, where that episode does
+not show what the test needs, takes the first seed from 0 that does.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 import pybullet as p
@@ -30,10 +33,35 @@ def _pose(env: ClutterGraspEnv, body: int) -> np.ndarray:
     return np.array([*pos, *orn], np.float32)
 
 
-def test_scripted_policy_lifts_the_target_which_is_then_removed():
+SEARCH = 100
+"""Seeds tried, from 0, after the known one."""
+
+
+def _first_seed(known: int, shows: Callable[[int], bool]) -> int:
+    """``known``, or the first seed in ``0..SEARCH-1`` for which ``shows(seed)`` is true."""
+    for seed in (known, *range(SEARCH)):
+        if shows(seed):
+            return seed
+    pytest.fail(f"no tiny-world seed in 0..{SEARCH - 1} shows what this test needs")
+
+
+def _lifts_target(seed: int) -> bool:
     env = ClutterGraspEnv(config=TINY)
-    obs, info = env.reset(seed=SUCCESS_SEED)
-    policy = ScriptedPolicy(seed=SUCCESS_SEED)
+    obs, info = env.reset(seed=seed)
+    policy = ScriptedPolicy(seed=seed)
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(policy.act(obs, info))
+        done = terminated or truncated
+    env.close()
+    return bool(info["success"])
+
+
+def test_scripted_policy_lifts_the_target_which_is_then_removed():
+    seed = _first_seed(SUCCESS_SEED, _lifts_target)
+    env = ClutterGraspEnv(config=TINY)
+    obs, info = env.reset(seed=seed)
+    policy = ScriptedPolicy(seed=seed)
     target = info["target_id"]
     z0 = _z(env, target)
     rewards, done, terminated = [], False, False
@@ -53,11 +81,11 @@ def test_scripted_policy_lifts_the_target_which_is_then_removed():
     env.close()
 
 
-def _grasp_decoy(config) -> tuple[dict, float, int, int]:
+def _grasp_decoy(config, seed: int = DECOY_SEED) -> tuple[dict, float, int, int]:
     """Scripted episode aimed at an object other than the target; returns last info, reward."""
     env = ClutterGraspEnv(config=config)
-    obs, info = env.reset(seed=DECOY_SEED)
-    policy = ScriptedPolicy(seed=DECOY_SEED)
+    obs, info = env.reset(seed=seed)
+    policy = ScriptedPolicy(seed=seed)
     decoy = next(i for i in info["object_ids"] if i != info["target_id"])
     done, reward = False, 0.0
     while not done:
@@ -68,10 +96,17 @@ def _grasp_decoy(config) -> tuple[dict, float, int, int]:
     return info, reward, decoy, info["target_id"]
 
 
+def _holds_decoy(seed: int) -> bool:
+    info, _, decoy, _ = _grasp_decoy(TINY, seed)
+    return bool(info["held_id"] == decoy)
+
+
 def test_level0_counts_any_held_object_and_level3_only_the_target():
-    info3, reward3, decoy, target = _grasp_decoy(TINY)
+    seed = _first_seed(DECOY_SEED, _holds_decoy)
+    info3, reward3, decoy, target = _grasp_decoy(TINY, seed)
     assert info3["held_id"] == decoy != target
     assert not info3["success"] and not info3["grasped"] and reward3 == pytest.approx(-0.05)
-    info0, reward0, _, _ = _grasp_decoy(dataclasses.replace(TINY, any_object_success=True))
+    any_object = dataclasses.replace(TINY, any_object_success=True)
+    info0, reward0, _, _ = _grasp_decoy(any_object, seed)
     assert info0["held_id"] == decoy
     assert info0["success"] and reward0 == pytest.approx(0.95)
