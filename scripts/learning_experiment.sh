@@ -3,7 +3,8 @@
 #
 #   bash scripts/learning_experiment.sh [OUT=runs/learn] [STAGE=all]
 #
-# STAGE: data | rl (SRL and RL jobs, two at a time) | eval | plot | all. Every stage resumes (re-running skips what is done),
+# STAGE: data | configs (write the config files) | rl (SRL and RL jobs, two at a time) | eval |
+# plot | all. Every stage resumes (re-running skips what is done),
 # and every artifact is reproducible from the seeds below.
 #
 # Layout: a cpu-preset dataset of scripted episodes on train objects (the SRL data *and* the
@@ -52,6 +53,10 @@ threads: 1
 eval_every: 500
 checkpoint_every: 500
 YAML
+  # Round 12: the same at the cpu network size (~16 samples/s on one core here).
+  sed -e 's/^network: .*/network: cpu/' -e 's/^checkpoint_every: .*/checkpoint_every: 250/' \
+    "$OUT/srl.yaml" > "$OUT/srl_cpu.yaml"
+  echo "log_every: 50" >> "$OUT/srl_cpu.yaml"
   # The cpu preset with: a warm-up of 6000 transitions, i.e. nearly all of the ~6.35k the
   # prefill holds (so the learner takes ~350 updates on stored data alone and then one per
   # online transition), the scripted probability decaying over 4500 updates, the paper's
@@ -151,6 +156,8 @@ rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
     --prefill "$OUT/data" --seed "$seed" --steps "$RL_STEPS" --resume "$@" \
     > "$OUT/$name.log" 2>&1
 }
+
+[[ "$STAGE" == configs ]] && { write_configs; exit 0; }  # just the config files
 
 if stage srl || stage rl; then
   write_configs
