@@ -186,11 +186,15 @@ def _forward_error(
     return fm, (fm / var if var > 0 else float("nan"))
 
 
+def _is_own(source: dict[str, Any], info_dataset: dict[str, Any], split: dict[str, Any]) -> bool:
+    """Whether ``source`` is the dataset the run trained on (and held episodes out of)."""
+    return same_source(source, info_dataset) and bool(split.get("val"))
+
+
 def _episodes(
     ds: DatasetLike, data: Any, info_dataset: dict[str, Any], split: dict[str, list[int]], seed: int
 ) -> tuple[list[int], list[int], str]:
-    source = describe_source(data, ds)
-    if same_source(source, info_dataset) and split.get("val"):
+    if _is_own(describe_source(data, ds), info_dataset, split):
         return split["train"], split["val"], "run split (fit: train episodes, test: held-out)"
     fit, test = split_episodes(episode_indices(ds), 0.5, seed)
     return fit, test, "episode halves of a foreign dataset (fit | test)"
@@ -205,7 +209,10 @@ def _fit_elsewhere(
     split: dict[str, list[int]],
 ) -> tuple[list[int], list[int], str]:
     """(fit episodes of ``fit_ds``, test episodes of ``ds``, protocol) for ``fit_data``."""
-    own = lambda source: same_source(source, info_dataset) and bool(split.get("val"))  # noqa: E731
+
+    def own(source: dict[str, Any]) -> bool:
+        return _is_own(source, info_dataset, split)
+
     src, fit_src = describe_source(data, ds), describe_source(fit_data, fit_ds)
     if same_source(src, fit_src) and not own(src):
         raise ConfigError(
