@@ -39,7 +39,7 @@ SEARCH = 100
 
 def _first_seed(known: int, shows: Callable[[int], bool]) -> int:
     """``known``, or the first seed in ``0..SEARCH-1`` for which ``shows(seed)`` is true."""
-    for seed in (known, *range(SEARCH)):
+    for seed in (known, *(s for s in range(SEARCH) if s != known)):
         if shows(seed):
             return seed
     pytest.fail(f"no tiny-world seed in 0..{SEARCH - 1} shows what this test needs")
