@@ -132,6 +132,32 @@ srl6k_job() {  # round 4: the L3 encoder trained on from 3000 to 6000 steps (pro
   fi
 }
 
+srlcpu_job() {  # LEVEL: round 13, FM+AE at the cpu network size (srl_cpu.yaml), then its probes
+  local run="$OUT/srl_fm_aecpu_$1"
+  rm -f "$run.failed"
+  if graspsrl srl train "$OUT/data" --model fm_ae --level "$1" --out "$run" --preset cpu \
+      --config "$OUT/srl_cpu.yaml" --steps "$SRL_STEPS" --resume > "$run.log" 2>&1 &&
+    graspsrl srl eval "$run" "$OUT/test" --json > "$run/eval_test.json" &&
+    graspsrl srl eval "$run" "$OUT/test" --fit-data "$OUT/data" --json > "$run/eval_test_fit.json"; then
+    touch "$run.done"
+  else
+    touch "$run.failed"
+  fi
+}
+
+more_job() {  # SRC NAME ENCODER LEVEL SEED STEPS: a copy of run SRC trained on to STEPS updates
+  local src="$1" name="$2" encoder="$3" level="$4" seed="$5" steps="$6"
+  while [[ ! -f "$OUT/$src.done" ]]; do  # SRC is still training or being evaluated
+    [[ -f "$OUT/$src.failed" ]] && { echo "skip $name: $src failed" >&2; return 1; }
+    sleep 10
+  done
+  if [[ ! -d "$OUT/$name" ]]; then  # the copy leaves SRC's evaluation where it is
+    mkdir -p "$OUT/$name"
+    cp -r "$OUT/$src/checkpoint" "$OUT/$src/config.json" "$OUT/$src/metrics.jsonl" "$OUT/$name/"
+  fi
+  RL_STEPS="$steps" rl_job "$name" "$encoder" "$level" "$seed"
+}
+
 rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
   local name="$1" encoder="$2" level="$3" seed="$4"
   shift 4
@@ -190,7 +216,7 @@ if stage srl || stage rl; then
   )
   # JOBS_FILE=path replaces the list above with its lines (round 5: scripts/learning_round5.jobs).
   if [[ -n "${JOBS_FILE:-}" ]]; then mapfile -t jobs < <(grep -Ev '^\s*(#|$)' "$JOBS_FILE"); fi
-  export -f srl_job srl6k_job rl_job
+  export -f srl_job srl6k_job srlcpu_job more_job rl_job
   export OUT SRL_STEPS RL_STEPS COLLECT_CONFIG
   # SKIP="regex" leaves out jobs already running elsewhere (e.g. SKIP="srl_job L3").
   printf '%s\n' "${jobs[@]}" | grep -Ev "^(${SKIP:-__none__})\$" | xargs -P 2 -I{} bash -c '{}'
