@@ -147,7 +147,8 @@ srlcpu_job() {  # LEVEL: round 13, FM+AE at the cpu network size (srl_cpu.yaml),
 
 more_job() {  # SRC NAME ENCODER LEVEL SEED STEPS: a copy of run SRC trained on to STEPS updates
   local src="$1" name="$2" encoder="$3" level="$4" seed="$5" steps="$6"
-  while [[ ! -f "$OUT/$src.done" ]]; do  # SRC is still training or being evaluated
+  # SRC is done when its 600-bin evaluation is written (or SRC.done is there)
+  while [[ ! -f "$OUT/$src.done" && ! -s "$OUT/$src/eval600_actor.json" ]]; do
     [[ -f "$OUT/$src.failed" ]] && { echo "skip $name: $src failed" >&2; return 1; }
     sleep 10
   done
