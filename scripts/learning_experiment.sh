@@ -104,6 +104,10 @@ YAML
   # Round 9: round 8 with the truth inputs standardised by the prefill's statistics
   # (truth_standardize): cloning alone aims 0.96 cm off so, against 1.11 cm raw.
   { cat "$OUT/rl_bc10nobn.yaml"; echo "truth_standardize: true"; } > "$OUT/rl_bc10nobnstd.yaml"
+  # Round 14: round 8's settings with the BC term on scripted rows only (bc_source: scripted):
+  # unfiltered BC on every row also clones the actor's own online transitions (7,661 of the
+  # 14,005 rows at 24k updates in round 13).
+  { cat "$OUT/rl_bc10nobn.yaml"; echo "bc_source: scripted"; } > "$OUT/rl_bc10nobnscr.yaml"
 }
 
 srl_job() {  # LEVEL: FM+AE on the train dataset, then its probes on the test objects
@@ -170,6 +174,7 @@ rl_job() {  # NAME ENCODER LEVEL SEED [flags]: one D4PG run, one robot, one core
   [[ "$name" == *_bc100_* ]] && config="$OUT/rl_bc100.yaml"
   [[ "$name" == *_bc10nobn_* ]] && config="$OUT/rl_bc10nobn.yaml"
   [[ "$name" == *_bc10nobnstd_* ]] && config="$OUT/rl_bc10nobnstd.yaml"
+  [[ "$name" == *_bc10nobnscr_* ]] && config="$OUT/rl_bc10nobnscr.yaml"
   if [[ "$encoder" == "$OUT"/srl_* ]]; then
     while [[ ! -f "$encoder.done" ]]; do  # its encoder is still training
       [[ -f "$encoder.failed" ]] && { echo "skip $name: $encoder failed" >&2; return 1; }

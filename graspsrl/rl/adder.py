@@ -64,8 +64,11 @@ class NStepAdder:
         self.n_step = n_step
         self.gamma = gamma
 
-    def add_episode(self, transitions: Mapping[str, np.ndarray]) -> int:
-        """Insert one episode's one-step transitions (N rows, in order); returns N."""
+    def add_episode(self, transitions: Mapping[str, np.ndarray], *, scripted: bool = False) -> int:
+        """Insert one episode's one-step transitions (N rows, in order); returns N.
+
+        ``scripted`` marks the rows as the scripted policy's (the replay's ``scripted`` mark).
+        """
         rows = n_step_transitions(transitions, self.n_step, self.gamma)
-        self.replay.extend(rows)
+        self.replay.extend(rows, scripted=scripted)
         return len(rows["reward"]) if rows else 0

@@ -60,6 +60,8 @@ from graspsrl.core.levels import LEVELS as LEVELS  # re-export: one definition
 
 ALGOS = ("d4pg", "ddpg")
 VARIANTS = ("frozen", "interleaved", "pure")
+BC_SOURCES = ("all", "scripted")
+"""``bc_source`` values: which replay rows the behaviour-cloning term clones."""
 
 #: The task's reward and horizon (the paper's MDP paragraph).
 STEP_REWARD = -0.05
@@ -171,6 +173,11 @@ class RLConfig:
     """With ``bc_weight`` > 0: True keeps Nair et al.'s Q filter; False clones every replay
     action (TD3+BC's unfiltered term, Fujimoto & Gu 2021), which an overestimating critic
     cannot switch off."""
+    bc_source: str = "all"
+    """With ``bc_weight`` > 0, which replay rows the BC term clones: ``all`` (every row, the
+    actor's own online transitions included) or ``scripted`` (only rows a scripted episode
+    wrote: the ``--prefill`` dataset and the online scripted episodes, as Nair et al. clone
+    only their demonstrations; the mean is then over those rows)."""
     truth_standardize: bool = False
     """``--encoder truth`` only: standardise each of the 12 truth dimensions by its mean and
     std over the ``--prefill`` dataset's frames (frozen at the run's start, stored in
@@ -262,6 +269,10 @@ class RLConfig:
             f"device must be auto, cpu, cuda or cuda:N, got {self.device!r}",
         )
         require(self.bc_weight >= 0, f"bc_weight must be >= 0, got {self.bc_weight}")
+        require(
+            self.bc_source in BC_SOURCES,
+            f"bc_source must be one of {', '.join(BC_SOURCES)}, got {self.bc_source!r}",
+        )
         require(self.noise_sigma >= 0, f"noise_sigma must be >= 0, got {self.noise_sigma}")
         for name in ("scripted_start", "scripted_end"):
             value = getattr(self, name)

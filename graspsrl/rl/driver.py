@@ -250,7 +250,7 @@ def _prefill(replay: RingReplay, run: RunSpec, dataset: Any, run_dir: Path) -> d
         run.world,
         any_object=bool(cfg.any_object_success),
     ):
-        adder.add_episode(ep.transitions)
+        adder.add_episode(ep.transitions, scripted=True)
         episodes += 1
         successes += int(ep.success)
     record = {

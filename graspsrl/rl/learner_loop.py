@@ -10,9 +10,12 @@ requests with the newest actor, and takes learner updates while
 ``metrics.jsonl`` rows::
 
     {"event": "learner", "step", "time_s", "transitions", "online_transitions",
-     "prefill_transitions", "episodes", "replay_size", "train_success_rate",
-     "scripted_fraction", "updates_per_s", "transitions_per_s", "time_split",
-     "critic_loss", "actor_loss", "q", "target_q"}                      every log_every
+     "prefill_transitions", "episodes", "replay_size", "replay_scripted_fraction",
+     "train_success_rate", "scripted_fraction", "updates_per_s", "transitions_per_s",
+     "time_split", "critic_loss", "actor_loss", "q", "target_q"}       every log_every
+
+``replay_scripted_fraction`` is the share of the replay's rows a scripted episode wrote
+(prefill included); ``scripted_fraction`` the share of the window's online episodes.
     {"event": "eval", "step" (learner step of the weights), "worker", "attempt",
      "successes", "target_successes", "any_successes", "trials", "online_transitions",
      "success_rate", "mean_success_rate" (mean of each robot's latest), "time_s"}
@@ -33,6 +36,7 @@ import numpy as np
 
 from graspsrl.core.stats import wilson_interval
 from graspsrl.core.tblog import MetricsLog
+from graspsrl.errors import ArtifactError
 from graspsrl.rl.adder import NStepAdder
 from graspsrl.rl.config import RLConfig
 from graspsrl.rl.learning import Learner
@@ -65,6 +69,11 @@ class LearnerLoop:
         state: dict[str, Any],
         callback: Callable[[TrainProgress], None] | None,
     ) -> None:
+        if config.bc_weight > 0 and config.bc_source == "scripted" and not replay.marks_known:
+            raise ArtifactError(
+                f"bc_source scripted needs the replay's scripted marks; {run_dir}'s replay was "
+                "saved before they existed: start a new run"
+            )
         self.config = config
         self.run_dir = run_dir
         self.learner = learner
@@ -90,9 +99,9 @@ class LearnerLoop:
         """Transitions the robots inserted (the curves' x-axis); prefill excluded."""
         return self.replay.inserted - self.prefill_transitions
 
-    def insert(self, transitions: dict[str, Any]) -> None:
+    def insert(self, transitions: dict[str, Any], *, scripted: bool = False) -> None:
         """One episode's one-step transitions through the adder into the replay."""
-        self.adder.add_episode(transitions)
+        self.adder.add_episode(transitions, scripted=scripted)
 
     def seed_window(self, episodes: int, successes: int) -> None:
         """Count ``episodes`` scripted episodes (a prefill) in the next learner row's mix."""
@@ -119,7 +128,7 @@ class LearnerLoop:
         if event == "want_weights":
             return [(worker, self.weights_message())]
         if event == "episode":
-            self.insert(msg["transitions"])
+            self.insert(msg["transitions"], scripted=bool(msg["scripted"]))
             self.state["episodes"] += 1
             self.state["attempts"][worker] = int(msg["attempt"])
             self._window["episodes"] += 1
@@ -155,7 +164,11 @@ class LearnerLoop:
 
     def update(self) -> None:
         t0 = time.perf_counter()
-        metrics = self.learner.sgd_step(self.replay.sample(self.config.batch_size))
+        if self.config.bc_weight > 0 and self.config.bc_source == "scripted":
+            batch, marks = self.replay.sample_marked(self.config.batch_size)
+            metrics = self.learner.sgd_step(batch, bc_mask=marks)
+        else:
+            metrics = self.learner.sgd_step(self.replay.sample(self.config.batch_size))
         self.split["update"] += time.perf_counter() - t0
         step = self.learner.steps
         row = None
@@ -187,6 +200,9 @@ class LearnerLoop:
             "prefill_transitions": self.prefill_transitions,
             "episodes": self.state["episodes"],
             "replay_size": len(self.replay),
+            "replay_scripted_fraction": (
+                round(self.replay.scripted_rows / len(self.replay), 4) if len(self.replay) else None
+            ),
             "train_success_rate": w["successes"] / w["episodes"] if w["episodes"] else None,
             "scripted_fraction": w["scripted"] / w["episodes"] if w["episodes"] else None,
             "updates_per_s": round((step - step_mark) / window_s, 3),

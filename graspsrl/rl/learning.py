@@ -145,11 +145,15 @@ class ActorCriticLearner:
         """``critic``'s expected return of ``action``: ``(B, L), (B, S), (B, A) -> (B,)``."""
         raise NotImplementedError
 
-    def sgd_step(self, batch: Batch) -> dict[str, float]:
-        """One update of critic, actor and targets on ``batch``; returns scalar metrics."""
+    def sgd_step(self, batch: Batch, bc_mask: torch.Tensor | None = None) -> dict[str, float]:
+        """One update of critic, actor and targets on ``batch``; returns scalar metrics.
+
+        ``bc_mask`` (B,) in {0, 1}: the rows the behaviour-cloning term may clone (the
+        replay's scripted marks, ``bc_source: scripted``); None = every row.
+        """
         batch = Batch(*(x.to(self.device, non_blocking=True) for x in batch))
         critic_loss, metrics = self.critic_step(batch)
-        actor_loss = self.actor_step(batch)
+        actor_loss = self.actor_step(batch, bc_mask=bc_mask)
         self.update_targets()
         self.steps += 1
         metrics = {"critic_loss": critic_loss, "actor_loss": actor_loss, **metrics}
@@ -175,7 +179,12 @@ class ActorCriticLearner:
         self.critic_opt.step()
         return critic_loss.detach(), metrics
 
-    def actor_step(self, batch: Batch, extra_loss: torch.Tensor | None = None) -> torch.Tensor:
+    def actor_step(
+        self,
+        batch: Batch,
+        extra_loss: torch.Tensor | None = None,
+        bc_mask: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Ascend ``J(θ) = E[Q_ω(s, π_θ(s))]`` (+ minimise ``extra_loss``) by one actor step.
 
         The critic is a fixed function here (eval mode, parameters frozen); gradients flow
@@ -190,20 +199,28 @@ class ActorCriticLearner:
             actor_loss = -q.mean()
             total = actor_loss if extra_loss is None else actor_loss + extra_loss
             if self.config.bc_weight > 0:
-                total = total + self.config.bc_weight * self.q_filtered_bc(batch, action, q)
+                bc = self.q_filtered_bc(batch, action, q, bc_mask)
+                total = total + self.config.bc_weight * bc
             self.actor_opt.zero_grad(set_to_none=True)
             total.backward()
         self.actor_opt.step()
         return actor_loss.detach()
 
     def q_filtered_bc(
-        self, batch: Batch, action: torch.Tensor, q_actor: torch.Tensor
+        self,
+        batch: Batch,
+        action: torch.Tensor,
+        q_actor: torch.Tensor,
+        mask: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """``E[1[Q(s, a) > Q(s, π(s))]·‖π(s) − a‖²]``: (B, A) actor actions, (B,) their Q -> ().
 
         Without ``bc_filter`` the indicator is 1 everywhere. The filter (Nair et al. 2018)
         is computed without gradient: only the squared distance to the stored action
-        ``batch.action`` trains the actor.
+        ``batch.action`` trains the actor. ``mask`` (B,) in {0, 1} restricts the term to the
+        marked rows (Nair et al. clone only demonstrations): the mean is then over those
+        rows, ``Σ m·1[·]·‖·‖² / max(Σ m, 1)``, so λ weighs one cloned row alike whatever
+        share of the batch is scripted; a batch without a marked row gives 0.
         """
         with torch.no_grad():
             if self.config.bc_filter:
@@ -211,7 +228,11 @@ class ActorCriticLearner:
                 keep = (q_stored > q_actor.detach()).float()  # (B,)
             else:
                 keep = torch.ones_like(q_actor)
-        return (keep * (action - batch.action).pow(2).sum(dim=1)).mean()
+        dist = (action - batch.action).pow(2).sum(dim=1)  # (B,)
+        if mask is None:
+            return (keep * dist).mean()
+        mask = mask.to(dist.device, dist.dtype)
+        return (mask * keep * dist).sum() / mask.sum().clamp(min=1.0)
 
     def update_targets(self) -> None:
         """Soft targets: θ' ← (1 − τ) θ' + τ θ, ω' ← (1 − τ) ω' + τ ω."""
@@ -303,7 +324,7 @@ class Learner(Protocol):
     config: RLConfig
     steps: int
 
-    def sgd_step(self, batch: Any) -> dict[str, float]: ...
+    def sgd_step(self, batch: Any, bc_mask: torch.Tensor | None = None) -> dict[str, float]: ...
 
     def get_policy_weights(self) -> dict[str, torch.Tensor]: ...
 

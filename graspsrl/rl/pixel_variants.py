@@ -277,8 +277,11 @@ class PixelLearner:
         out = self.srl_loss(x, x_next, batch)
         return weight * out.loss, out
 
-    def sgd_step(self, batch: ImageBatch) -> dict[str, float]:
-        """One update of critic, actor, conv (+ SRL heads) and targets on ``batch``."""
+    def sgd_step(self, batch: ImageBatch, bc_mask: torch.Tensor | None = None) -> dict[str, float]:
+        """One update of critic, actor, conv (+ SRL heads) and targets on ``batch``.
+
+        ``bc_mask``: as in :meth:`graspsrl.rl.learning.ActorCriticLearner.sgd_step`.
+        """
         cfg = self.config
         b = ImageBatch(*(t.to(self.device, non_blocking=True) for t in batch))
         x, x_next = scale_images(b.obs), scale_images(b.next_obs)  # (B, C, 128, 128) in [-1, 1]
@@ -299,7 +302,7 @@ class PixelLearner:
             extra, _ = self._srl_term(cfg.srl_weight_actor, x, x_next, b)
         else:
             s, extra = s.detach(), None
-        actor_loss = self.rl.actor_step(latent._replace(latent=s), extra)
+        actor_loss = self.rl.actor_step(latent._replace(latent=s), extra, bc_mask=bc_mask)
 
         # Targets: θ', ω' as in the latent learner, and the target conv φ' ← (1 − τ) φ' + τ φ.
         self.rl.update_targets()

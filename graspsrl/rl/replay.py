@@ -37,6 +37,11 @@ each checkpoint directory stays complete on its own. The older single-file forma
 (:meth:`RingReplay.save`: every filled row in one safetensors file, the same record in its
 metadata) is still written and read. Either way a resumed run samples exactly what the
 uninterrupted one would. No pickle: neither format has a code path for it.
+
+Beside the fields, every row carries a ``scripted`` mark (uint8, saved as the ``scripted``
+tensor of each segment or file): 1 where a scripted episode (the ``--prefill`` dataset or an
+online scripted episode) wrote it. ``bc_source: scripted`` clones only those rows. A replay
+saved before the marks existed still loads, with every mark 0 and ``marks_known`` False.
 """
 
 from __future__ import annotations
@@ -63,6 +68,9 @@ IMAGE_SIZE = 128
 SEGMENT_BYTES = 16 * 2**20
 """Bytes of rows per segment file (≈ 8000 latent transitions, ≈ 42 L3 image transitions)."""
 INDEX_FILE = "index.json"
+SCRIPTED_KEY = "scripted"
+"""The per-row mark beside the fields in a saved replay: (N,) uint8, 1 = a scripted episode's
+row. Replays saved before it load with every mark 0 and ``marks_known`` False."""
 
 
 class Batch(NamedTuple):
@@ -150,6 +158,11 @@ class RingReplay(Generic[B]):
         self._data: dict[str, np.ndarray] = {
             k: np.zeros((capacity, *shape), dtype=dtype) for k, (shape, dtype) in fields.items()
         }
+        self._scripted = np.zeros(capacity, dtype=np.uint8)
+        """Per row: 1 if a scripted episode (the prefill, or an online scripted episode) wrote
+        it, else 0; stored beside the fields as ``scripted`` (see :meth:`sample_marked`)."""
+        self.marks_known = True
+        """False for a replay loaded from a file written before the marks existed."""
         self._cursor = 0  # next row to write
         self._size = 0
         self.inserted = 0
@@ -172,11 +185,12 @@ class RingReplay(Generic[B]):
         """Bytes one stored transition takes (every field)."""
         return sum(a[0].nbytes for a in self._data.values())
 
-    def extend(self, transitions: Mapping[str, Any]) -> None:
+    def extend(self, transitions: Mapping[str, Any], *, scripted: bool = False) -> None:
         """Insert one transition (each field's shape) or N of them (N, ...), by field name.
 
         The keys must be exactly the fields of ``batch_type`` (what a robot's episode
-        message carries); ``add`` is the same with one argument per field.
+        message carries); ``add`` is the same with one argument per field. ``scripted``
+        marks the rows as the scripted policy's (:meth:`sample_marked` returns the marks).
         """
         if set(transitions) != set(self._fields):
             raise ValueError(
@@ -206,6 +220,7 @@ class RingReplay(Generic[B]):
             arrays = {k: a[-self.capacity :] for k, a in arrays.items()}
         for k, a in arrays.items():
             self._data[k][rows] = a
+        self._scripted[rows] = int(scripted)
         self._dirty.update(np.unique(rows // self.segment_rows).tolist())
         self._cursor = (self._cursor + n) % self.capacity
         self._size = min(self._size + n, self.capacity)
@@ -231,11 +246,23 @@ class RingReplay(Generic[B]):
 
     def sample(self, batch_size: int) -> B:
         """``batch_size`` transitions drawn uniformly with replacement, as torch tensors."""
+        return self.sample_marked(batch_size)[0]
+
+    def sample_marked(self, batch_size: int) -> tuple[B, torch.Tensor]:
+        """:meth:`sample` and the rows' scripted marks: ``(batch, (B,) float32 in {0, 1})``.
+
+        It draws the same rows as :meth:`sample` would from the same generator state.
+        """
         if self._size == 0:
             raise ValueError("replay.sample: the replay is empty")
         idx = self.rng.integers(0, self._size, size=batch_size)  # (B,)
         batch: B = self.batch_type(*(torch.from_numpy(self._data[k][idx]) for k in self._fields))
-        return batch
+        return batch, torch.from_numpy(self._scripted[idx].astype(np.float32))
+
+    @property
+    def scripted_rows(self) -> int:
+        """How many of the filled rows a scripted episode wrote."""
+        return int(self._scripted[: self._size].sum())
 
     def _record(self) -> dict[str, Any]:
         """The JSON record of both formats: shape of the ring, cursor and sampling state."""
@@ -252,7 +279,9 @@ class RingReplay(Generic[B]):
     def _segment_tensors(self, seg: int) -> dict[str, np.ndarray]:
         lo = seg * self.segment_rows
         hi = min(lo + self.segment_rows, self._size)
-        return {k: np.ascontiguousarray(a[lo:hi]) for k, a in self._data.items()}
+        out = {k: np.ascontiguousarray(a[lo:hi]) for k, a in self._data.items()}
+        out[SCRIPTED_KEY] = np.ascontiguousarray(self._scripted[lo:hi])
+        return out
 
     def save_segments(self, directory: str | Path, *, previous: str | Path | None = None) -> int:
         """Write the replay into ``directory`` as segments + ``index.json``; see module doc.
@@ -312,15 +341,21 @@ class RingReplay(Generic[B]):
         if not isinstance(index, dict) or index.get("format") != cls.format:
             raise ArtifactError(f"{d} is not {cls._kind()} directory ({cls.format})")
         parts: dict[str, list[np.ndarray]] = {}
+        unmarked = False
         for name in index["segments"]:
             try:
                 seg = load_file(str(d / name))
             except Exception as exc:  # noqa: BLE001 - any read error becomes one line
                 raise ArtifactError(f"cannot read replay segment {d / name}: {exc}") from None
+            if SCRIPTED_KEY not in seg and seg:  # a segment saved before the marks
+                unmarked = True
+                rows = next(iter(seg.values())).shape[0]
+                seg[SCRIPTED_KEY] = np.zeros(rows, dtype=np.uint8)
             for k, a in seg.items():
                 parts.setdefault(k, []).append(a)
         arrays = {k: np.concatenate(v) for k, v in parts.items()}
         replay = cls._restore(d, arrays, index)
+        replay.marks_known = replay.marks_known and not unmarked
         replay.segment_rows = int(index["segment_rows"])
         replay._saved_index = index
         return replay
@@ -332,6 +367,7 @@ class RingReplay(Generic[B]):
     @classmethod
     def _restore(cls, source: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Self:
         """A replay holding ``arrays`` (the filled rows) and the record ``meta``."""
+        marks = arrays.pop(SCRIPTED_KEY, None)
         if set(arrays) != set(cls.batch_type._fields):
             raise ArtifactError(f"{source} is not {cls._kind()} ({cls.format})")
         replay = cls._like(arrays, meta["capacity"], meta["warmup"])
@@ -340,6 +376,12 @@ class RingReplay(Generic[B]):
             if a.shape[0] != size:
                 raise ArtifactError(f"replay {source}: {k} has {a.shape[0]} rows, expected {size}")
             replay._data[k][:size] = a
+        if marks is None:  # written before the marks: unknown, read as 0 (not scripted)
+            replay.marks_known = size == 0
+        elif marks.shape != (size,):
+            raise ArtifactError(f"replay {source}: {SCRIPTED_KEY} has shape {marks.shape}")
+        else:
+            replay._scripted[:size] = marks
         replay._size, replay._cursor, replay.inserted = size, meta["cursor"], meta["inserted"]
         replay.rng.bit_generator.state = meta["rng"]
         replay._dirty.clear()
@@ -354,6 +396,7 @@ class RingReplay(Generic[B]):
         """Write the filled rows and the sampling state to one safetensors file."""
         meta = self._record()
         tensors = {k: np.ascontiguousarray(a[: self._size]) for k, a in self._data.items()}
+        tensors[SCRIPTED_KEY] = np.ascontiguousarray(self._scripted[: self._size])
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(f"{path}.tmp")
         save_file(tensors, str(tmp), metadata={"graspsrl": json.dumps(meta)})
@@ -378,7 +421,9 @@ class RingReplay(Generic[B]):
             arrays = load_file(str(p))
         except Exception as exc:  # noqa: BLE001 - any read error becomes one line
             raise ArtifactError(f"cannot read replay file {p}: {exc}") from None
-        if meta.get("format") != cls.format or set(arrays) != set(cls.batch_type._fields):
+        if meta.get("format") != cls.format or set(arrays) - {SCRIPTED_KEY} != set(
+            cls.batch_type._fields
+        ):
             raise ArtifactError(f"{p} is not {cls._kind()} file ({cls.format})")
         return cls._restore(p, arrays, meta)
 

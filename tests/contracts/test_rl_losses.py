@@ -283,6 +283,51 @@ def test_q_filtered_bc_adds_lambda_times_filtered_squared_error(algo: str, filte
         torch.testing.assert_close(g, w, rtol=1e-4, atol=1e-8)
 
 
+def test_bc_on_scripted_rows_only_is_the_mean_over_the_marked_rows() -> None:
+    """bc_source scripted: L = −E[Q(s,π(s))] + λ·Σ m·‖π(s) − a‖² / Σ m over the batch's
+    scripted rows m (Nair et al. clone only their demonstrations); no marked row: no BC."""
+    lam = 0.7
+    learner = make("d4pg", bc_weight=lam, bc_filter=False, bc_source="scripted")
+    randomise_heads(learner)
+    batch = random_batch(16)
+    mask = (torch.arange(16) % 3 == 0).float()  # 6 of 16 rows scripted
+    actor_params = list(learner.actor.parameters())
+
+    def grads(m: torch.Tensor | None) -> list[torch.Tensor]:
+        seen: dict[str, list[torch.Tensor]] = {}
+        hook = learner.actor_opt.register_step_pre_hook(
+            lambda opt, args, kwargs: seen.update(g=[p.grad.clone() for p in actor_params])
+        )
+        snapshot = {k: v.clone() for k, v in learner.actor.state_dict().items()}
+        learner.actor_step(batch, bc_mask=m)
+        learner.actor.load_state_dict(snapshot)  # undo the step: same weights for the next
+        hook.remove()
+        return seen["g"]
+
+    learner.actor.train()
+    learner.critic.eval()
+    action = learner.actor(batch.latent, batch.state)
+    q = expected_value(learner.critic(batch.latent, batch.state, action), learner.critic.atoms)
+    sq = ((action - batch.action) ** 2).sum(dim=1)
+    expected = -q.reshape(-1).mean() + lam * (mask * sq).sum() / 6.0
+    want = torch.autograd.grad(expected, actor_params)
+    for g, w in zip(grads(mask), want, strict=True):
+        torch.testing.assert_close(g, w, rtol=1e-4, atol=1e-8)
+    # an all-actor batch: only the DPG term
+    action = learner.actor(batch.latent, batch.state)
+    q = expected_value(learner.critic(batch.latent, batch.state, action), learner.critic.atoms)
+    want = torch.autograd.grad(-q.reshape(-1).mean(), actor_params)
+    for g, w in zip(grads(torch.zeros(16)), want, strict=True):
+        torch.testing.assert_close(g, w, rtol=1e-4, atol=1e-8)
+
+
+def test_bc_source_is_checked() -> None:
+    from graspsrl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="bc_source must be one of all, scripted"):
+        dataclasses.replace(rl_config("tiny"), bc_source="demos")
+
+
 def test_bc_weight_must_not_be_negative() -> None:
     from graspsrl.errors import ConfigError
 

@@ -512,3 +512,87 @@ def test_truth_standardize_needs_truth_and_a_prefill(tiny_dataset: str, tmp_path
     with pytest.raises(ConfigError, match="for --encoder truth"):
         train(cfg, "random", tmp_path / "b", world=WORLD, backend="serial", prefill=tiny_dataset)
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+# -- bc_source: scripted -------------------------------------------------------------------
+
+
+def test_the_replay_marks_prefilled_rows_scripted_and_actor_rows_not(
+    tiny_dataset: str, tmp_path: Path
+) -> None:
+    """With no online scripted episode (scripted_start = end = 0) the marks are exactly the
+    prefill's rows, and a run cloning only them trains through to its last step."""
+    out = tmp_path / "run"
+    cfg = small_config(
+        steps=24,
+        warmup=16,
+        bc_weight=1.0,
+        bc_source="scripted",
+        scripted_start=0.0,
+        scripted_end=0.0,
+    )
+    train(cfg, "truth", out, world=WORLD, backend="serial", prefill=tiny_dataset)
+    total = sum(e.length for e in open_dataset(tiny_dataset).episodes)
+    replay = Replay.load_any(out / CHECKPOINT_DIR / REPLAY_DIR)
+    assert replay.marks_known and replay.scripted_rows == total < len(replay)
+    _, marks = replay.sample_marked(4096)
+    assert 0 < float(marks.mean()) < 1
+    rows = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    last = [r for r in rows if r["event"] == "learner"][-1]
+    assert last["step"] == 24
+    assert last["replay_scripted_fraction"] == pytest.approx(total / last["replay_size"], abs=1e-4)
+
+
+def test_online_scripted_episodes_are_marked_and_only_they_are_cloned(tmp_path: Path) -> None:
+    """LearnerLoop marks an episode's rows by its ``scripted`` flag; with bc_source scripted
+    and no marked row in the replay the actor learns exactly as without the BC term."""
+    from graspsrl.rl import make_learner
+    from graspsrl.rl.learner_loop import LearnerLoop
+    from graspsrl.rl.networks import ACTION_DIM, STATE_DIM
+
+    rng = np.random.default_rng(0)
+
+    def episode(n: int) -> dict[str, np.ndarray]:
+        return {
+            "latent": rng.normal(size=(n, TRUTH_DIM)).astype(np.float32),
+            "state": rng.random((n, STATE_DIM)).astype(np.float32),
+            "action": rng.uniform(-1, 1, (n, ACTION_DIM)).astype(np.float32),
+            "reward": np.full(n, -0.05, np.float32),
+            "discount": np.r_[np.ones(n - 1), 0.0].astype(np.float32),
+            "next_latent": rng.normal(size=(n, TRUTH_DIM)).astype(np.float32),
+            "next_state": rng.random((n, STATE_DIM)).astype(np.float32),
+        }
+
+    def loop(cfg: RLConfig, name: str, flags: list[bool]) -> LearnerLoop:
+        torch.manual_seed(0)
+        learner = make_learner(cfg, latent_dim=TRUTH_DIM)
+        replay = Replay(64, warmup=0, seed=1, latent_dim=TRUTH_DIM)
+        state = {"elapsed_s": 0.0, "latest_eval": [None], "episodes": 0, "attempts": [0]}
+        (tmp_path / name).mkdir()
+        driver = LearnerLoop(cfg, tmp_path / name, learner, replay, state, None)
+        for scripted, ep in zip(flags, eps, strict=True):
+            msg = {"event": "episode", "worker": 0, "attempt": 1, "success": False}
+            driver.handle({**msg, "scripted": scripted, "transitions": ep})
+        for _ in range(5):
+            driver.update()  # samples (marked where bc_source is scripted) and updates
+        driver.close()
+        return driver
+
+    eps = [episode(4), episode(3), episode(5)]
+    base = dataclasses.replace(small_config(), log_every=1000, checkpoint_every=1000)
+    marked = loop(
+        dataclasses.replace(base, bc_weight=5.0, bc_source="scripted"), "m", [True, False, True]
+    )
+    assert marked.replay.scripted_rows == 9
+    actor_only = [False, False, False]
+    plain = loop(dataclasses.replace(base, bc_weight=0.0), "plain", actor_only)
+    cloned_none = loop(
+        dataclasses.replace(base, bc_weight=5.0, bc_source="scripted"), "n", actor_only
+    )
+    cloned_all = loop(dataclasses.replace(base, bc_weight=5.0, bc_source="all"), "a", actor_only)
+    w = {k: v for k, v in plain.learner.actor.state_dict().items()}
+    for k, v in cloned_none.learner.actor.state_dict().items():
+        torch.testing.assert_close(v, w[k])
+    assert any(
+        not torch.allclose(v, w[k]) for k, v in cloned_all.learner.actor.state_dict().items()
+    )

@@ -208,3 +208,60 @@ def test_a_replay_directory_without_its_index_is_refused(tmp_path: Path) -> None
     (tmp_path / "c1" / "index.json").unlink()
     with pytest.raises(ArtifactError, match="index"):
         Replay.load_segments(tmp_path / "c1")
+
+
+# -- scripted marks (bc_source: scripted) ------------------------------------------------
+
+
+def test_scripted_marks_follow_their_rows_through_the_ring_and_sampling() -> None:
+    """Each row keeps the mark of the episode that wrote it; overwriting replaces the mark;
+    sample_marked draws the rows sample would, with their marks."""
+    replay = small(capacity=6, seed=3)
+    replay.extend(transitions(0, 4), scripted=True)  # rows 0-3 scripted
+    replay.extend(transitions(4, 4))  # rows 4, 5, then 0, 1 (actor): 2, 3 stay scripted
+    assert replay.scripted_rows == 2
+    twin = small(capacity=6, seed=3)
+    twin.extend(transitions(0, 4), scripted=True)
+    twin.extend(transitions(4, 4))
+    batch, marks = replay.sample_marked(64)
+    assert torch.equal(batch.reward, twin.sample(64).reward)  # the same draw
+    assert marks.dtype == torch.float32 and marks.shape == (64,)
+    # insertion indices 2 and 3 are the scripted rows left
+    assert torch.equal(marks, ((batch.reward == 2) | (batch.reward == 3)).float())
+
+
+@pytest.mark.parametrize("layout", ["segments", "file"])
+def test_scripted_marks_survive_save_and_load(tmp_path: Path, layout: str) -> None:
+    replay = _segmented(capacity=12)
+    replay.extend(transitions(0, 5), scripted=True)
+    replay.extend(transitions(5, 4))
+    if layout == "segments":
+        replay.save_segments(tmp_path / "c1")
+        loaded = Replay.load_segments(tmp_path / "c1")
+    else:
+        replay.save(tmp_path / "r.safetensors")
+        loaded = Replay.load(tmp_path / "r.safetensors")
+    assert loaded.marks_known and loaded.scripted_rows == 5
+    _, marks = loaded.sample_marked(200)
+    _, want = replay.sample_marked(200)
+    assert torch.equal(marks, want)
+
+
+def test_a_replay_saved_before_the_marks_loads_unmarked(tmp_path: Path) -> None:
+    """Older checkpoints have no ``scripted`` tensor: they load with every mark 0 and
+    marks_known False, and a later save that links their segments stays readable."""
+    from safetensors.numpy import load_file, save_file
+
+    replay = _segmented(capacity=12)
+    replay.extend(transitions(0, 9), scripted=True)
+    replay.save_segments(tmp_path / "c1")
+    for seg in (tmp_path / "c1").glob("seg_*.safetensors"):  # as an older version wrote it
+        arrays = load_file(str(seg))
+        del arrays["scripted"]
+        save_file(arrays, str(seg))
+    old = Replay.load_segments(tmp_path / "c1")
+    assert not old.marks_known and old.scripted_rows == 0 and len(old) == 9
+    old.extend(transitions(9, 2), scripted=True)  # segment 2 rewritten, 0 and 1 linked
+    old.save_segments(tmp_path / "c2", previous=tmp_path / "c1")
+    again = Replay.load_segments(tmp_path / "c2")
+    assert not again.marks_known and again.scripted_rows == 2  # rows 9, 10 (8 read as 0)
