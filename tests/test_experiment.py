@@ -113,32 +113,38 @@ def test_dry_run_prices_conv_training_variants_by_their_measured_update_cost(tmp
 
 
 def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path, tiny_panel_data):
+    """A cell killed in its RL stage (its SRL stage done) resumes on the rerun: the finished
+    SRL stage is not redone, the cell ends done, and the report tells it from the cells
+    never started. One cell: a kill between two cells is the same stage-level resume."""
     root = _with_data(tmp_path / "exp", tiny_panel_data)
-    cells = "fm_ae/L3/d4pg/frozen/s0,fm_ae/L0/d4pg/frozen/s0"
+    cells = "fm_ae/L3/d4pg/frozen/s0"
     args = [sys.executable, "-m", "graspsrl", "experiment", "run", "fig_c", "--scale", "tiny",
             "--cells", cells, "--root", str(root)]  # fmt: skip
     exp = load_experiment("fig_c")
     plan = Plan(exp, "tiny", root)
-    first = plan.configs(exp.cells(["fm_ae/L3/d4pg/frozen/s0"])[0])
+    first = plan.configs(exp.cells([cells])[0])
+    done = ".graspsrl-done.json"
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)  # fmt: skip
     deadline = time.time() + 400
-    while time.time() < deadline and not first.eval_file.is_file() and proc.poll() is None:
-        time.sleep(0.5)
-    assert first.eval_file.is_file(), "the first cell did not finish"
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGKILL)  # during the second cell
+    started = first.rl_dir / "config.json"
+    while time.time() < deadline and not started.is_file() and proc.poll() is None:
+        time.sleep(0.2)
+    assert (first.srl_dir / done).is_file() and started.is_file(), "the RL stage did not start"
+    killed = proc.poll() is None
+    if killed:
+        os.killpg(proc.pid, signal.SIGKILL)  # in the RL stage (or its evaluation)
     proc.wait(timeout=60)
-    done = ".graspsrl-done.json"
-    kept = (first.eval_file, first.rl_dir / done, first.srl_dir / done)
-    stamps = {p: p.stat().st_mtime_ns for p in kept}
+    assert killed, "the cell finished before the kill"
+    assert not first.eval_file.is_file()
+    stamp = (first.srl_dir / done).stat().st_mtime_ns
     r = subprocess.run(args, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
-    for path, stamp in stamps.items():
-        assert path.stat().st_mtime_ns == stamp, f"{path} was redone"
-    states = dict(cell_states("fig_c", scale="tiny", root=root, cells=cells.split(",")))
-    assert states == {"fm_ae/L3/d4pg/frozen/s0": "done", "fm_ae/L0/d4pg/frozen/s0": "done"}
-    marker = json.loads((first.rl_dir / ".graspsrl-done.json").read_text())
+    assert (first.srl_dir / done).stat().st_mtime_ns == stamp, "the SRL stage was redone"
+    assert first.eval_file.is_file()
+    states = dict(cell_states("fig_c", scale="tiny", root=root, cells=[cells]))
+    assert states == {"fm_ae/L3/d4pg/frozen/s0": "done"}
+    marker = json.loads((first.rl_dir / done).read_text())
     assert marker["config"]["level"] == "L3" and "torch" in marker["versions"]
 
     png = tmp_path / "fig_c.png"
