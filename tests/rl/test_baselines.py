@@ -187,6 +187,36 @@ def test_prefill_counts_toward_warmup_and_as_scripted(truth_prefill_run: Path) -
     assert state["prefill"]["transitions"] == first["prefill_transitions"]
 
 
+def _untimed_rows(run: Path) -> list[dict]:
+    """metrics.jsonl without its wall-clock fields (times, rates per second, shares)."""
+    rows = []
+    for line in (run / "metrics.jsonl").read_text().splitlines():
+        row = json.loads(line)
+        timed = [k for k in row if "time" in k or k.endswith("_s") or k.endswith("_share")]
+        rows.append({k: v for k, v in row.items() if k not in timed})
+    return rows
+
+
+def test_serial_run_is_reproducible_from_its_seed(
+    truth_prefill_run: Path, tiny_dataset: str, tmp_path: Path
+) -> None:
+    """The serial backend is deterministic: the same config, seed, prefill and world give
+    the same metrics rows and bit-identical learner weights on one machine."""
+    from safetensors.torch import load_file
+
+    again = tmp_path / "again"
+    train(small_config(steps=24, warmup=16), "truth", again, world=WORLD, backend="serial",
+          prefill=tiny_dataset)  # fmt: skip
+    rows = _untimed_rows(again)
+    assert rows == _untimed_rows(truth_prefill_run)
+    assert sum(r["event"] == "learner" for r in rows) >= 2
+    weights = load_file(str(again / CHECKPOINT_DIR / "learner.safetensors"))
+    first = load_file(str(truth_prefill_run / CHECKPOINT_DIR / "learner.safetensors"))
+    assert weights.keys() == first.keys() and len(weights) > 0
+    for key, value in weights.items():
+        assert torch.equal(value, first[key]), key
+
+
 def test_truth_run_evaluates_paired_with_both_success_rules(truth_prefill_run: Path) -> None:
     actor = evaluate(truth_prefill_run, episodes=2, seed=3)
     clean = evaluate(truth_prefill_run, episodes=2, seed=3, policy="scripted-clean")
