@@ -24,6 +24,7 @@ import numpy as np
 
 from graspsrl.collect.world import FLOOR_Z
 from graspsrl.datasets.reader import open_dataset
+from graspsrl.errors import GraspSRLError
 
 NAMES = ["state", "action", "truth/gripper_pose", "truth/target_pose", "truth/held_id"]
 
@@ -67,7 +68,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("datasets", nargs="+")
     for url in ap.parse_args().datasets:
-        print(json.dumps(behaviour(url)))
+        try:
+            print(json.dumps(behaviour(url)))
+        except GraspSRLError as exc:  # a missing or wrong recording: one line, exit 1
+            raise SystemExit(f"error: {exc}") from None
 
 
 if __name__ == "__main__":

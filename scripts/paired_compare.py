@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from graspsrl.datasets.reader import open_dataset
+from graspsrl.errors import GraspSRLError
 
 
 def successes(url: str) -> tuple[np.ndarray, np.ndarray]:
@@ -61,7 +62,10 @@ def main() -> None:
     ap.add_argument("--resamples", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    side_a, side_b = side(args.a), side(args.b)
+    try:
+        side_a, side_b = side(args.a), side(args.b)
+    except GraspSRLError as exc:  # a missing or wrong recording: one line, exit 1
+        raise SystemExit(f"error: {exc}") from None
     common = sorted(set(side_a) & set(side_b))
     if not common:
         raise SystemExit("error: the two sides share no bin (were they played with --seed?)")
