@@ -136,17 +136,27 @@ srl6k_job() {  # round 4: the L3 encoder trained on from 3000 to 6000 steps (pro
   fi
 }
 
-srlcpu_job() {  # LEVEL: round 13, FM+AE at the cpu network size (srl_cpu.yaml), then its probes
-  local run="$OUT/srl_fm_aecpu_$1"
+srlcpu_job() {  # LEVEL [STEPS] [RUN]: round 13, FM+AE at the cpu size (srl_cpu.yaml), then its probes
+  local run="${3:-$OUT/srl_fm_aecpu_$1}"
   rm -f "$run.failed"
   if graspsrl srl train "$OUT/data" --model fm_ae --level "$1" --out "$run" --preset cpu \
-      --config "$OUT/srl_cpu.yaml" --steps "$SRL_STEPS" --resume > "$run.log" 2>&1 &&
+      --config "$OUT/srl_cpu.yaml" --steps "${2:-$SRL_STEPS}" --resume > "$run.log" 2>&1 &&
     graspsrl srl eval "$run" "$OUT/test" --json > "$run/eval_test.json" &&
     graspsrl srl eval "$run" "$OUT/test" --fit-data "$OUT/data" --json > "$run/eval_test_fit.json"; then
     touch "$run.done"
   else
     touch "$run.failed"
   fi
+}
+
+srlcpu_more_job() {  # LEVEL STEPS: a copy of srl_fm_aecpu_LEVEL trained on to STEPS, and its probes
+  local src="$OUT/srl_fm_aecpu_$1" run="$OUT/srl_fm_aecpu_$1_$2"
+  while [[ ! -f "$src.done" ]]; do
+    [[ -f "$src.failed" ]] && { echo "skip $run: $src failed" >&2; return 1; }
+    sleep 10
+  done
+  [[ -d "$run" ]] || cp -r "$src" "$run"
+  srlcpu_job "$1" "$2" "$run"
 }
 
 more_job() {  # SRC NAME ENCODER LEVEL SEED STEPS: a copy of run SRC trained on to STEPS updates
@@ -222,7 +232,7 @@ if stage srl || stage rl; then
   )
   # JOBS_FILE=path replaces the list above with its lines (round 5: scripts/learning_round5.jobs).
   if [[ -n "${JOBS_FILE:-}" ]]; then mapfile -t jobs < <(grep -Ev '^\s*(#|$)' "$JOBS_FILE"); fi
-  export -f srl_job srl6k_job srlcpu_job more_job rl_job
+  export -f srl_job srl6k_job srlcpu_job srlcpu_more_job more_job rl_job
   export OUT SRL_STEPS RL_STEPS COLLECT_CONFIG
   # SKIP="regex" leaves out jobs already running elsewhere (e.g. SKIP="srl_job L3").
   printf '%s\n' "${jobs[@]}" | grep -Ev "^(${SKIP:-__none__})\$" | xargs -P 2 -I{} bash -c '{}'
