@@ -327,12 +327,19 @@ class _Frame:
         """(size,size,3): the robot's pixels and/or the focused region on white, resized.
 
         Equal to composing the full ``(H,W,3)`` source image and resizing it with
-        ``INTER_AREA``; only the aligned crop around what is kept is composed and resized.
+        ``INTER_AREA``. When the frame shrinks (the usual case, e.g. 360 → 128), only the
+        aligned crop around what is kept is composed and resized.
         """
         out = np.full((self.size, self.size, 3), WHITE, np.uint8)
         rb = self.robot_box if robot else EMPTY_BOX
         fr = self.region if region else EMPTY_BOX
         src, dst = aligned_crop(rb.union(fr), self.height, self.width, self.size)
+        if not (self.height >= self.size and self.width >= self.size) and not src.empty:
+            # Enlarging (in either axis), INTER_AREA samples by floating-point position, and
+            # its rounding is not periodic: a crop can shift an edge row or column by one.
+            # Frames smaller than the output are cheap, so compose the whole frame instead.
+            src = Box(0, 0, self.height, self.width)
+            dst = Box(0, 0, self.size, self.size)
         if src.empty:
             return out
         canvas = np.full((src.height, src.width, 3), WHITE, np.uint8)

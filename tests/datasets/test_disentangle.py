@@ -414,12 +414,24 @@ def frames(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray]:
     return rgb, mask
 
 
-# derandomize: CI replays one fixed sequence of examples. A random run on 2026-12-22 found a
-# 14x3 frame (robot_ids=[], target_id=0, size=18, margin=0) where one level differs from the
-# reference by 1 in one row of 18 values; it is left open (the closing note of that stop).
-@settings(
-    max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
-)
+def test_enlarging_crop_matches_the_full_resize() -> None:
+    """A frame smaller than the output: INTER_AREA's enlarging rounding is not periodic.
+
+    Found by the property below: a 14x3 frame to 18x18, target on rows 7 and 13. The
+    period-aligned crop (rows 7:14 -> output rows 9:18) put source row 7 on output row 9,
+    where the full resize samples row 6 (white). Enlarging now composes the whole frame.
+    """
+    rgb = np.random.default_rng(0).integers(0, 256, (14, 3, 3), dtype=np.uint8)
+    mask = np.full((14, 3), 5, np.int16)
+    mask[[7, 13], 1] = 0
+    out = disentangle_many(rgb, mask, robot_ids=[], target_id=0, levels=("L1", "L2"), size=18,
+                           margin=0)  # fmt: skip
+    for level in ("L1", "L2"):
+        np.testing.assert_array_equal(out[level], reference(rgb, mask, [], 0, level, 18, 0))
+    assert (out["L1"][:, 9] == 255).all()  # output row 9 samples source row 6: white
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     frame=frames(),
     robot_ids=st.lists(st.one_of(small_ids, ids), max_size=12),
