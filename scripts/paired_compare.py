@@ -15,6 +15,16 @@ Prints one JSON object:
   the unit, so two seeds on the same bins are not counted as independent trials;
 - ``discordant``: where each side played each bin once, the bins only ``a`` wins and only
   ``b`` wins, with McNemar's exact two-sided p-value (a binomial test on those bins).
+
+``--by-run`` treats each recording as one training run and adds the spread between runs,
+which the bins' interval leaves out (two training seeds of one configuration can differ by
+5 points on the same bins). It needs every recording to cover the common bins, and adds:
+
+- ``run_rates``: each run's success over the common bins, per side;
+- ``difference_ci95_by_run``: a two-level bootstrap; each resample draws each side's runs
+  with replacement, then the bins (the same draw for both sides), and averages;
+- ``welch``: Welch's t-test on the per-run rates (two-sided p, and the 95 % interval of the
+  difference of the means), the textbook test for a handful of training seeds per arm.
 """
 
 from __future__ import annotations
@@ -45,6 +55,47 @@ def side(urls: list[str]) -> dict[int, float]:
     return {k: float(np.mean(v)) for k, v in wins.items()}
 
 
+def run_matrix(urls: list[str], common: list[int]) -> np.ndarray:
+    """``(runs, bins)`` success of each recording on the ``common`` bins (one play each)."""
+    rows = []
+    for u in urls:
+        wins = side([u])
+        missing = [k for k in common if k not in wins]
+        if missing:
+            raise SystemExit(f"error: {u} did not play {len(missing)} of the common bins")
+        rows.append([wins[k] for k in common])
+    return np.array(rows)
+
+
+def by_run(ma: np.ndarray, mb: np.ndarray, resamples: int, rng: np.random.Generator) -> dict:
+    """The two-level bootstrap and Welch's test over runs; ``ma``/``mb``: (runs, bins)."""
+    from scipy import stats
+
+    n = ma.shape[1]
+    diffs = np.empty(resamples)
+    for r in range(resamples):
+        ra = rng.integers(0, len(ma), len(ma))
+        rb = rng.integers(0, len(mb), len(mb))
+        bins = rng.integers(0, n, n)
+        diffs[r] = ma[ra][:, bins].mean() - mb[rb][:, bins].mean()
+    lo, hi = np.quantile(diffs, [0.025, 0.975])
+    out: dict[str, object] = {
+        "run_rates": {"a": ma.mean(1).round(4).tolist(), "b": mb.mean(1).round(4).tolist()},
+        "difference_ci95_by_run": [round(float(lo), 4), round(float(hi), 4)],
+    }
+    if len(ma) >= 2 and len(mb) >= 2:
+        ra_, rb_ = ma.mean(1), mb.mean(1)
+        t = stats.ttest_ind(ra_, rb_, equal_var=False)
+        ci = t.confidence_interval(0.95)
+        out["welch"] = {
+            "t": round(float(t.statistic), 3),
+            "df": round(float(t.df), 2),
+            "p": round(float(t.pvalue), 4),
+            "difference_ci95": [round(float(ci.low), 4), round(float(ci.high), 4)],
+        }
+    return out
+
+
 def mcnemar_p(b: int, c: int) -> float:
     """Exact two-sided McNemar p-value for ``b`` and ``c`` discordant pairs."""
     n = b + c
@@ -61,6 +112,9 @@ def main() -> None:
     ap.add_argument("--b", nargs="+", required=True)
     ap.add_argument("--resamples", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--by-run", action="store_true", help="each recording is a training run: add their spread"
+    )
     args = ap.parse_args()
     try:
         side_a, side_b = side(args.a), side(args.b)
@@ -93,6 +147,9 @@ def main() -> None:
             "only_b": only_b,
             "mcnemar_p": mcnemar_p(only_a, only_b),
         }
+    if args.by_run:
+        ma, mb = run_matrix(args.a, common), run_matrix(args.b, common)
+        out |= by_run(ma, mb, args.resamples, rng)
     print(json.dumps(out))
 
 
