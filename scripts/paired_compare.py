@@ -83,8 +83,8 @@ def by_run(ma: np.ndarray, mb: np.ndarray, resamples: int, rng: np.random.Genera
         "run_rates": {"a": ma.mean(1).round(4).tolist(), "b": mb.mean(1).round(4).tolist()},
         "difference_ci95_by_run": [round(float(lo), 4), round(float(hi), 4)],
     }
-    if len(ma) >= 2 and len(mb) >= 2:
-        ra_, rb_ = ma.mean(1), mb.mean(1)
+    ra_, rb_ = ma.mean(1), mb.mean(1)
+    if len(ma) >= 2 and len(mb) >= 2 and np.ptp(ra_) + np.ptp(rb_) > 0:  # runs that differ
         t = stats.ttest_ind(ra_, rb_, equal_var=False)
         ci = t.confidence_interval(0.95)
         out["welch"] = {
