@@ -333,15 +333,16 @@ class _Frame:
         out = np.full((self.size, self.size, 3), WHITE, np.uint8)
         rb = self.robot_box if robot else EMPTY_BOX
         fr = self.region if region else EMPTY_BOX
-        src, dst = aligned_crop(rb.union(fr), self.height, self.width, self.size)
-        if not (self.height >= self.size and self.width >= self.size) and not src.empty:
+        kept = rb.union(fr)
+        if kept.empty:
+            return out
+        if self.height >= self.size and self.width >= self.size:
+            src, dst = aligned_crop(kept, self.height, self.width, self.size)
+        else:
             # Enlarging (in either axis), INTER_AREA samples by floating-point position, and
             # its rounding is not periodic: a crop can shift an edge row or column by one.
             # Frames smaller than the output are cheap, so compose the whole frame instead.
-            src = Box(0, 0, self.height, self.width)
-            dst = Box(0, 0, self.size, self.size)
-        if src.empty:
-            return out
+            src, dst = Box(0, 0, self.height, self.width), Box(0, 0, self.size, self.size)
         canvas = np.full((src.height, src.width, 3), WHITE, np.uint8)
         if not rb.empty:
             local = _slices(rb, src)
