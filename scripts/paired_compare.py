@@ -46,20 +46,30 @@ def successes(url: str) -> tuple[np.ndarray, np.ndarray]:
     return seeds, np.array([float(e.success) for e in ds.episodes])
 
 
-def side(urls: list[str]) -> dict[int, float]:
-    """Bin seed → mean success over the recordings that played that bin."""
-    wins: dict[int, list[float]] = {}
+def per_run(urls: list[str]) -> list[dict[int, float]]:
+    """Per recording: bin seed → its success (the mean, if it played a bin twice)."""
+    runs = []
     for u in urls:
+        wins: dict[int, list[float]] = {}
         for seed, ok in zip(*successes(u), strict=True):
             wins.setdefault(int(seed), []).append(float(ok))
+        runs.append({k: float(np.mean(v)) for k, v in wins.items()})
+    return runs
+
+
+def side(runs: list[dict[int, float]]) -> dict[int, float]:
+    """Bin seed → mean success over the recordings that played that bin."""
+    wins: dict[int, list[float]] = {}
+    for run in runs:
+        for k, ok in run.items():
+            wins.setdefault(k, []).append(ok)
     return {k: float(np.mean(v)) for k, v in wins.items()}
 
 
-def run_matrix(urls: list[str], common: list[int]) -> np.ndarray:
+def run_matrix(urls: list[str], runs: list[dict[int, float]], common: list[int]) -> np.ndarray:
     """``(runs, bins)`` success of each recording on the ``common`` bins (one play each)."""
     rows = []
-    for u in urls:
-        wins = side([u])
+    for u, wins in zip(urls, runs, strict=True):
         missing = [k for k in common if k not in wins]
         if missing:
             raise SystemExit(f"error: {u} did not play {len(missing)} of the common bins")
@@ -117,9 +127,10 @@ def main() -> None:
     )
     args = ap.parse_args()
     try:
-        side_a, side_b = side(args.a), side(args.b)
+        runs_a, runs_b = per_run(args.a), per_run(args.b)
     except GraspSRLError as exc:  # a missing or wrong recording: one line, exit 1
         raise SystemExit(f"error: {exc}") from None
+    side_a, side_b = side(runs_a), side(runs_b)
     common = sorted(set(side_a) & set(side_b))
     if not common:
         raise SystemExit("error: the two sides share no bin (were they played with --seed?)")
@@ -148,7 +159,7 @@ def main() -> None:
             "mcnemar_p": mcnemar_p(only_a, only_b),
         }
     if args.by_run:
-        ma, mb = run_matrix(args.a, common), run_matrix(args.b, common)
+        ma, mb = run_matrix(args.a, runs_a, common), run_matrix(args.b, runs_b, common)
         out |= by_run(ma, mb, args.resamples, rng)
     print(json.dumps(out))
 
