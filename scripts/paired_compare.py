@@ -5,7 +5,10 @@ Each ``REC`` is an ``rl eval`` recording (``RUN/episodes`` for an actor,
 recording played with ``--seed S`` starts from the bin ``episode_seed(S, k)``, and each
 stored episode keeps its reset seed. Several recordings on one side (two seeds of one
 configuration, or ``--seed 7`` and ``--seed 8`` recordings covering more bins) are averaged
-per bin; only the bins both sides played count.
+per bin; only the bins both sides played count. A recording of the paper's protocol
+(``rl eval --bin-trials 10``: ten trials in each persisting bin) is matched the same way,
+bin by bin, with each bin's success the fraction of its trials won; every recording compared
+must use the same protocol.
 
 Prints one JSON object:
 
@@ -39,21 +42,42 @@ from graspsrl.datasets.reader import open_dataset
 from graspsrl.errors import GraspSRLError
 
 
-def successes(url: str) -> tuple[np.ndarray, np.ndarray]:
-    """``(seeds (N,) int64, success (N,) float64)`` of a recording's episodes, in order."""
+def successes(url: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(seeds (B,) int64, success (B,) float64, K)`` of a recording's bins, in order.
+
+    ``K`` is the recording's ``bin_trials`` (1 when it played a fresh bin per episode). With
+    ``K`` > 1 (the paper's protocol, ``rl eval --bin-trials``) each bin is ``K`` consecutive
+    episodes in one persisting pile: its seed is its first episode's reset seed, and its
+    success the fraction of its ``K`` trials that succeeded.
+    """
     ds = open_dataset(url)
+    k = int(ds.config.get("bin_trials", 1))
     seeds = np.array([e.seed for e in ds.episodes], np.int64)
-    return seeds, np.array([float(e.success) for e in ds.episodes])
+    wins = np.array([float(e.success) for e in ds.episodes])
+    if k > 1:
+        if len(wins) % k:
+            raise SystemExit(f"error: {url} has {len(wins)} episodes, not whole bins of {k}")
+        seeds, wins = seeds[::k], wins.reshape(-1, k).mean(axis=1)
+    return seeds, wins, k
 
 
 def per_run(urls: list[str]) -> list[dict[int, float]]:
-    """Per recording: bin seed → its success (the mean, if it played a bin twice)."""
-    runs = []
+    """Per recording: bin seed → its success (the mean, if it played a bin twice).
+
+    Every recording must use the same protocol (``bin_trials``): the first bins of the
+    paper's protocol share their seeds with fresh-bin episodes, so mixing them would pair
+    unlike things.
+    """
+    runs, protocols = [], set()
     for u in urls:
+        seeds, oks, k = successes(u)
+        protocols.add(k)
+        if len(protocols) > 1:
+            raise SystemExit(f"error: {u} has bin_trials {k}; the others {sorted(protocols - {k})}")
         wins: dict[int, list[float]] = {}
-        for seed, ok in zip(*successes(u), strict=True):
+        for seed, ok in zip(seeds, oks, strict=True):
             wins.setdefault(int(seed), []).append(float(ok))
-        runs.append({k: float(np.mean(v)) for k, v in wins.items()})
+        runs.append({s_: float(np.mean(v)) for s_, v in wins.items()})
     return runs
 
 
@@ -127,7 +151,8 @@ def main() -> None:
     )
     args = ap.parse_args()
     try:
-        runs_a, runs_b = per_run(args.a), per_run(args.b)
+        runs = per_run(args.a + args.b)  # one protocol on both sides
+        runs_a, runs_b = runs[: len(args.a)], runs[len(args.a) :]
     except GraspSRLError as exc:  # a missing or wrong recording: one line, exit 1
         raise SystemExit(f"error: {exc}") from None
     side_a, side_b = side(runs_a), side(runs_b)

@@ -163,13 +163,27 @@ def eval_cmd(
         help="Episode k of every policy starts from the same seeded bin (default), or one "
         "persistent pile seeded once.",
     ),
+    bin_trials: int = typer.Option(
+        1,
+        "--bin-trials",
+        help="Trials per seeded bin: 1 gives every episode a fresh bin; 10 is the paper's "
+        "evaluation (10 grasps in one bin of test objects, a grasped object leaves it; the "
+        "in-training protocol). Recorded in RUN/episodes[-POLICY]-binsK.",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
 ) -> None:
     """Success rate (Wilson 95 % interval) of the run's actor on test objects."""
+    from graspsrl.config import require
     from graspsrl.rl.evaluate import evaluate
     from graspsrl.rl.train import read_run_config
 
     read_run_config(run)  # a wrong path fails before the progress bar shows
+    require(bin_trials >= 1, f"--bin-trials must be >= 1, got {bin_trials}")
+    require(
+        episodes % bin_trials == 0,
+        f"--episodes ({episodes}) must be a multiple of --bin-trials ({bin_trials})",
+    )
+    require(paired or bin_trials == 1, "--bin-trials > 1 needs paired bins, not --persistent")
     with progress(transient=as_json) as bar:
         task = bar.add_task(f"eval {policy}", total=episodes, info="")
         wins = {"n": 0}
@@ -179,7 +193,13 @@ def eval_cmd(
             bar.update(task, advance=1, info=f"success {wins['n']}/{index + 1}")
 
         result = evaluate(
-            run, episodes=episodes, policy=policy, seed=seed, paired=paired, on_episode=on_episode
+            run,
+            episodes=episodes,
+            policy=policy,
+            seed=seed,
+            paired=paired,
+            bin_trials=bin_trials,
+            on_episode=on_episode,
         )
     if as_json:
         print_json(result.to_json())
@@ -189,7 +209,8 @@ def eval_cmd(
     console.print(
         f"[bold]{policy}[/] (step {result.learner_step}) on test objects: success "
         f"{s.success_rate:.1%} [{lo:.1%}, {hi:.1%}] 95% CI over {s.episodes} episodes "
-        f"(target {result.target_successes}, any object {result.any_successes}); "
+        f"(target {result.target_successes}, any object {result.any_successes}"
+        f"{f'; {bin_trials} trials per bin' if bin_trials > 1 else ''}); "
         f"mean length {s.mean_length:.2f}",
         highlight=False,
     )

@@ -7,6 +7,14 @@ exactly the same bins and targets, and their difference is not scene luck.
 ``paired=False`` is the persistent pile of training instead (seeded once, a grasped object
 leaves the bin, refilled when empty or after a collision).
 
+``bin_trials=K`` (paired) is the paper's evaluation: "20 objects were randomly chosen from
+the test dataset ... Each robot performed 10 grasping trials" (Sec. IV, ``K = 10``). Episode
+``k`` is trial ``k % K`` of bin ``k // K``; the bin starts from ``reset(seed=episode_seed(seed,
+k // K))`` and then persists through its trials, as in training: a grasped object leaves it,
+objects a failed grasp pushed stay where they were, and a collision refills it. Every policy
+meets the same bins at their first trial, so the bin (not the trial) is the paired unit.
+``K = 1`` (the default) gives every episode a fresh bin.
+
 The actor acts without noise. Each result carries target success and any-object success
 (the paper's L0 rule), each with its Wilson 95 % interval; ``success_rate`` is the run's
 own rule (any-object for a run on L0).
@@ -68,6 +76,8 @@ class EvalResult:
     """Episodes in which the policy closed the gripper at least once."""
     paired: bool = True
     seed: int = 0
+    bin_trials: int = 1
+    """Trials played in each seeded bin (1: a fresh bin per episode; 10: the paper's)."""
 
     def to_json(self) -> dict[str, Any]:
         from graspsrl.core.stats import wilson_interval
@@ -85,17 +95,22 @@ class EvalResult:
             "close_rate": self.closes / n,
             "paired": self.paired,
             "seed": self.seed,
+            "bin_trials": self.bin_trials,
         }
 
 
 RECORDING_DIR = "episodes"
 
 
-def recording_dir(run: str | Path, policy: str = "actor") -> Path:
+def recording_dir(run: str | Path, policy: str = "actor", bin_trials: int = 1) -> Path:
     """Where ``rl eval`` records ``policy``'s episodes: ``RUN/episodes`` for the actor (what
     ``graspsrl export lerobot RUN`` and ``graspsrl view`` read), ``RUN/episodes-<policy>`` for
-    a scripted one, so evaluating the scripts beside an actor never replaces its recording."""
+    a scripted one, so evaluating the scripts beside an actor never replaces its recording.
+    With ``bin_trials`` K > 1 the name ends in ``-binsK`` (``RUN/episodes-bins10``), so the
+    paper's protocol and the fresh-bin one keep their own recordings."""
     name = RECORDING_DIR if policy == "actor" else f"{RECORDING_DIR}-{policy}"
+    if bin_trials > 1:
+        name += f"-bins{bin_trials}"
     return Path(run) / name
 
 
@@ -151,6 +166,7 @@ def play_policy(
     episodes: int,
     seed: int = 0,
     paired: bool = True,
+    bin_trials: int = 1,
     record_to: Path | None = None,
     record_config: dict[str, Any] | None = None,
     timings: Timings | None = None,
@@ -159,8 +175,11 @@ def play_policy(
     """The one episode loop of ``rl eval`` and ``graspsrl rollout``: play ``episodes``.
 
     Returns ``{"stats": RolloutStats, "target", "any", "terminate", "close"}`` (counts).
-    ``record_to`` writes the episodes as a graspsrl dataset there.
+    ``record_to`` writes the episodes as a graspsrl dataset there. ``bin_trials`` K plays K
+    episodes in each seeded bin (see the module doc); ``paired`` is needed for K > 1.
     """
+    require(bin_trials >= 1, f"bin_trials must be >= 1, got {bin_trials}")
+    require(paired or bin_trials == 1, "bin_trials > 1 needs paired bins (not --persistent)")
     from graspsrl.rl.actors import outcomes
 
     timings = timings if timings is not None else Timings()
@@ -181,11 +200,13 @@ def play_policy(
     start = time.perf_counter()
     try:
         for index in range(episodes):
-            if paired:
-                obs, info = env.reset(seed=episode_seed(seed, index))
+            if paired and index % bin_trials == 0:
+                obs, info = env.reset(seed=episode_seed(seed, index // bin_trials))
+            elif paired:
+                obs, info = env.reset()  # the next trial in the same bin
             else:
                 obs, info = env.reset(seed=seed) if index == 0 else env.reset()
-            counts["respawn"] += int(info["respawned"] or paired)
+            counts["respawn"] += int(info["respawned"])
             before = timings.steps
             actions.clear()
             _, info = play_episode(env, obs, info, acting, observe, timings, record=False)  # type: ignore[arg-type]
@@ -222,6 +243,7 @@ def evaluate(
     seed: int = 0,
     record: bool = True,
     paired: bool = True,
+    bin_trials: int = 1,
     on_episode: Callable[[int, bool], None] | None = None,
 ) -> EvalResult:
     """Play ``episodes`` test episodes of ``policy`` in the world of RL run ``run``.
@@ -231,11 +253,18 @@ def evaluate(
     ``graspsrl export lerobot RUN`` and ``graspsrl view`` read). It is staged in a directory of
     its own and replaces the earlier recording of that policy only once every episode is in:
     an evaluation that is killed, fails, or runs beside another leaves the last complete
-    recording as it was. See the module doc for ``paired``.
+    recording as it was. See the module doc for ``paired`` and ``bin_trials`` (the paper's
+    protocol is ``bin_trials=10``; ``episodes`` must then be a whole number of bins).
     """
     from graspsrl.rl.actors import load_acting
 
     require(episodes >= 1, f"episodes must be >= 1, got {episodes}")
+    require(bin_trials >= 1, f"bin_trials must be >= 1, got {bin_trials}")
+    require(
+        episodes % bin_trials == 0,
+        f"episodes ({episodes}) must be a multiple of bin_trials ({bin_trials})",
+    )
+    require(paired or bin_trials == 1, "bin_trials > 1 needs paired bins (not --persistent)")
     require(policy in POLICIES, f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
     meta = read_run_config(run)
     world = dataclasses.replace(from_dict(WorldConfig, meta["world"]), split="test")
@@ -251,8 +280,15 @@ def evaluate(
 
     else:
         act, observe = scripted_acting(policy, seed)  # type: ignore[assignment]
-    config = {"source": "rl eval", "run": str(run), "policy": policy, "learner_step": learner_step}
-    final = recording_dir(run, policy)
+    config = {
+        "source": "rl eval",
+        "run": str(run),
+        "policy": policy,
+        "learner_step": learner_step,
+        "paired": paired,
+        "bin_trials": bin_trials,
+    }
+    final = recording_dir(run, policy, bin_trials)
     recover_swap(final)  # a swap was killed between its renames: the previous one is whole
     staged = final.with_name(f".{final.name}.{os.getpid()}.tmp") if record else None
     try:
@@ -263,6 +299,7 @@ def evaluate(
             episodes=episodes,
             seed=seed,
             paired=paired,
+            bin_trials=bin_trials,
             record_to=staged,
             record_config=config,
             timings=timings,
@@ -283,4 +320,5 @@ def evaluate(
         closes=out["close"],
         paired=paired,
         seed=seed,
+        bin_trials=bin_trials,
     )

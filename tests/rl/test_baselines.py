@@ -228,6 +228,72 @@ def test_truth_run_evaluates_paired_with_both_success_rules(truth_prefill_run: P
     assert clean.any_successes >= clean.target_successes
 
 
+def test_paper_protocol_plays_its_trials_in_one_persisting_bin(truth_prefill_run: Path) -> None:
+    """``bin_trials=K``: K trials per seeded bin (the paper's 10 on 20 test objects); the bin
+    persists between them, and every policy meets the same bins at their first trial."""
+    import importlib.util
+
+    run, k = truth_prefill_run, 3
+    bins = evaluate(run, episodes=2 * k, seed=4, policy="scripted-clean", bin_trials=k)
+    fresh = evaluate(run, episodes=2, seed=4, policy="scripted-clean")
+    evaluate(run, episodes=2 * k, seed=4, bin_trials=k)  # the actor, on the same bins
+    rec = open_dataset(recording_dir(run, "scripted-clean", k))
+    assert rec.url.endswith("episodes-scripted-clean-bins3") and rec.config["bin_trials"] == k
+    assert bins.to_json()["bin_trials"] == k and fresh.to_json()["bin_trials"] == 1
+    eps = rec.episodes
+    # trial 0 of bin b is seeded like fresh episode b; the later trials play on, unseeded
+    assert [e.seed for e in eps] == [episode_seed(4, 0), 0, 0, episode_seed(4, 1), 0, 0]
+    plain = open_dataset(recording_dir(run, "scripted-clean"))
+    actors = open_dataset(recording_dir(run, "actor", k))
+    for b in range(2):
+        first = rec.frame(eps[b * k].start)["rgb"]
+        np.testing.assert_array_equal(first, plain.frame(plain.episodes[b].start)["rgb"])
+        np.testing.assert_array_equal(first, actors.frame(actors.episodes[b * k].start)["rgb"])
+        assert eps[b * k].objects == plain.episodes[b].objects
+    # The pile persists: a trial's objects are its predecessor's, less the one it lifted out
+    # (and any that left the bin), unless a collision refilled the bin (a respawn beyond the
+    # seeded one of each bin).
+    persisted = 0
+    for b in range(2):
+        for t in range(1, k):
+            before, after = eps[b * k + t - 1], eps[b * k + t]
+            lifted = int(before.success)
+            if set(after.objects) <= set(before.objects):
+                assert len(before.objects) - len(after.objects) >= lifted
+                persisted += 1
+    assert persisted + (bins.stats.respawns - 2) == 2 * (k - 1)
+    assert persisted >= 1
+    # paired_compare reads the bins as its units: the fraction of each bin's trials won
+    script = Path(__file__).resolve().parents[2] / "scripts" / "paired_compare.py"
+    spec = importlib.util.spec_from_file_location("paired_compare_bins", script)
+    assert spec is not None and spec.loader is not None
+    pc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pc)
+    seeds, wins, kk = pc.successes(rec.url)
+    assert kk == k and seeds.tolist() == [episode_seed(4, 0), episode_seed(4, 1)]
+    expected = [np.mean([e.success for e in eps[b * k : (b + 1) * k]]) for b in range(2)]
+    np.testing.assert_allclose(wins, expected)
+    with pytest.raises(SystemExit, match="bin_trials"):  # one protocol per comparison
+        pc.per_run([rec.url, plain.url])
+    with pytest.raises(ConfigError, match="multiple of bin_trials"):
+        evaluate(run, episodes=4, seed=4, policy="scripted", bin_trials=k)
+
+
+def test_rl_eval_bin_trials_refuses_in_one_line(truth_prefill_run: Path, capsys) -> None:
+    from graspsrl.cli.main import main
+
+    for extra, message in (
+        (["--episodes", "15", "--bin-trials", "10"], "must be a multiple of --bin-trials"),
+        (["--bin-trials", "0"], "--bin-trials must be >= 1"),
+        (["--episodes", "10", "--bin-trials", "10", "--persistent"], "needs paired bins"),
+    ):
+        with pytest.raises(SystemExit) as err:
+            main(["rl", "eval", str(truth_prefill_run), *extra])
+        assert err.value.code == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and message in lines[0]
+
+
 def test_diagnose_reads_the_segmented_replay_and_groups_by_outcome(truth_prefill_run: Path):
     """``rl diagnose``: Q per replay group, from the incremental checkpoint's segments."""
     from graspsrl.rl.diagnose import critic_diagnostics
