@@ -275,6 +275,17 @@ def test_paper_protocol_plays_its_trials_in_one_persisting_bin(truth_prefill_run
     np.testing.assert_allclose(wins, expected)
     with pytest.raises(SystemExit, match="bin_trials"):  # one protocol per comparison
         pc.per_run([rec.url, plain.url])
+    # grasp_behaviour.py: success by trial index, and how far each close moves in the bin
+    spec = importlib.util.spec_from_file_location(
+        "grasp_behaviour", script.parent / "grasp_behaviour.py"
+    )
+    assert spec is not None and spec.loader is not None
+    gb = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gb)
+    out = gb.behaviour(rec.url)
+    by_trial = [np.mean([eps[b * k + t].success for b in range(2)]) for t in range(k)]
+    np.testing.assert_allclose(out["success_by_trial"], by_trial, atol=1e-3)
+    assert out["bin_trials"] == k and "success_by_trial" not in gb.behaviour(plain.url)
     with pytest.raises(ConfigError, match="multiple of bin_trials"):
         evaluate(run, episodes=4, seed=4, policy="scripted", bin_trials=k)
 
