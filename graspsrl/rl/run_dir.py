@@ -59,8 +59,18 @@ STATE_FILE = "state.json"
 
 
 def read_run_config(run: str | Path) -> dict[str, Any]:
-    """``RUN/config.json`` of an RL run; anything else is an :class:`ArtifactError`."""
-    return read_run_json(run, CONFIG_FILE, RUN_FORMAT, "RL")
+    """``RUN/config.json`` of an RL run; anything else is an :class:`ArtifactError`.
+
+    A random-encoder run keeps its encoder's weights in ``RUN/random_encoder.safetensors``;
+    when that file is there, the description points at it, wherever the run was written, so
+    a moved or copied run loads its own weights.
+    """
+    meta = read_run_json(run, CONFIG_FILE, RUN_FORMAT, "RL")
+    enc = meta.get("encoder")
+    own = Path(run) / encoders.RANDOM_ENCODER_FILE
+    if isinstance(enc, dict) and encoders.kind(enc) == "random" and own.is_file():
+        meta["encoder"] = {**enc, "weights": str(own.resolve())}
+    return meta
 
 
 def describe_encoder(encoder_run: str | Path, level: str) -> dict[str, Any]:

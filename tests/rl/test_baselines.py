@@ -129,6 +129,12 @@ def test_random_baseline_run_trains_and_evaluates(tiny_dataset: str, tmp_path: P
     assert Path(meta["encoder"]["weights"]).is_file()
     result = evaluate(out, episodes=2, record=False)
     assert result.stats.episodes == 2 and result.learner_step == 20
+    # a moved run loads its own copy of the weights (config.json named the old place)
+    moved = tmp_path / "elsewhere" / "random"
+    moved.parent.mkdir()
+    out.rename(moved)
+    again = evaluate(moved, episodes=2, record=False)
+    assert again.stats.successes == result.stats.successes and again.learner_step == 20
 
 
 # -- prefill --------------------------------------------------------------------------------
