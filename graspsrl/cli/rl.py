@@ -173,17 +173,11 @@ def eval_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
 ) -> None:
     """Success rate (Wilson 95 % interval) of the run's actor on test objects."""
-    from graspsrl.config import require
-    from graspsrl.rl.evaluate import evaluate
+    from graspsrl.rl.evaluate import check_bin_trials, evaluate
     from graspsrl.rl.train import read_run_config
 
-    read_run_config(run)  # a wrong path fails before the progress bar shows
-    require(bin_trials >= 1, f"--bin-trials must be >= 1, got {bin_trials}")
-    require(
-        episodes % bin_trials == 0,
-        f"--episodes ({episodes}) must be a multiple of --bin-trials ({bin_trials})",
-    )
-    require(paired or bin_trials == 1, "--bin-trials > 1 needs paired bins, not --persistent")
+    read_run_config(run)  # a wrong path or value fails before the progress bar shows
+    check_bin_trials(bin_trials, paired, episodes, cli=True)
     with progress(transient=as_json) as bar:
         task = bar.add_task(f"eval {policy}", total=episodes, info="")
         wins = {"n": 0}

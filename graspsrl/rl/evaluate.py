@@ -51,6 +51,20 @@ from graspsrl.rl.train import CHECKPOINT_DIR, read_run_config
 POLICIES = ("actor", "scripted", "scripted-clean")
 
 
+def check_bin_trials(
+    bin_trials: int, paired: bool, episodes: int | None = None, *, cli: bool = False
+) -> None:
+    """Refuse a ``bin_trials`` that :func:`play_policy` cannot play (one-line ConfigError);
+    ``cli`` names the ``rl eval`` flags instead of the arguments."""
+    eps, bins = ("--episodes", "--bin-trials") if cli else ("episodes", "bin_trials")
+    require(bin_trials >= 1, f"{bins} must be >= 1, got {bin_trials}")
+    require(
+        episodes is None or episodes % bin_trials == 0,
+        f"{eps} ({episodes}) must be a multiple of {bins} ({bin_trials})",
+    )
+    require(paired or bin_trials == 1, f"{bins} > 1 needs paired bins, not --persistent")
+
+
 def episode_seed(seed: int, k: int) -> int:
     """The reset seed of paired episode ``k`` (the same for every policy evaluated)."""
     return int(np.random.SeedSequence([int(seed), int(k)]).generate_state(1)[0])
@@ -178,8 +192,7 @@ def play_policy(
     ``record_to`` writes the episodes as a graspsrl dataset there. ``bin_trials`` K plays K
     episodes in each seeded bin (see the module doc); ``paired`` is needed for K > 1.
     """
-    require(bin_trials >= 1, f"bin_trials must be >= 1, got {bin_trials}")
-    require(paired or bin_trials == 1, "bin_trials > 1 needs paired bins (not --persistent)")
+    check_bin_trials(bin_trials, paired)
     from graspsrl.rl.actors import outcomes
 
     timings = timings if timings is not None else Timings()
@@ -259,12 +272,7 @@ def evaluate(
     from graspsrl.rl.actors import load_acting
 
     require(episodes >= 1, f"episodes must be >= 1, got {episodes}")
-    require(bin_trials >= 1, f"bin_trials must be >= 1, got {bin_trials}")
-    require(
-        episodes % bin_trials == 0,
-        f"episodes ({episodes}) must be a multiple of bin_trials ({bin_trials})",
-    )
-    require(paired or bin_trials == 1, "bin_trials > 1 needs paired bins (not --persistent)")
+    check_bin_trials(bin_trials, paired, episodes)
     require(policy in POLICIES, f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
     meta = read_run_config(run)
     world = dataclasses.replace(from_dict(WorldConfig, meta["world"]), split="test")
