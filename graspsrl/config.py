@@ -51,17 +51,24 @@ def load_file(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def _coerce(name: str, tp: Any, value: Any) -> Any:
-    """Coerce a JSON/YAML value to the field's annotated type (nested dataclasses included)."""
+def _coerce(name: str, tp: Any, value: Any, *, stored: bool = False) -> Any:
+    """Coerce a JSON/YAML value to the field's annotated type (nested dataclasses included).
+
+    ``stored``: the value was read back from an artifact (:func:`from_dict`), so a nested config
+    with a ``stored_base`` classmethod (a versioned config: the world) fills missing fields
+    from the version the stored dict names, not from today's defaults.
+    """
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         if value is None:
             return None
-        return _coerce(name, args[0], value)
+        return _coerce(name, args[0], value, stored=stored)
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         if not isinstance(value, Mapping):
             raise ConfigError(f"{name} must be a mapping")
+        if stored:
+            return from_dict(tp, value)
         return replace(tp(), value, prefix=f"{name}.")
     if origin is tuple:
         if not isinstance(value, list | tuple):
@@ -108,6 +115,9 @@ _SCALARS: dict[Any, Callable[[str, Any], Any]] = {
 def replace(cfg: T, values: Mapping[str, Any], *, prefix: str = "") -> T:
     """Return ``cfg`` with ``values`` applied; unknown keys and bad types are ConfigErrors."""
     assert dataclasses.is_dataclass(cfg)
+    rebase = getattr(cfg, "rebase", None)
+    if callable(rebase):  # a versioned config: a version key selects that version's settings
+        cfg = rebase(dict(values))
     hints = typing.get_type_hints(type(cfg))
     fields = {f.name for f in dataclasses.fields(cfg)}
     changes: dict[str, Any] = {}
@@ -144,10 +154,17 @@ def to_dict(cfg: Any) -> dict[str, Any]:
 
 
 def from_dict(cls: type[T], data: Mapping[str, Any]) -> T:
-    """Rebuild a config saved by :func:`to_dict` (validated like any other)."""
+    """Rebuild a config saved by :func:`to_dict` (validated like any other).
+
+    A class with a ``stored_base(data)`` classmethod (the versioned world) supplies the values
+    of fields the stored dict lacks; other classes use their defaults.
+    """
     hints = typing.get_type_hints(cls)
-    kwargs = {k: _coerce(k, hints[k], v) for k, v in data.items() if k in hints}
+    kwargs = {k: _coerce(k, hints[k], v, stored=True) for k, v in data.items() if k in hints}
+    base = getattr(cls, "stored_base", None)
     try:
+        if callable(base):
+            return dataclasses.replace(base(dict(data)), **kwargs)
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
         raise ConfigError(str(exc)) from None

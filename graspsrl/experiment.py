@@ -84,6 +84,9 @@ SCRIPTED_EPISODE_STEPS = 6.5
 # -- the config ------------------------------------------------------------------------------
 
 
+BASELINES = ("scripted", "scripted-clean", "expert")
+"""The policies every experiment reports beside its learned ones, on the same paired bins."""
+
 @dataclass(frozen=True)
 class Model:
     """One SRL model of a panel: the name it is plotted under and its settings."""
@@ -464,13 +467,14 @@ class Plan:
         return result
 
     def run_baselines(self, any_run: Path, say: Callable[[str], None]) -> dict[str, dict]:
-        """The scripted policies on the same paired bins (evaluated once per world)."""
+        """The world's policies (:data:`BASELINES`: both scripts and the expert, the world's
+        ceiling) on the same paired bins (evaluated once per world)."""
         from graspsrl.rl.evaluate import evaluate as rl_evaluate
 
         out = {}
         n = int(self.overrides.get("eval_episodes", 100))
         seed = int(self.overrides.get("eval_seed", 7))
-        for policy in ("scripted", "scripted-clean"):
+        for policy in BASELINES:
             path = self.baseline_file(policy)
             if not path.is_file():
                 say(f"baseline: {policy}, {n} paired test episodes")
@@ -695,7 +699,7 @@ def report(
         )
     baselines: dict[str, float] = {}
     baseline_ci: dict[str, list[float]] = {}
-    for policy in ("scripted", "scripted-clean"):
+    for policy in BASELINES:
         path = plan.baseline_file(policy)
         if path.is_file():
             got = json.loads(path.read_text())

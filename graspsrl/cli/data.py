@@ -26,8 +26,18 @@ def collect_cmd(
     address: str = typer.Option(
         None, "--address", help="With --backend ray: auto or ray://HOST:PORT (default: local)."
     ),
+    policy: str = typer.Option(
+        None,
+        "--policy",
+        help="scripted (default, sigma 0.05), scripted-clean, expert, or a comma list of them "
+        "(a mixed-quality dataset; each episode records its policy).",
+    ),
+    noise: float = typer.Option(
+        None, "--noise", help="Action noise sigma for the policies (e.g. a noisier expert tier)."
+    ),
 ) -> None:
-    """Run the scripted policy in K parallel worlds and write a sharded Zarr dataset."""
+    """Run a policy (the paper's script by default) in K parallel worlds and write a sharded
+    Zarr dataset."""
     import dataclasses
 
     from graspsrl.collect.collector import collect, collect_config
@@ -41,7 +51,14 @@ def collect_cmd(
         collect_config,
         preset,
         config,
-        {"episodes": episodes, "workers": workers, "seed": seed, "backend": backend},
+        {
+            "episodes": episodes,
+            "workers": workers,
+            "seed": seed,
+            "backend": backend,
+            "policy": policy,
+            "noise": noise,
+        },
     )
     if split is not None:
         cfg = dataclasses.replace(cfg, world=replace(cfg.world, {"split": split}))

@@ -153,8 +153,9 @@ def eval_cmd(
     policy: str = typer.Option(
         "actor",
         "--policy",
-        help="actor (the run's, noise-free), scripted (sigma 0.05 as collected) or "
-        "scripted-clean (noise-free).",
+        help="actor (the run's, noise-free), scripted (sigma 0.05 as collected), "
+        "scripted-clean (noise-free) or expert (the privileged grasp planner, the world's "
+        "ceiling).",
     ),
     seed: int = typer.Option(0, "--seed", help="Seed of the test scenes."),
     paired: bool = typer.Option(

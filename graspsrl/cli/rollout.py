@@ -13,7 +13,17 @@ def rollout_cmd(
     policy: str = typer.Option(
         "scripted",
         "--policy",
-        help="scripted (sigma 0.05), scripted-clean (sigma 0), random, or an RL run directory.",
+        help="scripted (sigma 0.05), scripted-clean (sigma 0), expert (the privileged grasp "
+        "planner: the world's ceiling), random, or an RL run directory.",
+    ),
+    noise: float = typer.Option(
+        None, "--noise", help="Gaussian action noise sigma of a world policy (action units)."
+    ),
+    bin_trials: int = typer.Option(
+        1,
+        "--bin-trials",
+        help="K > 1: the paper's protocol, K trials in each seeded bin, the pile persisting "
+        "(--episodes must be a multiple of K).",
     ),
     episodes: int = typer.Option(100, "--episodes", "-n", help="Episodes to play."),
     split: str = typer.Option(None, "--split", help="Object set: train or test."),
@@ -39,10 +49,17 @@ def rollout_cmd(
     from graspsrl.errors import ConfigError
     from graspsrl.rl.evaluate import play_policy, scripted_acting
 
-    builtin = ("scripted", "scripted-clean", "random")
+    from graspsrl.rl.evaluate import check_bin_trials
+
+    if bin_trials > 1:
+        paired = True
+    check_bin_trials(bin_trials, paired, episodes, cli=True)
+    builtin = ("scripted", "scripted-clean", "expert", "random")
+    if noise is not None and policy not in builtin:
+        raise ConfigError("--noise applies to a world policy (scripted, scripted-clean, expert)")
     if policy in builtin:
         cfg = resolve(world_config, preset, config, {"split": split})
-        act, observe = scripted_acting(policy, seed)
+        act, observe = scripted_acting(policy, seed, noise)
         label = policy
     else:
         import dataclasses
@@ -81,8 +98,9 @@ def rollout_cmd(
             episodes=episodes,
             seed=seed,
             paired=paired,
+            bin_trials=bin_trials,
             record_to=record,
-            record_config={"source": "rollout", "policy": policy},
+            record_config={"source": "rollout", "policy": policy, "noise": noise},
             on_episode=on_episode,
         )
     stats = out["stats"]
@@ -101,7 +119,9 @@ def rollout_cmd(
                 "termination_rate": out["terminate"] / n,
                 "close_rate": out["close"] / n,
                 "paired": paired,
+                "bin_trials": bin_trials,
                 "seed": seed,
+                "world_version": cfg.world_version,
             }
         )
         return

@@ -1,7 +1,10 @@
-"""Parallel scripted collection into a sharded Zarr dataset: ``collect(config, out)``.
+"""Parallel collection into a sharded Zarr dataset: ``collect(config, out)``.
 
-K workers (processes, one pybullet client each) run :class:`ScriptedPolicy` in
-:class:`ClutterGraspEnv`; worker k writes shard group ``shards/w{k:03d}`` only.
+K workers (processes, one pybullet client each) play the config's policy in
+:class:`ClutterGraspEnv` (the paper's script by default; ``policy: expert`` gives an expert
+dataset, and a comma list such as ``expert,scripted`` a mixed-quality one, each episode's
+policy drawn from its seed and recorded in the episode table); worker k writes shard group
+``shards/w{k:03d}`` only.
 
 Seeding: episode e of shard k starts with ``env.reset(seed=episode_seed(S, k, e))`` — a
 fresh bin of objects — so every episode is a function of (config, S, k, e) alone. That makes
@@ -48,6 +51,14 @@ class CollectConfig:
     backend: str = "process"
     """How workers run: process (parallel), inline (in this process, for debugging) or ray
     (Ray actors, local or on a cluster: ``collect(..., address=)``)."""
+    policy: str = "scripted"
+    """Who plays: ``scripted`` (the paper's, σ 0.05), ``scripted-clean``, ``expert``, or a
+    comma list of them (a mixed-quality dataset: each episode's policy is drawn uniformly from
+    the list by its seed)."""
+    noise: float | None = None
+    """Gaussian action noise σ [action units] for every listed policy (None: each policy's
+    own: 0.05 scripted, 0 scripted-clean and expert): ``expert`` with ``noise: 0.1`` is a
+    noisier expert tier."""
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, f"episodes must be >= 1, got {self.episodes}")
@@ -55,6 +66,32 @@ class CollectConfig:
         require(self.seed >= 0, f"seed must be >= 0, got {self.seed}")
         require(1 <= self.clevel <= 9, f"clevel must be in 1..9, got {self.clevel}")
         require(self.backend in BACKENDS, f"backend must be one of {', '.join(BACKENDS)}")
+        from graspsrl.collect.policies import POLICIES
+
+        names = self.policies()
+        bad = [n for n in names if n not in POLICIES]
+        require(
+            not bad and len(names) >= 1,
+            f"unknown policy {', '.join(bad) or repr(self.policy)}; known: {', '.join(POLICIES)}",
+        )
+        require(
+            self.noise is None or 0.0 <= self.noise <= 1.0,
+            f"noise must be in 0..1 (action units), got {self.noise}",
+        )
+
+    def policies(self) -> list[str]:
+        """The policy names of :attr:`policy`, in order (the episode table's indices)."""
+        return [n.strip() for n in self.policy.split(",") if n.strip()]
+
+    def policy_table(self) -> list[dict[str, Any]]:
+        """``meta["policies"]``: each listed policy's name and action noise σ."""
+        from graspsrl.collect.scripted import NOISE_STD
+
+        own = {"scripted": NOISE_STD, "scripted-clean": 0.0, "expert": 0.0}
+        return [
+            {"name": n, "noise": own.get(n, 0.0) if self.noise is None else float(self.noise)}
+            for n in self.policies()
+        ]
 
 
 _EPISODES = {"tiny": 8, "cpu": 1000, "paper": 10000}
@@ -84,9 +121,10 @@ def run_episode(env: Any, policy: Any, seed: int) -> EpisodeData:
 def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> None:
     """Collection worker: append scripted episodes to shard ``index`` until its quota."""
     from graspsrl.collect.env import ClutterGraspEnv
-    from graspsrl.collect.scripted import ScriptedPolicy
+    from graspsrl.collect.policies import make_policy
 
     cfg = from_dict(CollectConfig, payload["config"])
+    names = cfg.policies()
     world = cfg.world
     shard = int(payload["worker"])
     writer = ShardWriter(
@@ -105,7 +143,9 @@ def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> Non
         while writer.committed < goal:
             t0 = time.perf_counter()
             seed = episode_seed(cfg.seed, shard, writer.committed)
-            ep = run_episode(env, ScriptedPolicy(seed=seed), seed)
+            which = int(np.random.default_rng(seed).integers(len(names))) if len(names) > 1 else 0
+            agent = make_policy(names[which], env.env, seed, noise_std=cfg.noise)
+            ep = dataclasses.replace(run_episode(env, agent, seed), policy=which)
             writer.append(ep)
             outbox.put(
                 {
@@ -136,9 +176,11 @@ def dataset_meta(cfg: CollectConfig) -> dict[str, Any]:
 
     env = ClutterGraspEnv(config=cfg.world)
     try:
-        return world_meta(env, cfg.world, to_dict(cfg), cfg.seed)
+        meta = world_meta(env, cfg.world, to_dict(cfg), cfg.seed)
     finally:
         env.close()
+    meta[schema.POLICIES_KEY] = cfg.policy_table()
+    return meta
 
 
 def world_meta(env: Any, world: WorldConfig, config: dict[str, Any], seed: int) -> dict[str, Any]:
@@ -154,6 +196,7 @@ def world_meta(env: Any, world: WorldConfig, config: dict[str, Any], seed: int) 
         "camera": env.unwrapped.camera,
         "split": env.unwrapped.split,
         "renderer": world.renderer,
+        "world_version": world.world_version,
         "robot_ids": [int(i) for i in info["robot_ids"]],
         "versions": package_versions(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

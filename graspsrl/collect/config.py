@@ -1,9 +1,20 @@
-"""The world's typed config and its presets (``tiny``, ``cpu``, ``paper``).
+"""The world's typed config, its presets (``tiny``, ``cpu``, ``paper``) and its versions.
 
-The scene geometry (bin, robot placement, workspace) is fixed in :mod:`graspsrl.collect.world`
-so that every preset describes the same task; a preset only changes what costs time (render
-size and renderer). ``cpu`` and ``paper`` are the paper's world: 360×360 images, 20 objects,
-T = 15; ``tiny`` is the same world (20 objects, the same substeps and motion) seen at 128².
+Every constant of the physical world is a :class:`WorldConfig` field (table level, stroke, pad
+width and friction, grip force, object scale, selection and drop mode, bin density). A preset
+only changes what costs time and never the physics: the render size and renderer. ``cpu`` and
+``paper`` render at 360×360, ``tiny`` at 128²; the same seed and actions give the same episode
+outcome in all three (``tests/collect/test_presets_same_task.py``).
+
+**World versions** (:data:`WORLD_VERSIONS`), stored as ``world_version`` in every world config
+(and so in every dataset, card and run config):
+
+- ``v2`` (the default): the world calibrated so that grasping skill pays — a privileged expert
+  reaches ≥ 80 % while the paper's script stays weak (``docs/world.md``);
+- ``v1``: the world before (8 N grip, pads at friction 0.4, fingertips down to 3.5 cm, objects as
+  shipped, 20 per bin, targets drawn among all objects). A stored config without
+  ``world_version`` is a ``v1`` config: missing fields read as v1's values, never v2's;
+- ``legacy``: v1 with pybullet's default 50 solver iterations and TinyRenderer (below).
 
 The *legacy* world (``world_config(preset, legacy=True)``, or the file
 ``bench/world_legacy.yaml`` given to ``--config``) restores the simulation settings used before
@@ -23,8 +34,51 @@ from graspsrl.config import check_preset, require
 RENDERERS = ("tiny", "egl")
 SPLITS = ("train", "test")
 
+DROP_MODES = ("tumbled", "settled")
+SELECTIONS = ("all", "fits")
+
 LEGACY: dict[str, Any] = {"solver_iterations": 50, "renderer": "tiny"}
 """The simulation settings of the world before it was made faster (pybullet's defaults)."""
+
+V1: dict[str, Any] = {
+    "gripper_force": 8.0,
+    "finger_friction": 0.4,
+    "pad_spinning_friction": 0.002,
+    "table_level": 0.035,
+    "stroke": 0.085,
+    "pad_width": 0.022,
+    "object_scale": 1.0,
+    "object_selection": "all",
+    "drop_mode": "tumbled",
+    "num_objects": 20,
+    "target_min_pixels": 0,
+}
+"""The v1 world's physical settings (the defaults before the world was calibrated for skill)."""
+
+V2: dict[str, Any] = {
+    "gripper_force": 40.0,
+    "finger_friction": 1.0,
+    "pad_spinning_friction": 0.02,
+    "table_level": 0.015,
+    "stroke": 0.085,
+    "pad_width": 0.022,
+    "object_scale": 0.8,
+    "object_selection": "all",
+    "drop_mode": "tumbled",
+    "num_objects": 35,
+    "target_min_pixels": 10,
+}
+"""The v2 world's physical settings: the row the calibration chose (``docs/world.md``)."""
+
+DEFAULT_WORLD_VERSION = "v2"
+WORLD_VERSIONS: dict[str, dict[str, Any]] = {
+    "v2": V2,
+    "v1": V1,
+    "legacy": {**V1, **LEGACY},
+}
+"""Each named world version's settings (applied on top of a preset's render settings)."""
+STORED_DEFAULT_VERSION = "v1"
+"""The version a stored world config without ``world_version`` is read as."""
 
 
 @dataclass(frozen=True)
@@ -33,8 +87,8 @@ class WorldConfig:
 
     split: str = "train"
     """Which object set fills the bin: ``train`` (200 objects) or ``test`` (100)."""
-    num_objects: int = 20
-    """Objects dropped into the bin when it is (re)filled."""
+    num_objects: int = V2["num_objects"]
+    """Objects dropped into the bin when it is (re)filled [count]: the bin's density."""
     max_steps: int = 15
     """T: an episode is truncated after this many actions."""
     width: int = 360
@@ -48,6 +102,9 @@ class WorldConfig:
     shading."""
     any_object_success: bool = False
     """Level-0 variant: holding *any* object above the lift height counts as success."""
+    world_version: str = DEFAULT_WORLD_VERSION
+    """The named world version these settings started from (:data:`WORLD_VERSIONS`). Stored in
+    every artifact; a stored config without it is read as ``v1``."""
     lift_height: float = 0.15
     """Success needs the gripper's tool point this high above the bin floor [m]."""
     step_penalty: float = 0.05
@@ -67,15 +124,38 @@ class WorldConfig:
     legacy world's). A substep costs ~0.6× as much with 10; the scripted success stays in the
     paper's range (22.0 % on train and on test objects against 16.3 % with 50, 300 episodes
     each: see ``world``'s calibration)."""
-    gripper_force: float = 8.0
-    """Force of each finger's position motor [N] (a weak gripper: see ``world``'s calibration)."""
-    finger_friction: float = 0.4
-    """Lateral friction of the (hard) finger pads; pybullet multiplies it by the object's 1.0."""
-    object_scale: float = 1.0
+    gripper_force: float = V2["gripper_force"]
+    """Force of each finger's position motor [N] (a Robotiq 2F-85 closes with 20–235 N)."""
+    finger_friction: float = V2["finger_friction"]
+    """Lateral friction coefficient of the finger pads (dimensionless, ≤ 1.5 for a rubber pad);
+    pybullet combines it with the object's 1.0 by multiplication."""
+    pad_spinning_friction: float = V2["pad_spinning_friction"]
+    """Torsional (spinning) friction of the finger pads [m]: resists an object turning about
+    the closing axis between the pads (v1: 0.002)."""
+    table_level: float = V2["table_level"]
+    """Lowest tool-point (fingertip) height above the bin floor that an action reaches [m]
+    (the workspace's ``z_low``: action ``z = -1``)."""
+    stroke: float = V2["stroke"]
+    """Full opening of the parallel gripper between the pads [m] (each finger travels half)."""
+    pad_width: float = V2["pad_width"]
+    """Width of each finger pad across the closing direction [m] (its contact face is
+    ``pad_width`` × 6.5 cm)."""
+    object_scale: float = V2["object_scale"]
     """Uniform scale of every object (pybullet's ``globalScaling``; 1.0 = the ``random_urdfs``
-    as shipped, whose tumbled boxes span ~12–16 cm against the pads' 8.5 cm stroke). Masses
-    stay as the URDFs give them. Not one of the paper's settings: a world variant for
-    studying which grasps a policy can choose (``docs/results.md``, round 6)."""
+    as shipped, whose tumbled boxes span ~12–16 cm against an 8.5 cm stroke). Masses stay as
+    the URDFs give them (0.1 kg)."""
+    object_selection: str = V2["object_selection"]
+    """Which ``random_urdfs`` shapes may enter the split (before the seeded 200/100 cut):
+    ``all``, or ``fits`` (a shape whose narrowest horizontal width, lying on its thinnest axis
+    at ``object_scale``, leaves ≥ 1 cm a side inside ``stroke``)."""
+    drop_mode: str = V2["drop_mode"]
+    """How objects are dropped into the bin: ``tumbled`` (a uniformly random orientation) or
+    ``settled`` (lying on the thinnest principal axis at a random yaw)."""
+    target_min_pixels: int = V2["target_min_pixels"]
+    """The target is drawn among the objects with at least this many pixels [px] in a 64×64
+    ray-cast segmentation of the fixed camera (the same at every preset and renderer; 10 px
+    ≈ 0.24 % of the view, ~1.3 cm² of a top face; 0 = among all objects, as in v1). If no
+    object has that many, the most visible one is the target."""
     split_seed: int = 0
     """Seed of the permutation of the 1000 ``random_urdfs`` that makes the object split."""
     num_train_objects: int = 200
@@ -85,6 +165,36 @@ class WorldConfig:
 
     def __post_init__(self) -> None:
         require(
+            self.world_version in WORLD_VERSIONS,
+            f"world_version must be one of {', '.join(WORLD_VERSIONS)}, got {self.world_version!r}",
+        )
+        require(
+            self.drop_mode in DROP_MODES,
+            f"drop_mode must be one of {', '.join(DROP_MODES)}, got {self.drop_mode!r}",
+        )
+        require(
+            self.object_selection in SELECTIONS,
+            f"object_selection must be one of {', '.join(SELECTIONS)}, "
+            f"got {self.object_selection!r}",
+        )
+        require(
+            0.0 <= self.table_level <= 0.10,
+            f"table_level must be in 0..0.10 m, got {self.table_level}",
+        )
+        require(0.02 <= self.stroke <= 0.20, f"stroke must be in 0.02..0.20 m, got {self.stroke}")
+        require(
+            0.005 <= self.pad_width <= 0.06,
+            f"pad_width must be in 0.005..0.06 m, got {self.pad_width}",
+        )
+        require(
+            0.0 <= self.pad_spinning_friction <= 1.0,
+            f"pad_spinning_friction must be in 0..1 m, got {self.pad_spinning_friction}",
+        )
+        require(
+            self.target_min_pixels >= 0,
+            f"target_min_pixels must be >= 0, got {self.target_min_pixels}",
+        )
+        require(
             self.split in SPLITS, f"split must be one of {', '.join(SPLITS)}, got {self.split!r}"
         )
         require(
@@ -92,7 +202,7 @@ class WorldConfig:
             f"renderer must be one of {', '.join(RENDERERS)}, got {self.renderer!r}",
         )
         require(
-            1 <= self.num_objects <= 60, f"num_objects must be in 1..60, got {self.num_objects}"
+            1 <= self.num_objects <= 80, f"num_objects must be in 1..80, got {self.num_objects}"
         )
         require(self.max_steps >= 1, f"max_steps must be >= 1, got {self.max_steps}")
         require(16 <= self.width <= 2048, f"width must be in 16..2048, got {self.width}")
@@ -115,7 +225,8 @@ class WorldConfig:
         )
         require(self.gripper_force > 0, f"gripper_force must be > 0 N, got {self.gripper_force}")
         require(
-            self.finger_friction > 0, f"finger_friction must be > 0, got {self.finger_friction}"
+            0 < self.finger_friction <= 1.5,
+            f"finger_friction must be in (0, 1.5], got {self.finger_friction}",
         )
         require(
             0.3 <= self.object_scale <= 2.0,
@@ -136,22 +247,56 @@ class WorldConfig:
         )
 
 
-def world_config(preset: str = "paper", legacy: bool = False) -> WorldConfig:
+    def rebase(self, values: dict[str, Any]) -> WorldConfig:
+        """Before overrides are applied (:func:`graspsrl.config.replace`): a ``world_version``
+        among ``values`` selects that version's settings, keeping this config's render size,
+        renderer and split, so ``world_version: v1`` in a file gives the v1 world."""
+        version = values.get("world_version")
+        if not isinstance(version, str) or version == self.world_version:
+            return self
+        if version not in WORLD_VERSIONS:
+            from graspsrl.errors import ConfigError
+
+            raise ConfigError(
+                f"unknown world_version {version!r}; known: {', '.join(WORLD_VERSIONS)}"
+            )
+        return replace(self, world_version=version, **WORLD_VERSIONS[version])
+
+    @classmethod
+    def stored_base(cls, data: dict[str, Any]) -> WorldConfig:
+        """The config a stored world dict's missing fields come from: its ``world_version``'s
+        settings (``v1`` when the dict has none; never the current defaults)."""
+        version = data.get("world_version", STORED_DEFAULT_VERSION)
+        if version not in WORLD_VERSIONS:
+            version = STORED_DEFAULT_VERSION  # (__post_init__ names the bad value)
+        return cls(world_version=version, **WORLD_VERSIONS[version])
+
+
+def world_config(
+    preset: str = "paper", legacy: bool = False, version: str = DEFAULT_WORLD_VERSION
+) -> WorldConfig:
     """The world of a preset: ``cpu``/``paper`` (360², EGL), ``tiny`` (the same world at 128²).
 
-    ``tiny`` renders with TinyRenderer (at 128² it is cheaper than EGL). ``legacy=True``
-    gives the preset with the old simulation settings (:data:`LEGACY`).
+    ``tiny`` renders with TinyRenderer (at 128² it is cheaper than EGL). ``version`` names the
+    world (:data:`WORLD_VERSIONS`: ``v2`` default, ``v1``, ``legacy``); ``legacy=True`` is
+    ``version="legacy"``: v1 with the old simulation settings (:data:`LEGACY`).
     """
     check_preset(preset)
-    cfg = WorldConfig()
+    if legacy:
+        version = "legacy"
+    if version not in WORLD_VERSIONS:
+        from graspsrl.errors import ConfigError
+
+        raise ConfigError(f"unknown world version {version!r}; known: {', '.join(WORLD_VERSIONS)}")
+    settings = dict(WORLD_VERSIONS[version])
     if preset == "tiny":
-        cfg = WorldConfig(width=128, height=128, renderer="tiny")
-    return legacy_world(cfg) if legacy else cfg
+        settings.update(width=128, height=128, renderer="tiny")
+    return WorldConfig(world_version=version, **settings)
 
 
 def legacy_world(cfg: WorldConfig) -> WorldConfig:
-    """``cfg`` with the legacy simulation settings (:data:`LEGACY`): the old, slower world."""
-    return replace(cfg, **LEGACY)
+    """``cfg`` in the legacy world: v1's physics with the old simulation settings (:data:`LEGACY`)."""
+    return replace(cfg, world_version="legacy", **WORLD_VERSIONS["legacy"])
 
 
 def world_from_file(preset: str, path: str | Path) -> WorldConfig:

@@ -1,7 +1,8 @@
 """``ClutterGraspEnv``: the paper's grasping MDP on a UR5 over a cluttered bin (gymnasium).
 
-Action ``a ∈ [-1, 1]⁶ = (x, y, z, r, g, e)`` (clipped): ``(x, y, z, r)`` map onto the workspace
-(:data:`graspsrl.collect.world.WORKSPACE`) as the desired tool-point position and wrist yaw;
+Action ``a ∈ [-1, 1]⁶ = (x, y, z, r, g, e)`` (clipped): ``(x, y, z, r)`` map onto the world's
+workspace (:func:`graspsrl.collect.world.workspace`: its lowest height is the config's
+``table_level``) as the desired tool-point position and wrist yaw;
 the gripper is commanded *open* when ``g > 0.5`` and *closed* otherwise; ``e > 0.5`` ends the
 episode after this step. One step runs, in order:
 
@@ -17,8 +18,9 @@ Termination and reward (exactly):
 - ``terminated`` when ``e > 0.5`` or when any robot link touches the bin (a *collision*);
   ``truncated`` when neither happened and this was step ``max_steps`` (T = 15).
 - *success* is judged on the last step only: the episode ended without collision, both finger
-  pads touch the target (with ``any_object_success``: any object) and the tool point is at least
-  ``lift_height`` above the bin floor.
+  pads touch the target (the gripper contains it, whatever else it holds beside it; with
+  ``any_object_success``: any object) and the tool point is at least ``lift_height`` above the
+  bin floor.
 - reward = ``-step_penalty`` every step, plus ``success_reward`` on a successful last step
   (so ``-0.05`` per step and ``0.95`` on the last step of a success).
 
@@ -26,11 +28,18 @@ Between episodes (``reset()`` without a seed) the world persists: a grasped obje
 the fingers open and the arm returns to its start pose (``reset_substeps`` let a released object
 fall back); objects that left the bin are removed; after a collision, or when the bin is empty,
 the scene is rebuilt with ``num_objects`` new objects (``info["respawned"]``). Then a new target
-is drawn uniformly from the objects in the bin.
+is drawn uniformly from the objects the camera sees: those with at least ``target_min_pixels``
+pixels in a 64×64 ray-cast segmentation of the fixed camera (:data:`VISIBILITY_SIZE`, the same
+in every preset and renderer; 0 = all objects, as in v1; the most visible object when none has
+that many).
 
 ``reset(seed=s)`` always rebuilds the scene from ``s``: the same seed gives byte-identical
 observations and, with the same actions, identical episodes. All randomness flows from the
-env's ``np_random``; each env owns one pybullet client (``p.DIRECT``).
+env's ``np_random``; each env owns one pybullet client (``p.DIRECT``). With the ``egl``
+renderer a seeded reset starts a fresh client: the EGL plugin keeps state across
+``resetSimulation`` (a third seeded reset in one client rendered 33,362 pixels differently
+from the first two, the mask identical), and a fresh client renders byte-identically
+(``tests/collect/test_determinism.py``; the cost is in ``bench/world_speed.py``).
 """
 
 from __future__ import annotations
@@ -43,12 +52,34 @@ import pybullet as p
 from gymnasium import spaces
 
 from graspsrl.collect import world
-from graspsrl.collect.arm import FINGER_MAX_OPENING, HOME_JOINTS, PEDESTAL_HEIGHT, Robot
+from graspsrl.collect.arm import HOME_JOINTS, PEDESTAL_HEIGHT, Robot
 from graspsrl.collect.config import WorldConfig, world_config
 
 TIME_STEP = 1.0 / 240.0
 """Physics substep [s]."""
 GRAVITY = -9.81
+VISIBILITY_SIZE = 64
+"""Side [px] of the ray-cast segmentation that decides which objects the target is drawn among."""
+
+
+def _camera_rays(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """From and to points (size², 3) [m, world] of one ray per pixel centre of the fixed camera
+    (its eye, field of view and far plane), row-major from the image's top-left pixel."""
+    eye, look = np.asarray(world.CAMERA_EYE), np.asarray(world.CAMERA_TARGET)
+    forward = (look - eye) / np.linalg.norm(look - eye)
+    right = np.cross(forward, (0.0, 0.0, 1.0))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    half = np.tan(np.radians(world.CAMERA_FOV_DEG) / 2)
+    centres = (np.arange(size) + 0.5) / size * 2 - 1  # (size,) in (-1, 1)
+    y, x = np.meshgrid(-centres, centres, indexing="ij")  # image rows go down
+    dirs = forward + half * (x[..., None] * right + y[..., None] * up)  # (size, size, 3)
+    dirs = dirs.reshape(-1, 3) / np.linalg.norm(dirs.reshape(-1, 3), axis=1, keepdims=True)
+    start = np.broadcast_to(eye, dirs.shape) + world.CAMERA_NEAR * dirs
+    return np.ascontiguousarray(start), eye + world.CAMERA_FAR * dirs
+
+
+_RAYS = _camera_rays(VISIBILITY_SIZE)
 
 Obs = dict[str, Any]
 """Observation: ``{"rgb": (H,W,3) uint8, "mask": (H,W) int16, "state": (2,) float32}``."""
@@ -84,7 +115,15 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         if cfg.renderer == "egl":
             world.load_egl(self.client)
         self.camera = world.camera_spec(cfg.width, cfg.height)
-        self.split = world.object_split(cfg.split_seed, cfg.num_train_objects, cfg.num_test_objects)
+        self.workspace = world.workspace(cfg.table_level)
+        self.split = world.object_split(
+            cfg.split_seed,
+            cfg.num_train_objects,
+            cfg.num_test_objects,
+            selection=cfg.object_selection,
+            scale=cfg.object_scale,
+            stroke=cfg.stroke,
+        )
         self.observation_space = spaces.Dict(
             {
                 "rgb": spaces.Box(0, 255, (cfg.height, cfg.width, 3), np.uint8),
@@ -121,7 +160,7 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         super().reset(seed=seed)
         respawned = False
         if seed is not None or self._robot is None:
-            self._build()
+            self._build(fresh_client=seed is not None)
             respawned = True
         else:
             self._end_episode_housekeeping()
@@ -131,7 +170,8 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         self._needs_respawn = False
         self._remove_on_reset = -1
         self._held_at_end = -1
-        self._target = int(self._objects[int(self.np_random.integers(len(self._objects)))])
+        candidates = self._visible_objects()
+        self._target = int(candidates[int(self.np_random.integers(len(candidates)))])
         self._step_count = 0
         self._active = True
         self._open = True
@@ -144,12 +184,12 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         cfg = self.config
         robot = self._robot_ready()
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(6), -1.0, 1.0)
-        goal = world.WORKSPACE.to_world(a)
+        goal = self.workspace.to_world(a)
         want_open = bool(a[4] > 0.5)
         end = bool(a[5] > 0.5)
 
         if want_open:
-            robot.drive_fingers(FINGER_MAX_OPENING, cfg.gripper_force)
+            robot.drive_fingers(robot.max_opening, cfg.gripper_force)
         collision = self._move(goal)
         if not want_open:
             robot.drive_fingers(0.0, cfg.gripper_force)
@@ -157,7 +197,7 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         self._open = want_open
         self._step_count += 1
 
-        held = robot.held_object(tuple(self._objects))
+        held = robot.held_object(tuple(self._objects), self._target)
         terminated = end or collision
         truncated = not terminated and self._step_count >= cfg.max_steps
         done = terminated or truncated
@@ -190,8 +230,17 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
 
     # --- world building -------------------------------------------------------------------
 
-    def _build(self) -> None:
-        """Empty the simulation and build plane, bin, robot and a fresh pile of objects."""
+    def _build(self, fresh_client: bool = False) -> None:
+        """Empty the simulation and build plane, bin, robot and a fresh pile of objects.
+
+        ``fresh_client`` (a seeded reset with the ``egl`` renderer) reconnects first, so the
+        EGL plugin's state is new and the render a function of the seed alone.
+        """
+        if fresh_client and self.config.renderer == "egl" and self._robot is not None:
+            with world.quiet_c_output():
+                p.disconnect(self.client)
+            self.client = p.connect(p.DIRECT)
+            world.load_egl(self.client)
         c = self.client
         p.resetSimulation(physicsClientId=c)
         p.setGravity(0.0, 0.0, GRAVITY, physicsClientId=c)
@@ -205,8 +254,9 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         self._bin = p.loadURDF(
             str(world.ASSETS / world.BIN_URDF), useFixedBase=True, physicsClientId=c
         )
-        robot = Robot(c, (0.0, 0.0, PEDESTAL_HEIGHT))
-        robot.set_finger_friction(self.config.finger_friction)
+        cfg = self.config
+        robot = Robot(c, (0.0, 0.0, PEDESTAL_HEIGHT), stroke=cfg.stroke, pad_width=cfg.pad_width)
+        robot.set_finger_friction(cfg.finger_friction, cfg.pad_spinning_friction)
         self._robot = robot
         home = self._home_pose_target()
         self._home_joints = self._solve_home(robot, home)
@@ -214,34 +264,37 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         # Park the arm beside the bin while the objects fall.
         parked = list(self._home_joints)
         parked[0] += 1.4
-        robot.reset_arm(parked, FINGER_MAX_OPENING)
-        robot.drive_fingers(FINGER_MAX_OPENING, self.config.gripper_force)
+        robot.reset_arm(parked, robot.max_opening)
+        robot.drive_fingers(robot.max_opening, self.config.gripper_force)
         names = self.split[self.config.split]
         self._objects = []
         while not self._objects:  # (all of a drop bouncing out of the bin is rare but possible)
             chosen = self.np_random.choice(len(names), size=self.config.num_objects, replace=False)
             self._objects = world.spawn_objects(
-                c, [names[int(i)] for i in chosen], self.np_random, self.config.object_scale
+                c,
+                [names[int(i)] for i in chosen],
+                self.np_random,
+                self.config.object_scale,
+                self.config.drop_mode,
             )
         self._go_home()
 
-    @staticmethod
-    def _home_pose_target() -> tuple[np.ndarray, float]:
-        return world.WORKSPACE.to_world(np.array([0.0, 0.0, 1.0, 0.0]))
+    def _home_pose_target(self) -> tuple[np.ndarray, float]:
+        return self.workspace.to_world(np.array([0.0, 0.0, 1.0, 0.0]))
 
     @staticmethod
     def _solve_home(robot: Robot, home: tuple[np.ndarray, float]) -> list[float]:
-        robot.reset_arm(list(HOME_JOINTS), FINGER_MAX_OPENING)
+        robot.reset_arm(list(HOME_JOINTS), robot.max_opening)
         q = list(HOME_JOINTS)
         for _ in range(3):
             q = robot.ik(home[0], home[1])
-            robot.reset_arm(q, FINGER_MAX_OPENING)
+            robot.reset_arm(q, robot.max_opening)
         return q
 
     def _go_home(self) -> None:
         robot = self._robot_ready()
-        robot.reset_arm(self._home_joints, FINGER_MAX_OPENING)
-        robot.drive_fingers(FINGER_MAX_OPENING, self.config.gripper_force)
+        robot.reset_arm(self._home_joints, robot.max_opening)
+        robot.drive_fingers(robot.max_opening, self.config.gripper_force)
         self._last_target = self._home_pose
 
     def _end_episode_housekeeping(self) -> None:
@@ -301,6 +354,42 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
     def _tool_height(self) -> float:
         pos, _ = self._robot_ready().tcp_pose()
         return float(pos[2] - world.FLOOR_Z)
+
+    def _visible_objects(self) -> list[int]:
+        """The objects the target may be drawn among (see the module doc), in bin order."""
+        need = self.config.target_min_pixels
+        if need <= 0:
+            return list(self._objects)
+        counts = self.visible_pixels()
+        seen = [o for o in self._objects if counts.get(o, 0) >= need]
+        if seen:
+            return seen
+        return [max(self._objects, key=lambda o: (counts.get(o, 0), -o))]
+
+    def visible_pixels(self) -> dict[int, int]:
+        """Pixels of each body in a :data:`VISIBILITY_SIZE`² ray-cast segmentation of the fixed
+        camera: one ray through each pixel centre (``rayTestBatch``), so the count is the same
+        at every preset's render size and with every renderer: ``{body id: pixels}``."""
+        hits = p.rayTestBatch(
+            _RAYS[0].tolist(), _RAYS[1].tolist(), numThreads=1, physicsClientId=self.client
+        )
+        ids = np.fromiter((h[0] for h in hits), dtype=np.int64, count=len(hits))
+        found, counts = np.unique(ids[ids >= 0], return_counts=True)
+        return {int(i): int(n) for i, n in zip(found, counts, strict=True)}
+
+    def ground_truth(self) -> dict[str, Any]:
+        """What a privileged policy may read (never an observation): the pybullet ``client``,
+        ``robot`` (:class:`Robot`: stroke, pads), ``target`` and ``objects`` (body ids), ``bin``
+        (its body id), the ``workspace`` and the ``config``."""
+        return {
+            "client": self.client,
+            "robot": self._robot_ready(),
+            "target": self._target,
+            "objects": tuple(self._objects),
+            "bin": self._bin,
+            "workspace": self.workspace,
+            "config": self.config,
+        }
 
     # --- observation and info -------------------------------------------------------------
 

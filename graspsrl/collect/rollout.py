@@ -10,14 +10,92 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from graspsrl.collect.config import WorldConfig
 from graspsrl.collect.env import ClutterGraspEnv
-from graspsrl.collect.scripted import ScriptedPolicy
 from graspsrl.config import require
 from graspsrl.core.stats import wilson_interval as wilson_interval  # re-export
 
-POLICIES = ("scripted",)
+from graspsrl.collect.policies import POLICIES, bin_seed, make_policy
+
+OUTCOMES = ("success", "empty", "other", "lost", "collision")
+"""Episode outcome classes: success; an *empty* close (nothing between the pads); *other*
+object held instead of the target; target *lost* (held at some step, not at the end); a
+*collision* (a robot link touched the bin)."""
+
+
+def classify(infos: list[dict[str, Any]], attempts: list[str] | None = None) -> str:
+    """The outcome class (:data:`OUTCOMES`) of one episode from its steps' infos.
+
+    ``attempts`` (the expert's record) classes a failed episode by its last attempt.
+    """
+    last = infos[-1]
+    if last["success"]:
+        return "success"
+    if last["collision"]:
+        return "collision"
+    target = int(last["target_id"])
+    if attempts:
+        tail = attempts[-1]
+        return "lost" if tail == "held" else tail
+    if any(int(i["held_id"]) == target for i in infos):
+        return "lost"
+    if any(int(i["held_id"]) >= 0 for i in infos):
+        return "other"
+    return "empty"
+
+
+def play_bins(
+    config: WorldConfig,
+    policy: str,
+    *,
+    bins: int,
+    seed: int = 7,
+    bin_trials: int = 1,
+    noise_std: float | None = None,
+    first_bin: int = 0,
+    env: ClutterGraspEnv | None = None,
+) -> list[dict[str, Any]]:
+    """Play ``policy`` on ``bins`` paired bins (bin k from ``reset(seed=bin_seed(seed, k))``,
+    then ``bin_trials`` trials with the pile persisting); one record per episode:
+    ``{"bin", "trial", "outcome", "success", "length", "target", "reachable", "clearance"}``
+    (the last two from the expert's first plan, else ``None``)."""
+    require(bins >= 1 and bin_trials >= 1, "bins and bin_trials must be >= 1")
+    own = env is None
+    env = env if env is not None else ClutterGraspEnv(config=config)
+    records = []
+    try:
+        for k in range(first_bin, first_bin + bins):
+            for trial in range(bin_trials):
+                if trial == 0:
+                    obs, info = env.reset(seed=bin_seed(seed, k))
+                else:
+                    obs, info = env.reset()
+                agent = make_policy(policy, env, bin_seed(seed + 1, k) + trial, noise_std=noise_std)
+                infos = []
+                done = False
+                while not done:
+                    obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
+                    infos.append(info)
+                    done = terminated or truncated
+                plans = getattr(agent, "plans", None)
+                records.append(
+                    {
+                        "bin": k,
+                        "trial": trial,
+                        "outcome": classify(infos, getattr(agent, "attempts", None)),
+                        "success": bool(info["success"]),
+                        "length": len(infos),
+                        "target": int(info["target_id"]),
+                        "reachable": bool(plans[0].reachable) if plans else None,
+                        "clearance": float(plans[0].clearance) if plans else None,
+                    }
+                )
+    finally:
+        if own:
+            env.close()
+    return records
 
 
 @dataclass(frozen=True)
@@ -92,7 +170,7 @@ def rollout(
     require(episodes >= 1, f"episodes must be >= 1, got {episodes}")
     require(policy in POLICIES, f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
     env = ClutterGraspEnv(config=config)
-    agent = ScriptedPolicy(seed=seed + 1)
+    agent = make_policy(policy, env, seed + 1)
     successes = steps = collisions = respawns = 0
     start = time.perf_counter()
     try:

@@ -84,6 +84,14 @@ class Workspace:
 
 
 WORKSPACE = Workspace()
+"""The v1 world's workspace (table level 3.5 cm); a world's own is :func:`workspace`."""
+
+
+def workspace(table_level: float) -> Workspace:
+    """The workspace of a world whose fingertips reach down to ``table_level`` [m] above the
+    floor (``WorldConfig.table_level``); x, y, the start height and the yaw are the same in
+    every world."""
+    return Workspace(z_low=float(table_level))
 
 
 def bin_urdf() -> str:
@@ -205,15 +213,132 @@ def object_urdf(name: str) -> str:
     return str(Path(pybullet_data.getDataPath()) / name)
 
 
-def object_split(seed: int, num_train: int = 200, num_test: int = 100) -> dict[str, list[str]]:
+def object_split(
+    seed: int,
+    num_train: int = 200,
+    num_test: int = 100,
+    *,
+    selection: str = "all",
+    scale: float = 1.0,
+    stroke: float = 0.085,
+) -> dict[str, list[str]]:
     """Deterministic split of pybullet's 1000 ``random_urdfs``: a seeded permutation, cut in two.
 
     Returns ``{"train": [num_train names], "test": [num_test names]}``, names relative to
-    ``pybullet_data`` (``random_urdfs/ddd/ddd.urdf``), disjoint.
+    ``pybullet_data`` (``random_urdfs/ddd/ddd.urdf``), disjoint. ``selection="fits"`` first
+    keeps only the shapes that fit ``stroke`` at ``scale`` with ≥ 1 cm a side
+    (:func:`fits_stroke`), in the same seeded order; ``"all"`` keeps the permutation of v1.
     """
     order = np.random.default_rng(seed).permutation(NUM_RANDOM_URDFS)
+    if selection == "fits":
+        shapes = object_shapes()
+        order = np.array([i for i in order if fits_stroke(shapes[int(i)], scale, stroke)])
+        if len(order) < num_train + num_test:
+            raise ConfigError(
+                f"object_selection fits keeps {len(order)} shapes at scale {scale} and stroke "
+                f"{stroke} m, fewer than the {num_train} + {num_test} the split needs"
+            )
     names = [f"random_urdfs/{i:03d}/{i:03d}.urdf" for i in order]
     return {"train": names[:num_train], "test": names[num_train : num_train + num_test]}
+
+
+SHAPES_FILE = "object_shapes.json"
+FIT_CLEARANCE = 0.01
+"""Clearance a side [m] that ``object_selection: fits`` asks of a shape inside the stroke."""
+
+
+def fits_stroke(shape: dict[str, object], scale: float, stroke: float) -> bool:
+    """Whether a shape lying flat fits between the open pads with :data:`FIT_CLEARANCE` a side."""
+    return float(shape["narrow"]) * scale + 2 * FIT_CLEARANCE <= stroke  # type: ignore[arg-type]
+
+
+def shape_of_mesh(vertices: np.ndarray) -> dict[str, object]:
+    """Dimensions of a mesh lying on its thinnest principal axis: vertices (N,3) [m] ->
+    ``thickness``, ``narrow`` (narrowest width over yaw), ``wide`` (widest) [m], and
+    ``flat`` (x, y, z, w), the orientation that lays it so (its thinnest axis up)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    centred = v - v.mean(axis=0)
+    _, vecs = np.linalg.eigh(np.cov(centred.T))  # ascending variance: column 0 is thinnest
+    rot = np.stack([vecs[:, 2], vecs[:, 1], vecs[:, 0]])  # rows: new x, y, z axes in body frame
+    if np.linalg.det(rot) < 0:
+        rot[1] = -rot[1]
+    flat = centred @ rot.T  # (N, 3) in the flat frame
+    angles = np.linspace(0.0, np.pi, 90, endpoint=False)
+    directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # (90, 2)
+    proj = flat[:, :2] @ directions.T  # (N, 90)
+    widths = proj.max(axis=0) - proj.min(axis=0)
+    # rot maps body -> flat; the body's orientation in the world is rot (as a rotation matrix)
+    quat = _quaternion_from_matrix(rot)
+    return {
+        "thickness": float(np.ptp(flat[:, 2])),
+        "narrow": float(widths.min()),
+        "wide": float(widths.max()),
+        "flat": [float(q) for q in quat],
+    }
+
+
+def _quaternion_from_matrix(m: np.ndarray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a proper rotation matrix (3,3)."""
+    w = math.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2, m[2, 1] - m[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2, m[0, 2] - m[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2, m[1, 0] - m[0, 1])
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    return (x / n, y / n, z / n, w / n)
+
+
+def _mesh_vertices(client: int, index: int) -> np.ndarray:
+    """Collision-mesh vertices (N,3) [m, scale 1, body frame] of ``random_urdfs/index`` as
+    pybullet builds its shape (``getMeshData``)."""
+    body = p.loadURDF(object_urdf(f"random_urdfs/{index:03d}/{index:03d}.urdf"), physicsClientId=client)
+    vertices = body_vertices(client, body)
+    p.removeBody(body, physicsClientId=client)
+    return vertices
+
+
+def body_vertices(client: int, body: int) -> np.ndarray:
+    """Collision-mesh vertices (N,3) [m] of a one-link body in its base frame (``getMeshData``,
+    scaled as loaded); a shape whose mesh gives no finite vertex (``random_urdfs/168``) is
+    described by the 8 corners of its axis-aligned box instead."""
+    _, vertices = p.getMeshData(body, -1, physicsClientId=client)
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    v = v[np.isfinite(v).all(axis=1)]
+    if len(v) >= 4:
+        return v
+    lo, hi = (np.asarray(c) for c in p.getAABB(body, -1, physicsClientId=client))
+    pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=client)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    rot = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+    return (corners - np.asarray(pos)) @ rot  # world box corners back into the body frame
+
+
+_SHAPES: list[dict[str, object]] | None = None
+
+
+def object_shapes() -> list[dict[str, object]]:
+    """The 1000 ``random_urdfs`` shapes' dimensions at scale 1 (:func:`shape_of_mesh`), from the
+    committed table ``assets/object_shapes.json`` (``write_shapes`` makes it from the meshes)."""
+    global _SHAPES
+    if _SHAPES is None:
+        import json
+
+        _SHAPES = json.loads((ASSETS / SHAPES_FILE).read_text())["shapes"]
+    return _SHAPES
+
+
+def write_shapes(directory: Path = ASSETS) -> Path:
+    """(Re)compute the shapes table from the meshes shipped with pybullet; returns its path."""
+    import json
+
+    client = p.connect(p.DIRECT)
+    try:
+        shapes = [shape_of_mesh(_mesh_vertices(client, i)) for i in range(NUM_RANDOM_URDFS)]
+    finally:
+        p.disconnect(client)
+    path = directory / SHAPES_FILE
+    body = {"source": "pybullet_data random_urdfs, getMeshData of the collision shape", "shapes": shapes}
+    path.write_text(json.dumps(body, separators=(",", ":")))
+    return path
 
 
 DROP_BATCH = 5
@@ -225,12 +350,17 @@ SETTLE_SUBSTEPS = 120
 
 
 def spawn_objects(
-    client: int, names: list[str], rng: np.random.Generator, scale: float = 1.0
+    client: int,
+    names: list[str],
+    rng: np.random.Generator,
+    scale: float = 1.0,
+    drop_mode: str = "tumbled",
 ) -> list[int]:
     """Drop ``names`` into the bin in batches at random poses; returns the body ids that stayed in.
 
-    ``scale`` is pybullet's ``globalScaling`` of each URDF (``WorldConfig.object_scale``).
-    Objects that bounce out of the bin are removed again.
+    ``scale`` is pybullet's ``globalScaling`` of each URDF (``WorldConfig.object_scale``);
+    ``drop_mode`` ``tumbled`` draws a uniformly random orientation, ``settled`` lays each object
+    on its thinnest principal axis at a random yaw. Objects that bounce out are removed again.
     """
     ids: list[int] = []
     half = BIN_INNER / 2 - 0.06
@@ -240,7 +370,10 @@ def spawn_objects(
             x = BIN_CENTER[0] + rng.uniform(-half, half)
             y = BIN_CENTER[1] + rng.uniform(-half, half)
             z = FLOOR_Z + 0.15 + 0.07 * k
-            quat = _random_quaternion(rng)
+            if drop_mode == "settled":
+                quat = _settled_quaternion(name, rng)
+            else:
+                quat = _random_quaternion(rng)
             ids.append(
                 p.loadURDF(
                     object_urdf(name), (x, y, z), quat, globalScaling=scale, physicsClientId=client
@@ -263,6 +396,16 @@ def discard_outside(client: int, ids: list[int]) -> list[int]:
         else:
             p.removeBody(body, physicsClientId=client)
     return kept
+
+
+def _settled_quaternion(name: str, rng: np.random.Generator) -> tuple[float, float, float, float]:
+    """A flat orientation of ``random_urdfs/ddd``: thinnest axis up, turned by a random yaw."""
+    index = int(Path(name).stem)
+    flat = object_shapes()[index]["flat"]
+    yaw = float(rng.uniform(-math.pi, math.pi))
+    turn = (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+    _, quat = p.multiplyTransforms((0, 0, 0), turn, (0, 0, 0), flat)  # type: ignore[arg-type]
+    return (float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3]))
 
 
 def _random_quaternion(rng: np.random.Generator) -> tuple[float, float, float, float]:

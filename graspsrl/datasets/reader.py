@@ -41,6 +41,7 @@ class EpisodeRecord(NamedTuple):
     seed: int
     slot: int  # episode index within its shard (its frames live in slot·S ..)
     checksum: int
+    policy: str = "scripted"  # the policy that played it (meta["policies"]; format 1.3)
 
 
 class Transition(NamedTuple):
@@ -193,6 +194,11 @@ class GraspDataset:
                     for k in schema.EPISODE_FIELDS
                 }
                 objects = np.asarray(schema.array(g, "episodes/objects")[:n])
+                policy = (
+                    np.asarray(schema.array(g, "episodes/policy")[:n])
+                    if "episodes/policy" in g
+                    else np.zeros(n, np.int16)
+                )
             except Exception as exc:  # noqa: BLE001 - damaged table: one line
                 raise DatasetError(f"episode table of shard {name} is unreadable: {exc}") from None
             for e in range(n):
@@ -209,10 +215,35 @@ class GraspDataset:
                         seed=int(cols["seed"][e]),
                         slot=e,
                         checksum=int(cols["checksum"][e]),
+                        policy=self._policy_label(int(policy[e])),
                     )
                 )
                 start += length + 1
         return records
+
+    @cached_property
+    def policies(self) -> list[dict[str, Any]]:
+        """The policies this dataset's episodes were played by (``{"name", "noise"}``)."""
+        got = self.meta.get(schema.POLICIES_KEY)
+        return list(got) if isinstance(got, list) and got else list(schema.DEFAULT_POLICIES)
+
+    def _policy_label(self, index: int) -> str:
+        table = self.policies
+        if not 0 <= index < len(table):
+            return f"unknown policy {index}"
+        entry = table[index]
+        name = str(entry.get("name", "scripted"))
+        noise = entry.get("noise")
+        default = {"scripted": 0.05, "scripted-clean": 0.0, "expert": 0.0}.get(name)
+        if noise is None or default is None or abs(float(noise) - default) < 1e-12:
+            return name
+        return f"{name} (noise {float(noise):g})"
+
+    @cached_property
+    def world_version(self) -> str:
+        """The named world the episodes were played in (``v1`` for a dataset without one)."""
+        world = (self.meta.get("config") or {}).get("world") or {}
+        return str(self.meta.get("world_version") or world.get("world_version") or "v1")
 
     @cached_property
     def id(self) -> str:

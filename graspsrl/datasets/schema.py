@@ -1,4 +1,4 @@
-"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.2``.
+"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.3``.
 
 ```
 DATA/                                   root group; attrs["graspsrl"] = DatasetMeta (JSON)
@@ -20,6 +20,7 @@ DATA/                                   root group; attrs["graspsrl"] = DatasetM
         ├── truth/grasped      (N,)  bool     target held above the lift height
         ├── truth/held_id      (N,)  int32    body the pads hold (-1: none)      since 1.1
         ├── episodes/{length,success,target,seed,checksum} (E_cap,)  the episode table
+        ├── episodes/policy    (E_cap,) int16  index into meta["policies"]          since 1.3
         ├── episodes/objects   (E_cap, O) int16  random_urdfs indices in the bin (-1 pad)
         └── levels/Lk  (N,C,128,128) uint8     written by `preprocess`, same slots
 ```
@@ -51,6 +52,11 @@ only and are format 1.0.
   level arrays are found by name (``levels/L0..L3``). A ``README.md`` dataset card and its
   ``sheet.png`` sit at the root, generated from the store (:mod:`graspsrl.datasets.card`).
   Older datasets are read by listing their shard groups (local paths only).
+- 1.3: which policy played each episode (``episodes/policy``, an index into the root's
+  ``policies`` list of ``{"name", "noise"}``: a dataset may mix the expert and the scripts,
+  as robomimic ships proficient and multi-operator tiers), and the root's ``world_version``
+  (the named world the episodes were played in, also in ``config.world``). An older dataset's
+  episodes read as its collection policy (``scripted``) and its world as ``v1``.
 """
 
 from __future__ import annotations
@@ -60,7 +66,7 @@ from typing import Any
 SCHEMA_VERSION = 1
 """The format's major version (the root attrs' ``schema_version``, kept for 1.0 readers)."""
 FORMAT_NAME = "graspsrl.dataset"
-FORMAT_VERSION = (1, 2)
+FORMAT_VERSION = (1, 3)
 FORMAT = f"{FORMAT_NAME}/{FORMAT_VERSION[0]}.{FORMAT_VERSION[1]}"
 META_KEY = "graspsrl"
 SHARD_KEY = "graspsrl_shard"
@@ -78,6 +84,12 @@ EPISODE_FIELDS = ("length", "success", "target", "seed", "checksum")
 ALL_FRAME_ARRAYS = FRAME_ARRAYS + TRUTH_ARRAYS
 ADDED_IN: dict[str, tuple[int, int]] = {"truth/held_id": (1, 1)}
 """Frame arrays that a minor version added, with that version (absent from older ones)."""
+EPISODE_ADDED_IN: dict[str, tuple[int, int]] = {"policy": (1, 3)}
+"""Episode-table columns that a minor version added (``episodes/<name>``)."""
+POLICIES_KEY = "policies"
+"""Root-meta key of the list of policies (``{"name", "noise"}``) episodes index, since 1.3."""
+DEFAULT_POLICIES = [{"name": "scripted", "noise": 0.05}]
+"""What an older dataset's episodes were played by (collection was scripted only)."""
 
 
 def parse_format(meta: dict[str, Any], url: str) -> tuple[int, int]:

@@ -66,6 +66,7 @@ class EpisodeData:
     objects: tuple[int, ...]
     seed: int
     held_id: np.ndarray | None = None  # (L+1,) int32 body the pads hold, -1 none (None: all -1)
+    policy: int = 0  # index into the dataset's meta["policies"]: who played it (format 1.3)
 
     @property
     def length(self) -> int:
@@ -258,10 +259,9 @@ class ShardWriter:
                 "collect into a new dataset to add episodes"
             )
         self._arrays = {k: schema.array(self.group, k) for k in schema.ALL_FRAME_ARRAYS}
-        self._table = {
-            k: schema.array(self.group, f"episodes/{k}")
-            for k in (*schema.EPISODE_FIELDS, "objects")
-        }
+        columns = [*schema.EPISODE_FIELDS, "objects"]
+        columns += [k for k in schema.EPISODE_ADDED_IN if f"episodes/{k}" in self.group]
+        self._table = {k: schema.array(self.group, f"episodes/{k}") for k in columns}
         info = schema.attrs(self.group, schema.SHARD_KEY)
         self._bytes = info.get("bytes") or self._slot_bytes(range(self.committed))
         # The episode table, held here and written as whole chunks: never read back.
@@ -295,6 +295,7 @@ class ShardWriter:
             "target": "int32",
             "seed": "uint32",
             "checksum": "uint32",
+            "policy": "int16",
         }
         for name, dtype in table.items():
             self.group.create_array(
@@ -351,10 +352,12 @@ class ShardWriter:
             "target": int(episode.target),
             "seed": int(episode.seed) & 0xFFFFFFFF,
             "checksum": episode_checksum(frames, episode.length + 1),
+            "policy": int(episode.policy),
         }
         self._rows["objects"][e] = objects
         for name, value in row.items():
-            self._rows[name][e] = value
+            if name in self._rows:  # (a shard from before 1.3 has no policy column)
+                self._rows[name][e] = value
         for name, t in self._table.items():  # the row's whole chunk, from memory
             chunk = int(t.chunks[0])
             lo_c = (e // chunk) * chunk

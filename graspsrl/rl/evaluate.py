@@ -36,10 +36,8 @@ import numpy as np
 from graspsrl.collect import (
     ClutterGraspEnv,
     RolloutStats,
-    ScriptedPolicy,
     WorldConfig,
 )
-from graspsrl.collect.scripted import NOISE_STD
 from graspsrl.config import from_dict, require
 from graspsrl.core.files import recover_swap, swap_dir
 from graspsrl.datasets.recorder import EpisodeRecorder
@@ -48,7 +46,7 @@ from graspsrl.rl.actors import play_episode
 from graspsrl.rl.encoders import Timings
 from graspsrl.rl.train import CHECKPOINT_DIR, read_run_config
 
-POLICIES = ("actor", "scripted", "scripted-clean")
+POLICIES = ("actor", "scripted", "scripted-clean", "expert")
 
 
 def check_bin_trials(
@@ -150,9 +148,11 @@ Act = Callable[[Any, Any, np.ndarray, np.ndarray], np.ndarray]
 Observe = Callable[[Any, Any], tuple[np.ndarray, np.ndarray]]
 
 
-def scripted_acting(policy: str, seed: int) -> tuple[Act, Observe]:
-    """``act, observe`` of ``scripted`` (σ = 0.05), ``scripted-clean`` (σ = 0) or ``random``
-    (uniform actions in the box, seeded); none of them reads a latent."""
+def scripted_acting(policy: str, seed: int, noise_std: float | None = None) -> tuple[Act, Observe]:
+    """``act, observe`` of a world policy that reads no latent: ``scripted`` (σ = 0.05),
+    ``scripted-clean`` (σ = 0), ``expert`` (the privileged planner, noise-free unless
+    ``noise_std``; it reads the env's ground truth, so :func:`play_policy` binds it to its env
+    through ``act.bind_env``) or ``random`` (uniform actions in the box, seeded)."""
     if policy == "random":
         rng = np.random.default_rng(seed + 1)
 
@@ -160,11 +160,20 @@ def scripted_acting(policy: str, seed: int) -> tuple[Act, Observe]:
             return rng.uniform(-1.0, 1.0, size=6).astype(np.float32)
 
     else:
-        sigma = 0.0 if policy == "scripted-clean" else NOISE_STD
-        scripted = ScriptedPolicy(seed=seed + 1, noise_std=sigma)
+        from graspsrl.collect.policies import make_policy
+
+        holder: dict[str, Any] = {}
+        if policy != "expert":
+            holder["policy"] = make_policy(policy, None, seed + 1, noise_std=noise_std)
 
         def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
-            return scripted.act(o, i)
+            return holder["policy"].act(o, i)
+
+        def bind_env(env: Any) -> None:
+            if policy == "expert":
+                holder["policy"] = make_policy(policy, env, seed + 1, noise_std=noise_std)
+
+        act.bind_env = bind_env  # type: ignore[attr-defined]
 
     def observe(o: Any, i: Any) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(0, np.float32), np.asarray(o["state"], np.float32)
@@ -203,7 +212,11 @@ def play_policy(
         actions.append(np.asarray(a))
         return a
 
-    env = EpisodeRecorder(ClutterGraspEnv(config=world))
+    base_env = ClutterGraspEnv(config=world)
+    env = EpisodeRecorder(base_env)
+    bind_env = getattr(act, "bind_env", None)
+    if bind_env is not None:  # a privileged policy (the expert) reads this env's ground truth
+        bind_env(base_env)
     writer = None
     if record_to is not None:
         writer = _recording(Path(record_to), env, world, dict(record_config or {}), seed)

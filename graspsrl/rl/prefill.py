@@ -63,7 +63,14 @@ def check_world(
 
     recorded = dict(dataset_world)
     if format_version < (1, 1):
-        recorded = {**LEGACY, **recorded}
+        recorded = {**LEGACY, "world_version": "legacy", **recorded}
+    version = str(recorded.get("world_version", "v1"))
+    if version != world.world_version:
+        raise DatasetError(
+            f"--prefill {url} was collected in world {version}, the run's world is "
+            f"{world.world_version} (give the run that world with --world FILE holding "
+            f"world_version: {version}, or collect the prefill in {world.world_version})"
+        )
     theirs = to_dict(from_dict(WorldConfig, recorded))
     ours = to_dict(world)
     for key in ours:

@@ -176,7 +176,7 @@ def test_tiny_is_the_paper_task_at_a_smaller_image():
     tiny = dataclasses.asdict(TINY)
     differ = {k for k in paper if paper[k] != tiny[k]}
     assert differ == {"width", "height", "renderer"}
-    assert TINY.width == TINY.height == 128 and TINY.num_objects == 20
+    assert TINY.width == TINY.height == 128 and TINY.num_objects == 35
 
 
 def test_legacy_world_restores_the_old_simulation_settings():

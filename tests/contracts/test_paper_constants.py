@@ -41,6 +41,9 @@ class Row(NamedTuple):
 RL = rl.rl_config("paper")
 SRL = srl_config("paper")
 WORLD = world_config("paper")
+WORLD_V1 = world_config("paper", version="v1")
+"""The paper's bin (20 objects) is the v1 world's; v2 fills a denser bin by design (its
+calibration, docs/world.md: the density is what makes the paper's blind script weak)."""
 
 ROWS = [
     Row("gamma", lambda: RL.gamma, 0.99,
@@ -112,12 +115,14 @@ ROWS = [
         f"{PROJECT} the paper gives no horizon; a third of the 300k learner updates"),
     Row("eval_every_attempts", lambda: RL.eval_every_attempts, 50,
         "After every 50 grasp attempts, 20 objects were randomly chosen from the test dataset"),
-    Row("eval_test_objects", lambda: WORLD.num_objects, 20,
+    Row("eval_test_objects", lambda: WORLD_V1.num_objects, 20,
         "After every 50 grasp attempts, 20 objects were randomly chosen from the test dataset"),
     Row("eval_trials", lambda: RL.eval_trials, 10,
         "Each robot performed 10 grasping trials"),
-    Row("train_objects_per_bin", lambda: WORLD.num_objects, 20,
+    Row("train_objects_per_bin", lambda: WORLD_V1.num_objects, 20,
         "20 objects were randomly chosen from the training dataset for each robot"),
+    Row("v2_objects_per_bin", lambda: WORLD.num_objects, 35,
+        f"{PROJECT} the v2 world's denser bin (docs/world.md); world_version v1 keeps 20"),
     Row("train_object_set", lambda: WORLD.num_train_objects, 200,
         "We used 200 objects for training and 100 objects for testing"),
     Row("test_object_set", lambda: WORLD.num_test_objects, 100,

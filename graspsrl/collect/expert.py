@@ -1,0 +1,329 @@
+"""``ExpertPolicy``: a privileged top-down grasp planner, the world's measured ceiling.
+
+It reads ground truth only (:meth:`ClutterGraspEnv.ground_truth`: the collision meshes and
+poses of the target, its neighbours and the bin), never the pixels, and plays the paper's action
+space like any policy.
+
+**Planning** (:func:`plan_grasp`). The fingertips close at ``z_g``: the target's top less a
+depth of 60 % of its vertical extent, clipped to 1.2–4 cm, never below table level. For each of
+:data:`YAWS` wrist yaws, the tool point goes to the centre of the target's part above ``z_g``
+(its extent along the closing axis ``u`` and along the pads ``v``), and the grasp is kept when
+
+- the target's part above ``z_g`` fits between the open pads with ≥ :data:`TARGET_MARGIN` a side;
+- no neighbour's part above ``z_g`` overlaps either open pad's column (the pad's box grown by the
+  margin, from ``z_g`` up: the straight descent), nor the palm's column from the pads' top up;
+- the pads and palm stay inside the bin's walls by the margin.
+
+Overlap is a separating-axis test of each body's part above the cut (its mesh vertices above the
+plane and the plane's crossings of every vertex pair, projected on the table) against the pad
+and palm rectangles, over :data:`AXES` directions. The margins tried are :data:`MARGINS`, largest
+first; the grasp feasible at the largest margin wins, ties going to the larger target clearance.
+A target with no feasible grasp is *unreachable* from above (``plan.reachable`` is False); the
+expert then tries the grasp that fits the target best, neighbours ignored.
+
+**Acting.** Approach above the grasp at the start height (a retry: 15 cm above ``z_g``), open;
+descend straight to ``z_g``; close there; lift 6 cm; lift to the start height; terminate once
+the pads hold the target above the lift height. When a close or a lift comes up without the
+target (``info["held_id"]``), it opens, re-plans on the scene as it is now, and tries again while
+the episode lasts (T = 15). Actions are noise-free; ``noise_std`` σ adds zero-mean Gaussian noise
+in action units for noisier tiers (``--noise``). Each attempt's outcome is kept in
+``attempts`` (``empty``, ``other``, ``lost``, ``held``), so a study can class the last one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from graspsrl.collect import world
+from graspsrl.collect.arm import FINGER_SIZE, PALM_SIZE
+
+YAWS = 24
+"""Wrist yaws tried over [-π/2, π/2) (a parallel gripper is symmetric under a half turn)."""
+MARGINS = (0.015, 0.01, 0.006, 0.003)
+"""Clearances [m] to neighbours and walls tried, largest first."""
+TARGET_MARGIN = 0.003
+"""Least clearance [m] a side between the target's part above the cut and an open pad."""
+AXES = 18
+"""Directions of the separating-axis test (every 10°), besides the rectangles' own axes."""
+LIFT_STEP = 0.06
+"""First lift above the grasp height [m], after which the hold is checked."""
+RETRY_CLEARANCE = 0.15
+"""Height above the grasp [m] from which a retry approaches."""
+
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """A top-down grasp: tool point ``position`` (3,) [m, world], wrist ``yaw`` [rad]."""
+
+    position: np.ndarray
+    yaw: float
+    reachable: bool
+    """A grasp clear of neighbours and walls exists (at the smallest margin)."""
+    margin: float
+    """Clearance to neighbours and walls the chosen grasp keeps [m] (0 when unreachable)."""
+    clearance: float
+    """Clearance a side between the target's part above the cut and the open pads [m]."""
+
+
+def _world_points(client: int, body: int) -> np.ndarray:
+    """Collision-mesh vertices (N,3) of ``body`` in the world [m]."""
+    local = world.body_vertices(client, body)
+    pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=client)
+    rot = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+    return local @ rot.T + np.asarray(pos)
+
+
+def _part_above(points: np.ndarray, z: float) -> np.ndarray:
+    """The table-plane (x, y) points (M,2) spanning a convex body's part above height ``z``: its
+    vertices above, and the plane's crossings of every (above, below) vertex pair."""
+    above = points[points[:, 2] >= z]
+    below = points[points[:, 2] < z]
+    if len(above) == 0:
+        return np.zeros((0, 2))
+    if len(below) == 0:
+        return _hull(above[:, :2])
+    # The plane's crossings of the pairs of vertices extreme in the table plane (the hull of
+    # every pair's crossing is the exact cut; these pairs span it to within a few mm).
+    above, below = above[_hull_index(above[:, :2])], below[_hull_index(below[:, :2])]
+    a = above[:, None, :]
+    b = below[None, :, :]
+    t = (z - b[..., 2]) / (a[..., 2] - b[..., 2])  # (A, B) in (0, 1]
+    cross = b[..., :2] + t[..., None] * (a[..., :2] - b[..., :2])
+    return _hull(np.concatenate([above[:, :2], cross.reshape(-1, 2)]))
+
+
+def _hull_index(points: np.ndarray) -> np.ndarray:
+    """Indices of the 2-D convex hull's vertices among points (M,2)."""
+    import cv2
+
+    if len(points) < 3:
+        return np.arange(len(points))
+    return cv2.convexHull(points.astype(np.float32), returnPoints=False).reshape(-1)
+
+
+def _hull(points: np.ndarray) -> np.ndarray:
+    """The 2-D convex hull's vertices (K,2) of points (M,2) [m] (OpenCV's, in float32)."""
+    import cv2
+
+    if len(points) < 3:
+        return points
+    hull = cv2.convexHull(points.astype(np.float32))
+    return hull.reshape(-1, 2).astype(np.float64)
+
+
+_CORNERS = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], dtype=np.float64)
+
+
+class Parts:
+    """Several convex bodies' parts above one height, stacked for a vectorized overlap test:
+    ``points`` (K,2) [m] and ``starts`` (B,) where each body's hull begins."""
+
+    def __init__(self, parts: list[np.ndarray]) -> None:
+        parts = [q for q in parts if len(q)]
+        self.empty = not parts
+        self.points = np.concatenate(parts) if parts else np.zeros((0, 2))
+        self.starts = np.cumsum([0] + [len(q) for q in parts[:-1]]) if parts else np.zeros(0, int)
+
+    def any_overlap(self, centre: np.ndarray, axes: np.ndarray, half: np.ndarray) -> bool:
+        """Separating-axis test: does any body's hull overlap the rectangle (``centre`` (2,),
+        unit ``axes`` (2,2) rows u, v, half sizes ``half`` (2,))? Tested on the rectangle's axes
+        and :data:`AXES` more directions (conservative: shapes separated only along an untested
+        direction count as overlapping)."""
+        if self.empty:
+            return False
+        dirs = np.concatenate([axes, _DIRS])  # (D, 2)
+        proj = (self.points - centre) @ dirs.T  # (K, D)
+        lo = np.minimum.reduceat(proj, self.starts, axis=0)  # (B, D)
+        hi = np.maximum.reduceat(proj, self.starts, axis=0)
+        rproj = (_CORNERS * half) @ axes @ dirs.T  # (4, D)
+        separated = (lo > rproj.max(axis=0)) | (hi < rproj.min(axis=0))  # (B, D)
+        return bool((~separated.any(axis=1)).any())
+
+
+_DIRS = np.stack(
+    [np.cos(np.linspace(0, math.pi, AXES, endpoint=False)),
+     np.sin(np.linspace(0, math.pi, AXES, endpoint=False))], axis=1
+)  # fmt: skip
+
+
+MIN_DEPTH = 0.01
+"""Least depth [m] of the pads below the target's top."""
+LEVEL_STEP = 0.005
+"""Step [m] between the grasp heights tried, from the deepest up to the shallowest."""
+
+
+def grasp_height(target: np.ndarray, table_z: float) -> float:
+    """The deepest fingertip height ``z_g`` [m, world] for a target's vertices (N,3): its top
+    less 60 % of its vertical extent (clipped to 1.2–4 cm), never below table level."""
+    top, bottom = float(target[:, 2].max()), float(target[:, 2].min())
+    depth = float(np.clip(0.6 * (top - bottom), 0.012, 0.04))
+    return max(table_z, top - depth)
+
+
+def plan_grasp(gt: dict[str, Any]) -> GraspPlan:
+    """The best top-down grasp of ``gt["target"]`` (see the module doc); ``gt`` is
+    :meth:`ClutterGraspEnv.ground_truth`.
+
+    Heights are tried from the deepest (:func:`grasp_height`) up to :data:`MIN_DEPTH` below the
+    target's top in :data:`LEVEL_STEP` steps: a pad column blocked by a neighbour lower than the
+    target may still close higher up.
+    """
+    client, robot, ws = gt["client"], gt["robot"], gt["workspace"]
+    target = int(gt["target"])
+    table_z = world.FLOOR_Z + ws.z_low
+    tpoints = _world_points(client, target)
+    top = float(tpoints[:, 2].max())
+    deepest = grasp_height(tpoints, table_z)
+    levels = [deepest]
+    while levels[-1] + LEVEL_STEP <= top - MIN_DEPTH:
+        levels.append(levels[-1] + LEVEL_STEP)
+    others = [_world_points(client, int(b)) for b in gt["objects"] if int(b) != target]
+    finger = FINGER_SIZE[2]
+    opening, thick, pad_w = robot.max_opening, FINGER_SIZE[1], robot.pad_width
+    palm_half = np.array([max(PALM_SIZE[1], robot.stroke + 2 * thick + 0.016), PALM_SIZE[0]]) / 2
+    best: tuple[tuple[float, float, float], GraspPlan] | None = None
+    fallback: tuple[float, GraspPlan] | None = None
+    for z_g in levels:
+        t_part = _part_above(tpoints, z_g)
+        if len(t_part) == 0:  # a target lower than table level: close over its outline
+            t_part = _hull(tpoints[:, :2])
+        pads_parts = Parts([_part_above(q, z_g) for q in others if q[:, 2].max() >= z_g])
+        palm_parts = Parts(
+            [_part_above(q, z_g + finger) for q in others if q[:, 2].max() >= z_g + finger]
+        )
+        depth = min(top - z_g, 0.03)
+        for yaw in np.linspace(-math.pi / 2, math.pi / 2, YAWS, endpoint=False):
+            # Fingers close along the tool's y axis: (-sin yaw, cos yaw) in the world plane.
+            u = np.array([-math.sin(yaw), math.cos(yaw)])
+            v = np.array([math.cos(yaw), math.sin(yaw)])
+            axes = np.stack([u, v])
+            pu, pv = t_part @ u, t_part @ v
+            centre = 0.5 * (pu.max() + pu.min()) * u + 0.5 * (pv.max() + pv.min()) * v
+            clearance = opening - 0.5 * float(pu.max() - pu.min())
+            position = np.array([centre[0], centre[1], z_g])
+            if fallback is None or clearance > fallback[0]:
+                fallback = (clearance, GraspPlan(position, float(yaw), False, 0.0, clearance))
+            if clearance < TARGET_MARGIN or not _inside_workspace(centre, ws):
+                continue
+            for margin in MARGINS:
+                if best is not None and (margin, depth, clearance) <= best[0]:
+                    break
+                if _clear(
+                    centre, z_g, axes, opening, thick, pad_w, palm_half, margin,
+                    pads_parts, palm_parts,
+                ):  # fmt: skip
+                    plan = GraspPlan(position, float(yaw), True, margin, clearance)
+                    best = ((margin, depth, clearance), plan)
+                    break
+    if best is not None:
+        return best[1]
+    assert fallback is not None
+    return fallback[1]
+
+
+def _inside_workspace(centre: np.ndarray, ws: world.Workspace) -> bool:
+    return bool(np.all(np.abs(centre - np.asarray(ws.center)) <= ws.half_extent))
+
+
+def _clear(
+    centre: np.ndarray,
+    z_g: float,
+    axes: np.ndarray,
+    opening: float,
+    thick: float,
+    pad_w: float,
+    palm_half: np.ndarray,
+    margin: float,
+    parts_pad: Parts,
+    parts_palm: Parts,
+) -> bool:
+    """Whether both pad columns and the palm column are clear of neighbours and walls."""
+    u = axes[0]
+    pad_half = np.array([thick / 2 + margin, pad_w / 2 + margin])
+    pads = [centre + s * (opening + thick / 2) * u for s in (1.0, -1.0)]
+    palm = palm_half + margin
+    wall = world.BIN_INNER / 2
+    near_wall = [(pads[0], pad_half), (pads[1], pad_half)]
+    if z_g + FINGER_SIZE[2] < world.FLOOR_Z + world.BIN_WALL_HEIGHT + margin:
+        near_wall.append((centre, palm))  # the palm is below the walls' top
+    for rect_centre, half in near_wall:
+        corners = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) * half @ axes + rect_centre
+        if np.any(np.abs(corners - np.asarray(world.BIN_CENTER)) > wall):
+            return False
+    if any(parts_pad.any_overlap(c, axes, pad_half) for c in pads):
+        return False
+    return not parts_palm.any_overlap(centre, axes, palm)
+
+
+class ExpertPolicy:
+    """The privileged expert: ``act(obs, info) -> (6,) float32`` in [-1, 1].
+
+    ``env`` is the :class:`~graspsrl.collect.env.ClutterGraspEnv` it acts in (read through
+    ``ground_truth()``); ``noise_std`` σ in action units (0 = the noise-free expert).
+    """
+
+    def __init__(self, env: Any, seed: int | None = 0, *, noise_std: float = 0.0) -> None:
+        self.env = env
+        self.rng = np.random.default_rng(seed)
+        self.noise_std = float(noise_std)
+        self.plan: GraspPlan | None = None
+        self.plans: list[GraspPlan] = []
+        """The plans of this episode's attempts, in order."""
+        self.attempts: list[str] = []
+        """Each finished attempt's outcome: ``empty``, ``other``, ``lost`` or ``held``."""
+        self._phase = "approach"
+
+    def act(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
+        step = int(info["step"])
+        if step == 0:
+            self._phase, self.plan, self.plans, self.attempts = "approach", None, [], []
+        gt = self.env.ground_truth()
+        held = int(info["held_id"])
+        target = int(gt["target"])
+        ws = gt["workspace"]
+        high = world.FLOOR_Z + ws.z_high
+        last = step >= int(gt["config"].max_steps) - 1
+        phase = self._phase
+        if phase == "check" and held != target:
+            self.attempts.append("empty" if held < 0 else "other")
+            phase = "retry"
+        elif phase in ("raise", "end") and held != target:
+            self.attempts.append("lost")
+            phase = "retry"
+        if phase in ("approach", "retry"):
+            self.plan = plan_grasp(gt)
+            self.plans.append(self.plan)
+            z = high if phase == "approach" else min(high, self.plan.position[2] + RETRY_CLEARANCE)
+            self._phase = "descend"
+            return self._action(self.plan, z, closed=False)
+        plan = self.plan
+        assert plan is not None
+        z_g = float(plan.position[2])
+        if phase == "descend":
+            self._phase = "close"
+            return self._action(plan, z_g, closed=False)
+        if phase == "close":
+            self._phase = "check"
+            return self._action(plan, z_g, closed=True)
+        if phase == "check":  # the target is between the pads: lift a little, then check again
+            self._phase = "raise"
+            return self._action(plan, z_g + LIFT_STEP, closed=True)
+        if phase == "raise":
+            self._phase = "end"
+            return self._action(plan, high, closed=True, end=last)
+        # "end": the pads hold the target at the start height
+        self.attempts.append("held")
+        return self._action(plan, high, closed=True, end=True)
+
+    def _action(self, plan: GraspPlan, z: float, *, closed: bool, end: bool = False) -> np.ndarray:
+        ws = self.env.workspace
+        xyzr = ws.to_action(np.array([plan.position[0], plan.position[1], z]), plan.yaw)
+        a = np.array([*xyzr, -1.0 if closed else 1.0, 1.0 if end else -1.0])
+        if self.noise_std > 0:
+            a = a + self.rng.normal(0.0, self.noise_std, size=6)
+        return np.clip(a, -1.0, 1.0).astype(np.float32)

@@ -1,0 +1,177 @@
+"""The world's calibration study: which world settings let grasping skill pay?
+
+Each row is a world (v2's settings with a few fields changed). On the same paired fresh test
+bins (bin k starts from ``reset(seed=bin_seed(SEED, k))``, tiny preset: the physics is the same
+in every preset) it plays the privileged expert, the paper's script as collected (σ 0.05) and
+the noise-free script, and records each episode's outcome class, the expert's clearance and
+whether a clear top-down grasp of the target exists (the reachable share).
+
+    python scripts/world_calibration.py run --stage screen --bins 20      # a first pass
+    python scripts/world_calibration.py run --stage screen --bins 60      # every row to 60
+    python scripts/world_calibration.py run --stage confirm --rows a,b,c --bins 300
+    python scripts/world_calibration.py report > table.md
+
+Results go to ``runs/world_calibration/<stage>/<row>.<policy>.jsonl``, one line per bin,
+appended as bins finish: a killed run resumes where it stopped. The table is in docs/world.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import statistics
+import sys
+from pathlib import Path
+
+SEED = 7
+POLICIES = ("expert", "scripted", "scripted-clean")
+CHUNK = 5
+
+ROWS: dict[str, dict[str, object]] = {
+    "v2": {},
+    "n45": {"num_objects": 45},
+    "n20": {"num_objects": 20},
+    "stroke10": {"stroke": 0.10},
+    "scale0.7": {"object_scale": 0.7},
+    "table1.0": {"table_level": 0.010},
+    "table2.5": {"table_level": 0.025},
+    "force20": {"gripper_force": 20.0},
+    "spin0.002": {"pad_spinning_friction": 0.002},
+    "mu0.7": {"finger_friction": 0.7},
+    "settled": {"drop_mode": "settled"},
+    "fits": {"object_selection": "fits", "object_scale": 0.7},
+    "visible0": {"target_min_pixels": 0},
+    "v1": {"world_version": "v1"},
+    "n55": {"num_objects": 55},
+    "scale0.9": {"object_scale": 0.9},
+    "force80": {"gripper_force": 80.0},
+    "mu1.5": {"finger_friction": 1.5},
+    "spin0.1": {"pad_spinning_friction": 0.1},
+    "stroke10-scale0.9": {"stroke": 0.10, "object_scale": 0.9},
+    "n45-stroke10": {"num_objects": 45, "stroke": 0.10},
+    "n45-scale0.7": {"num_objects": 45, "object_scale": 0.7},
+    "n45-settled": {"num_objects": 45, "drop_mode": "settled"},
+    "n45-table1.0": {"num_objects": 45, "table_level": 0.010},
+    "f60-mu1.2-spin0.05": {"gripper_force": 60.0, "finger_friction": 1.2,
+                           "pad_spinning_friction": 0.05},
+}  # fmt: skip
+
+
+def world(row: str):  # type: ignore[no-untyped-def]
+    from graspsrl.collect import world_config
+    from graspsrl.config import replace
+
+    return replace(world_config("tiny"), {"split": "test", **ROWS[row]})
+
+
+def _task(args: tuple[str, str, str, str, int]) -> str:
+    out, stage, row, policy, bins = args
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from graspsrl.collect import ClutterGraspEnv
+    from graspsrl.collect.rollout import play_bins
+
+    path = Path(out) / stage / f"{row}.{policy}.jsonl"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    done = sum(1 for _ in path.open()) if path.exists() else 0
+    cfg = world(row)
+    env = ClutterGraspEnv(config=cfg)
+    try:
+        while done < bins:
+            n = min(CHUNK, bins - done)
+            records = play_bins(cfg, policy, bins=n, seed=SEED, first_bin=done, env=env)
+            with path.open("a") as f:
+                for r in records:
+                    f.write(json.dumps(r) + "\n")
+            done += n
+    finally:
+        env.close()
+    return f"{stage} {row} {policy}: {bins} bins"
+
+
+OUT = "runs/world_calibration"
+
+
+def run(stage: str, rows: list[str], bins: int, workers: int) -> None:
+    tasks = [(OUT, stage, r, pol, bins) for r in rows for pol in POLICIES]
+    with mp.get_context("spawn").Pool(workers) as pool:
+        for line in pool.imap_unordered(_task, tasks):
+            print(line, flush=True)
+
+
+def _wilson(k: int, n: int) -> tuple[float, float]:
+    from graspsrl.core.stats import wilson_interval
+
+    return wilson_interval(k, n)
+
+
+def summary(stage: str, row: str) -> dict[str, object] | None:
+    out: dict[str, object] = {"row": row}
+    for policy in POLICIES:
+        path = Path(OUT) / stage / f"{row}.{policy}.jsonl"
+        if not path.exists():
+            return None
+        recs = [json.loads(line) for line in path.open()]
+        n = len(recs)
+        wins = sum(r["success"] for r in recs)
+        classes = {c: sum(r["outcome"] == c for r in recs) for c in
+                   ("empty", "other", "lost", "collision")}  # fmt: skip
+        out[policy] = {"n": n, "wins": wins, "rate": wins / n, "ci": _wilson(wins, n), **classes}
+        if policy == "expert":
+            out["reachable"] = sum(bool(r["reachable"]) for r in recs) / n
+            out["clearance_cm"] = 100 * statistics.median(r["clearance"] for r in recs)
+    return out
+
+
+def report(stage: str) -> None:
+    print(f"| row ({stage}) | bins | expert | script σ 0.05 | noise-free script | reachable | "
+          "clearance a side (median) | expert fails e/o/l/c | script fails e/o/l/c |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for row in ROWS:
+        s = summary(stage, row)
+        if s is None:
+            continue
+
+        def cell(pol: str) -> str:
+            d = s[pol]  # type: ignore[index]
+            lo, hi = d["ci"]
+            return f"{100 * d['rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
+
+        def fails(pol: str) -> str:
+            d = s[pol]  # type: ignore[index]
+            return "/".join(str(d[c]) for c in ("empty", "other", "lost", "collision"))
+
+        changes = ", ".join(f"{k}={v}" for k, v in ROWS[row].items()) or "v2 defaults"
+        print(f"| {row}: {changes} | {s['expert']['n']} | {cell('expert')} | "  # type: ignore[index]
+              f"{cell('scripted')} | {cell('scripted-clean')} | {100 * s['reachable']:.0f} % | "
+              f"{s['clearance_cm']:.2f} cm | {fails('expert')} | {fails('scripted')} |")
+
+
+def main() -> None:
+    global OUT
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("--stage", default="screen")
+    r.add_argument("--rows", default=",".join(ROWS))
+    r.add_argument("--bins", type=int, default=60)
+    r.add_argument("--workers", type=int, default=2)
+    r.add_argument("--out", default=OUT)
+    q = sub.add_parser("report")
+    q.add_argument("--stage", default="screen")
+    q.add_argument("--out", default=OUT)
+    args = ap.parse_args()
+    OUT = args.out
+    if args.cmd == "run":
+        rows = args.rows.split(",")
+        unknown = [x for x in rows if x not in ROWS]
+        if unknown:
+            sys.exit(f"error: unknown rows {unknown}; known: {', '.join(ROWS)}")
+        run(args.stage, rows, args.bins, args.workers)
+    else:
+        report(args.stage)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,150 @@
+"""The privileged expert: it grasps lone objects of several test shapes with valid actions, its
+planner keeps its pads clear of neighbours, and the pads' hold prefers the target."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from graspsrl.collect import ClutterGraspEnv, world_config
+from graspsrl.collect import expert as E
+from graspsrl.collect.arm import PEDESTAL_HEIGHT, Robot
+from graspsrl.collect.policies import POLICIES, bin_seed, make_policy
+from graspsrl.collect.rollout import classify, play_bins
+from graspsrl.config import replace
+from graspsrl.errors import ConfigError
+
+LONE = replace(world_config("tiny"), {"split": "test", "num_objects": 1})
+
+
+def test_expert_grasps_lone_objects_of_several_shapes_with_valid_actions():
+    env = ClutterGraspEnv(config=LONE)
+    shapes, wins = set(), 0
+    try:
+        for k in range(5):
+            obs, info = env.reset(seed=bin_seed(3, k))
+            shapes.add(info["object_indices"][0])
+            agent = make_policy("expert", env, k)
+            done = False
+            while not done:
+                action = agent.act(obs, info)
+                assert action.dtype == np.float32 and action.shape == (6,)
+                assert env.action_space.contains(action)
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+            wins += int(info["success"])
+            assert agent.attempts[-1] == "held" or not info["success"]
+    finally:
+        env.close()
+    assert len(shapes) == 5  # five different random_urdfs shapes
+    assert wins == 5
+
+
+def test_expert_plan_fits_the_target_and_clears_its_neighbours():
+    cfg = replace(world_config("tiny"), {"split": "test"})
+    env = ClutterGraspEnv(config=cfg)
+    try:
+        env.reset(seed=bin_seed(7, 0))
+        gt = env.ground_truth()
+        plan = E.plan_grasp(gt)
+        assert plan.reachable and plan.margin >= E.MARGINS[-1]
+        assert plan.clearance >= E.TARGET_MARGIN
+        # The chosen height is between the deepest grasp and MIN_DEPTH below the target's top.
+        pts = E._world_points(gt["client"], gt["target"])
+        top = pts[:, 2].max()
+        assert E.grasp_height(pts, plan.position[2] - 1) <= plan.position[2] + 1e-9
+        assert plan.position[2] <= top - E.MIN_DEPTH + 1e-9
+        # Re-test the chosen pads against every neighbour at the chosen margin, by hand.
+        u = np.array([-math.sin(plan.yaw), math.cos(plan.yaw)])
+        v = np.array([math.cos(plan.yaw), math.sin(plan.yaw)])
+        axes = np.stack([u, v])
+        others = [E._world_points(gt["client"], b) for b in gt["objects"] if b != gt["target"]]
+        parts = E.Parts([E._part_above(q, plan.position[2]) for q in others])
+        half = np.array([0.006 + plan.margin, gt["robot"].pad_width / 2 + plan.margin])
+        for side in (1.0, -1.0):
+            centre = plan.position[:2] + side * (gt["robot"].max_opening + 0.006) * u
+            assert not parts.any_overlap(centre, axes, half)
+    finally:
+        env.close()
+
+
+def test_overlap_test_on_known_rectangles():
+    axes = np.eye(2)
+    square = E.Parts([np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)])
+    assert square.any_overlap(np.array([1.4, 0.5]), axes, np.array([0.5, 0.5]))
+    assert not square.any_overlap(np.array([1.6, 0.5]), axes, np.array([0.5, 0.5]))
+    # A diamond whose corner points at the rectangle's corner: separated only diagonally.
+    diamond = E.Parts([np.array([[0, -1], [1, 0], [0, 1], [-1, 0]], float)])
+    assert not diamond.any_overlap(np.array([1.2, 1.2]), axes, np.array([0.5, 0.5]))
+    assert not E.Parts([]).any_overlap(np.zeros(2), axes, np.ones(2))
+
+
+def test_part_above_a_box_is_its_cross_section():
+    box = np.array([[x, y, z] for x in (-1, 1) for y in (-2, 2) for z in (0, 1)], float)
+    part = E._part_above(box, 0.5)
+    assert part[:, 0].min() == pytest.approx(-1) and part[:, 1].max() == pytest.approx(2)
+    assert len(E._part_above(box, 2.0)) == 0
+
+
+def test_noise_tier_and_unknown_policy():
+    env = ClutterGraspEnv(config=LONE)
+    try:
+        obs, info = env.reset(seed=1)
+        clean = make_policy("expert", env, 0).act(obs, info)
+        noisy = make_policy("expert", env, 0, noise_std=0.1).act(obs, info)
+        assert not np.allclose(clean, noisy) and np.all(np.abs(noisy) <= 1)
+    finally:
+        env.close()
+    assert POLICIES == ("scripted", "scripted-clean", "expert")
+    with pytest.raises(ConfigError, match="unknown policy 'exprt'"):
+        make_policy("exprt", None, 0)
+
+
+def test_held_object_prefers_the_target_over_a_lower_id_neighbour():
+    """Two boxes stacked between the pads: both pads touch both. The lower id is the neighbour;
+    the target (the upper box) is held: the gripper contains it."""
+    client = p.connect(p.DIRECT)
+    try:
+        p.setGravity(0, 0, 0, physicsClientId=client)
+        robot = Robot(client, (0.0, 0.0, PEDESTAL_HEIGHT))
+        robot.reset_arm(robot.ik(np.array([0.45, 0.0, 0.3]), 0.0), robot.max_opening)
+        tcp, _ = robot.tcp_pose()
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.01, 0.02, 0.008],
+                                       physicsClientId=client)  # fmt: skip
+        low = p.createMultiBody(0.05, shape, basePosition=tcp + [0, 0, 0.012],
+                                physicsClientId=client)  # fmt: skip
+        high = p.createMultiBody(0.05, shape, basePosition=tcp + [0, 0, 0.03],
+                                 physicsClientId=client)  # fmt: skip
+        assert low < high
+        robot.drive_fingers(0.0, 40.0)
+        for _ in range(120):
+            p.stepSimulation(physicsClientId=client)
+        assert robot.held_object((low, high)) == low  # no target named: the lowest id
+        assert robot.held_object((low, high), target=high) == high
+        assert robot.held_object((low,), target=high) == low  # the target not a candidate
+    finally:
+        p.disconnect(client)
+
+
+def test_classify_outcomes():
+    def info(**kw):
+        base = {"success": False, "collision": False, "target_id": 5, "held_id": -1}
+        return {**base, **kw}
+
+    assert classify([info(), info(success=True, held_id=5)]) == "success"
+    assert classify([info(), info(collision=True)]) == "collision"
+    assert classify([info(held_id=5), info()]) == "lost"
+    assert classify([info(held_id=3), info(held_id=3)]) == "other"
+    assert classify([info(), info()]) == "empty"
+    assert classify([info()], attempts=["empty", "held"]) == "lost"
+    assert classify([info()], attempts=["other"]) == "other"
+
+
+def test_play_bins_pairs_policies_on_the_same_bins():
+    a = play_bins(LONE, "scripted-clean", bins=2, seed=5)
+    b = play_bins(LONE, "expert", bins=2, seed=5)
+    assert [r["target"] for r in a] == [r["target"] for r in b]
+    assert all(r["reachable"] is None for r in a) and all(r["clearance"] is not None for r in b)

@@ -1,0 +1,102 @@
+"""World versions and the world's constants as config fields."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from graspsrl.collect import WorldConfig, world_config
+from graspsrl.collect.config import V1, V2, WORLD_VERSIONS, world_from_file
+from graspsrl.config import from_dict, replace, to_dict
+from graspsrl.errors import ConfigError, DatasetError
+
+WORLD_FIELDS = ("table_level", "stroke", "pad_width", "pad_spinning_friction",
+                "finger_friction", "gripper_force", "object_scale", "object_selection",
+                "drop_mode", "num_objects", "target_min_pixels")  # fmt: skip
+
+
+def test_every_world_constant_is_a_documented_field():
+    names = {f.name for f in dataclasses.fields(WorldConfig)}
+    assert set(WORLD_FIELDS) <= names
+    source = open(WorldConfig.__module__.replace(".", "/") + ".py").read()
+    for name in WORLD_FIELDS:  # each field's docstring names its unit or its choices
+        doc = source.split(f"    {name}:")[1].split('"""')[1]
+        units = ("[m]", "[N]", "[count]", "[px]", "dimensionless", "``")
+        assert any(u in doc for u in units), name
+
+
+def test_named_versions():
+    assert set(WORLD_VERSIONS) == {"v2", "v1", "legacy"}
+    assert world_config("tiny").world_version == "v2"
+    v1 = world_config("cpu", version="v1")
+    assert (v1.gripper_force, v1.finger_friction, v1.table_level, v1.num_objects) == (
+        8.0, 0.4, 0.035, 20)  # fmt: skip
+    legacy = world_config("cpu", legacy=True)
+    assert legacy.world_version == "legacy" and legacy.solver_iterations == 50
+    assert legacy.renderer == "tiny" and legacy.gripper_force == V1["gripper_force"]
+    v2 = world_config("paper")
+    assert all(getattr(v2, k) == v for k, v in V2.items())
+    with pytest.raises(ConfigError, match="unknown world version 'v9'"):
+        world_config("tiny", version="v9")
+
+
+def test_a_stored_world_without_a_version_reads_as_v1():
+    stored = to_dict(world_config("tiny", version="v1"))
+    for key in ("world_version", *WORLD_FIELDS):
+        stored.pop(key, None)  # what a dataset or run of the old world stored
+    stored["num_objects"] = 20
+    world = from_dict(WorldConfig, stored)
+    assert world.world_version == "v1" and world.table_level == 0.035
+    assert world.gripper_force == 8.0 and world.width == 128
+    # Nested in a collect config (a dataset's root attrs), the same.
+    from graspsrl.collect.collector import CollectConfig
+
+    cfg = from_dict(CollectConfig, {"episodes": 3, "world": stored})
+    assert cfg.world.world_version == "v1" and cfg.world.finger_friction == 0.4
+    # A stored v2 world round-trips.
+    assert from_dict(WorldConfig, to_dict(world_config("cpu"))) == world_config("cpu")
+
+
+def test_a_version_key_in_overrides_selects_that_world(tmp_path):
+    tiny = world_config("tiny")
+    v1 = replace(tiny, {"world_version": "v1", "gripper_force": 12})
+    assert v1.world_version == "v1" and v1.table_level == 0.035 and v1.gripper_force == 12
+    assert v1.width == 128  # the preset's render settings stay
+    f = tmp_path / "w.yaml"
+    f.write_text("world:\n  world_version: v1\n")
+    assert world_from_file("tiny", f) == world_config("tiny", version="v1")
+    with pytest.raises(ConfigError, match="unknown world_version"):
+        replace(tiny, {"world_version": "v7"})
+    for bad, match in (({"finger_friction": 2.0}, "finger_friction"),
+                       ({"drop_mode": "thrown"}, "drop_mode"),
+                       ({"stroke": 0.5}, "stroke"),
+                       ({"object_selection": "some"}, "object_selection")):  # fmt: skip
+        with pytest.raises(ConfigError, match=match):
+            replace(tiny, bad)
+
+
+def test_prefill_from_another_world_version_is_refused():
+    from graspsrl.rl.prefill import check_world
+
+    old = to_dict(world_config("tiny", version="v1"))
+    old.pop("world_version")
+    with pytest.raises(DatasetError, match="collected in world v1, the run's world is v2"):
+        check_world(old, world_config("tiny"), "DS", format_version=(1, 2))
+    check_world(old, world_config("tiny", version="v1"), "DS", format_version=(1, 2))
+    with pytest.raises(DatasetError, match="world legacy"):
+        check_world(old, world_config("tiny"), "DS", format_version=(1, 0))
+
+
+def test_fits_selection_keeps_the_split_seeded():
+    from graspsrl.collect import world
+
+    fits = world.object_split(0, selection="fits", scale=0.7, stroke=0.085)
+    again = world.object_split(0, selection="fits", scale=0.7, stroke=0.085)
+    assert fits == again and len(fits["train"]) == 200 and len(fits["test"]) == 100
+    assert not set(fits["train"]) & set(fits["test"])
+    shapes = world.object_shapes()
+    for name in fits["train"] + fits["test"]:
+        assert world.fits_stroke(shapes[int(name.split("/")[1])], 0.7, 0.085)
+    with pytest.raises(ConfigError, match="fewer than"):
+        world.object_split(0, selection="fits", scale=1.0, stroke=0.085)
