@@ -133,13 +133,13 @@ def report(stage: str) -> None:
         if s is None:
             continue
 
-        def cell(pol: str) -> str:
-            d = s[pol]  # type: ignore[index]
+        def cell(pol: str, s: dict = s) -> str:  # type: ignore[type-arg]
+            d = s[pol]
             lo, hi = d["ci"]
             return f"{100 * d['rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]"
 
-        def fails(pol: str) -> str:
-            d = s[pol]  # type: ignore[index]
+        def fails(pol: str, s: dict = s) -> str:  # type: ignore[type-arg]
+            d = s[pol]
             return "/".join(str(d[c]) for c in ("empty", "other", "lost", "collision"))
 
         changes = ", ".join(f"{k}={v}" for k, v in ROWS[row].items()) or "v2 defaults"

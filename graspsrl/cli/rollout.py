@@ -47,9 +47,7 @@ def rollout_cmd(
     from graspsrl.collect.config import world_config
     from graspsrl.config import resolve
     from graspsrl.errors import ConfigError
-    from graspsrl.rl.evaluate import play_policy, scripted_acting
-
-    from graspsrl.rl.evaluate import check_bin_trials
+    from graspsrl.rl.evaluate import check_bin_trials, play_policy, scripted_acting
 
     if bin_trials > 1:
         paired = True

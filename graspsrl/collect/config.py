@@ -246,7 +246,6 @@ class WorldConfig:
             "num_train_objects + num_test_objects must be <= 1000 (pybullet ships 1000 objects)",
         )
 
-
     def rebase(self, values: dict[str, Any]) -> WorldConfig:
         """Before overrides are applied (:func:`graspsrl.config.replace`): a ``world_version``
         among ``values`` selects that version's settings, keeping this config's render size,
@@ -295,7 +294,7 @@ def world_config(
 
 
 def legacy_world(cfg: WorldConfig) -> WorldConfig:
-    """``cfg`` in the legacy world: v1's physics with the old simulation settings (:data:`LEGACY`)."""
+    """``cfg`` in the legacy world: v1's physics, the old simulation settings (:data:`LEGACY`)."""
     return replace(cfg, world_version="legacy", **WORLD_VERSIONS["legacy"])
 
 

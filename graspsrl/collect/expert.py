@@ -178,10 +178,7 @@ def plan_grasp(gt: dict[str, Any]) -> GraspPlan:
     table_z = world.FLOOR_Z + ws.z_low
     tpoints = _world_points(client, target)
     top = float(tpoints[:, 2].max())
-    deepest = grasp_height(tpoints, table_z)
-    levels = [deepest]
-    while levels[-1] + LEVEL_STEP <= top - MIN_DEPTH:
-        levels.append(levels[-1] + LEVEL_STEP)
+    levels = grasp_levels(tpoints, table_z)
     others = [_world_points(client, int(b)) for b in gt["objects"] if int(b) != target]
     finger = FINGER_SIZE[2]
     opening, thick, pad_w = robot.max_opening, FINGER_SIZE[1], robot.pad_width
@@ -198,17 +195,15 @@ def plan_grasp(gt: dict[str, Any]) -> GraspPlan:
         )
         depth = min(top - z_g, 0.03)
         for yaw in np.linspace(-math.pi / 2, math.pi / 2, YAWS, endpoint=False):
-            # Fingers close along the tool's y axis: (-sin yaw, cos yaw) in the world plane.
-            u = np.array([-math.sin(yaw), math.cos(yaw)])
-            v = np.array([math.cos(yaw), math.sin(yaw)])
-            axes = np.stack([u, v])
-            pu, pv = t_part @ u, t_part @ v
-            centre = 0.5 * (pu.max() + pu.min()) * u + 0.5 * (pv.max() + pv.min()) * v
-            clearance = opening - 0.5 * float(pu.max() - pu.min())
+            axes, centre, clearance = _centred(t_part, float(yaw), opening)
             position = np.array([centre[0], centre[1], z_g])
+            if not _inside_workspace(centre, ws) or not _clear_of_walls(
+                centre, z_g, axes, opening, thick, pad_w, palm_half, 0.0
+            ):
+                continue
             if fallback is None or clearance > fallback[0]:
                 fallback = (clearance, GraspPlan(position, float(yaw), False, 0.0, clearance))
-            if clearance < TARGET_MARGIN or not _inside_workspace(centre, ws):
+            if clearance < TARGET_MARGIN:
                 continue
             for margin in MARGINS:
                 if best is not None and (margin, depth, clearance) <= best[0]:
@@ -222,12 +217,63 @@ def plan_grasp(gt: dict[str, Any]) -> GraspPlan:
                     break
     if best is not None:
         return best[1]
-    assert fallback is not None
-    return fallback[1]
+    return fallback[1] if fallback is not None else _straight_down(tpoints, levels[0], ws)
+
+
+def grasp_levels(target: np.ndarray, table_z: float) -> list[float]:
+    """The fingertip heights [m, world] tried for a target's vertices (N,3): from the deepest
+    (:func:`grasp_height`) up to :data:`MIN_DEPTH` below its top, :data:`LEVEL_STEP` apart."""
+    top = float(target[:, 2].max())
+    levels = [grasp_height(target, table_z)]
+    while levels[-1] + LEVEL_STEP <= top - MIN_DEPTH:
+        levels.append(levels[-1] + LEVEL_STEP)
+    return levels
+
+
+def _straight_down(target: np.ndarray, z: float, ws: world.Workspace) -> GraspPlan:
+    """When no yaw keeps the pads off the walls: straight down over the target's centre."""
+    centre = target[:, :2].mean(axis=0)
+    centre = np.asarray(ws.center) + np.clip(centre - ws.center, -ws.half_extent, ws.half_extent)
+    return GraspPlan(np.array([centre[0], centre[1], z]), 0.0, False, 0.0, 0.0)
+
+
+def _centred(part: np.ndarray, yaw: float, opening: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """For a wrist ``yaw``: the grasp axes (2,2) (rows u: the fingers' closing direction, the
+    tool's y axis, and v: along the pads), the centre (2,) [m] of the target's part (K,2)
+    between the pads, and the clearance a side [m] it leaves inside the open pads."""
+    u = np.array([-math.sin(yaw), math.cos(yaw)])
+    v = np.array([math.cos(yaw), math.sin(yaw)])
+    pu, pv = part @ u, part @ v
+    centre = 0.5 * (pu.max() + pu.min()) * u + 0.5 * (pv.max() + pv.min()) * v
+    return np.stack([u, v]), centre, opening - 0.5 * float(pu.max() - pu.min())
 
 
 def _inside_workspace(centre: np.ndarray, ws: world.Workspace) -> bool:
     return bool(np.all(np.abs(centre - np.asarray(ws.center)) <= ws.half_extent))
+
+
+def _clear_of_walls(
+    centre: np.ndarray,
+    z_g: float,
+    axes: np.ndarray,
+    opening: float,
+    thick: float,
+    pad_w: float,
+    palm_half: np.ndarray,
+    margin: float,
+) -> bool:
+    """Whether the open pads (and the palm, where it is below the walls' top) keep ``margin``
+    [m] inside the bin's walls."""
+    u = axes[0]
+    pad_half = np.array([thick / 2 + margin, pad_w / 2 + margin])
+    rects = [(centre + s * (opening + thick / 2) * u, pad_half) for s in (1.0, -1.0)]
+    if z_g + FINGER_SIZE[2] < world.FLOOR_Z + world.BIN_WALL_HEIGHT + margin:
+        rects.append((centre, palm_half + margin))  # the palm is below the walls' top
+    for rect_centre, half in rects:
+        corners = _CORNERS * half @ axes + rect_centre
+        if np.any(np.abs(corners - np.asarray(world.BIN_CENTER)) > world.BIN_INNER / 2):
+            return False
+    return True
 
 
 def _clear(
@@ -243,18 +289,12 @@ def _clear(
     parts_palm: Parts,
 ) -> bool:
     """Whether both pad columns and the palm column are clear of neighbours and walls."""
+    if not _clear_of_walls(centre, z_g, axes, opening, thick, pad_w, palm_half, margin):
+        return False
     u = axes[0]
     pad_half = np.array([thick / 2 + margin, pad_w / 2 + margin])
     pads = [centre + s * (opening + thick / 2) * u for s in (1.0, -1.0)]
     palm = palm_half + margin
-    wall = world.BIN_INNER / 2
-    near_wall = [(pads[0], pad_half), (pads[1], pad_half)]
-    if z_g + FINGER_SIZE[2] < world.FLOOR_Z + world.BIN_WALL_HEIGHT + margin:
-        near_wall.append((centre, palm))  # the palm is below the walls' top
-    for rect_centre, half in near_wall:
-        corners = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) * half @ axes + rect_centre
-        if np.any(np.abs(corners - np.asarray(world.BIN_CENTER)) > wall):
-            return False
     if any(parts_pad.any_overlap(c, axes, pad_half) for c in pads):
         return False
     return not parts_palm.any_overlap(centre, axes, palm)

@@ -14,10 +14,9 @@ from typing import Any
 
 from graspsrl.collect.config import WorldConfig
 from graspsrl.collect.env import ClutterGraspEnv
+from graspsrl.collect.policies import POLICIES, bin_seed, make_policy
 from graspsrl.config import require
 from graspsrl.core.stats import wilson_interval as wilson_interval  # re-export
-
-from graspsrl.collect.policies import POLICIES, bin_seed, make_policy
 
 OUTCOMES = ("success", "empty", "other", "lost", "collision")
 """Episode outcome classes: success; an *empty* close (nothing between the pads); *other*

@@ -290,7 +290,9 @@ def _quaternion_from_matrix(m: np.ndarray) -> tuple[float, float, float, float]:
 def _mesh_vertices(client: int, index: int) -> np.ndarray:
     """Collision-mesh vertices (N,3) [m, scale 1, body frame] of ``random_urdfs/index`` as
     pybullet builds its shape (``getMeshData``)."""
-    body = p.loadURDF(object_urdf(f"random_urdfs/{index:03d}/{index:03d}.urdf"), physicsClientId=client)
+    body = p.loadURDF(
+        object_urdf(f"random_urdfs/{index:03d}/{index:03d}.urdf"), physicsClientId=client
+    )
     vertices = body_vertices(client, body)
     p.removeBody(body, physicsClientId=client)
     return vertices
@@ -307,7 +309,9 @@ def body_vertices(client: int, body: int) -> np.ndarray:
         return v
     lo, hi = (np.asarray(c) for c in p.getAABB(body, -1, physicsClientId=client))
     pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=client)
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    corners = np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
     rot = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
     return (corners - np.asarray(pos)) @ rot  # world box corners back into the body frame
 
@@ -336,7 +340,10 @@ def write_shapes(directory: Path = ASSETS) -> Path:
     finally:
         p.disconnect(client)
     path = directory / SHAPES_FILE
-    body = {"source": "pybullet_data random_urdfs, getMeshData of the collision shape", "shapes": shapes}
+    body = {
+        "source": "pybullet_data random_urdfs, getMeshData of the collision shape",
+        "shapes": shapes,
+    }
     path.write_text(json.dumps(body, separators=(",", ":")))
     return path
 

@@ -19,7 +19,9 @@ WORLD_FIELDS = ("table_level", "stroke", "pad_width", "pad_spinning_friction",
 def test_every_world_constant_is_a_documented_field():
     names = {f.name for f in dataclasses.fields(WorldConfig)}
     assert set(WORLD_FIELDS) <= names
-    source = open(WorldConfig.__module__.replace(".", "/") + ".py").read()
+    from pathlib import Path
+
+    source = Path(WorldConfig.__module__.replace(".", "/") + ".py").read_text()
     for name in WORLD_FIELDS:  # each field's docstring names its unit or its choices
         doc = source.split(f"    {name}:")[1].split('"""')[1]
         units = ("[m]", "[N]", "[count]", "[px]", "dimensionless", "``")
