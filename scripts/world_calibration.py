@@ -94,7 +94,10 @@ OUT = "runs/world_calibration"
 
 
 def run(stage: str, rows: list[str], bins: int, workers: int) -> None:
+    import signal
+
     tasks = [(OUT, stage, r, pol, bins) for r in rows for pol in POLICIES]
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # the pool's workers go with it
     with mp.get_context("spawn").Pool(workers) as pool:
         for line in pool.imap_unordered(_task, tasks):
             print(line, flush=True)

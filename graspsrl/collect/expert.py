@@ -54,6 +54,10 @@ LIFT_STEP = 0.06
 """First lift above the grasp height [m], after which the hold is checked."""
 RETRY_CLEARANCE = 0.15
 """Height above the grasp [m] from which a retry approaches."""
+WALL_MARGIN = 0.008
+"""Least clearance [m] between the open pads (or a low palm) and the bin's walls, whatever the
+neighbours' margin: the arm tracks its targets to a few mm, and a touch of the wall ends the
+episode (a collision)."""
 
 
 @dataclass(frozen=True)
@@ -263,7 +267,8 @@ def _clear_of_walls(
     margin: float,
 ) -> bool:
     """Whether the open pads (and the palm, where it is below the walls' top) keep ``margin``
-    [m] inside the bin's walls."""
+    [m], and at least :data:`WALL_MARGIN`, inside the bin's walls."""
+    margin = max(margin, WALL_MARGIN)
     u = axes[0]
     pad_half = np.array([thick / 2 + margin, pad_w / 2 + margin])
     rects = [(centre + s * (opening + thick / 2) * u, pad_half) for s in (1.0, -1.0)]
