@@ -187,10 +187,12 @@ def test_legacy_world_restores_the_old_simulation_settings():
 
     old = world_config("paper", legacy=True)
     assert old.solver_iterations == 50 and old.renderer == "tiny"
+    v1 = world_config("paper", version="v1")
+    assert old.world_version == "legacy" and old.gripper_force == v1.gripper_force
     assert (
         old
         == legacy_world(world_config("paper"))
-        == dataclasses.replace(world_config("paper"), **LEGACY)
+        == dataclasses.replace(v1, world_version="legacy", **LEGACY)
     )
     yaml_file = Path(__file__).parents[2] / "bench" / "world_legacy.yaml"
     assert resolve(world_config, "paper", yaml_file, {}) == old
@@ -221,10 +223,11 @@ def _mean_object_extent(e: ClutterGraspEnv) -> float:
 
 
 def test_object_scale_shrinks_every_object_and_is_validated(env):
-    assert TINY.object_scale == 1.0  # the random_urdfs as shipped, in every preset
+    assert TINY.object_scale == 0.8  # v2's scale, in every preset (v1: as shipped)
+    assert world_config("cpu", version="v1").object_scale == 1.0
     env.reset(seed=3)
     full = _mean_object_extent(env)
-    small = ClutterGraspEnv(config=dataclasses.replace(TINY, object_scale=0.5))
+    small = ClutterGraspEnv(config=dataclasses.replace(TINY, object_scale=0.4))
     try:
         small.reset(seed=3)
         half = _mean_object_extent(small)
