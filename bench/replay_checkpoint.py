@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graspsrl.rl.replay import Replay
+from graspsrl.rl.agent.replay import Replay
 
 IMAGE_L3_BYTES = 12 * 128 * 128 * 2 + 48
 

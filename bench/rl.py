@@ -4,13 +4,13 @@
 dims), runs a few warm-up updates, then times ``updates`` updates per algorithm — batch
 sampling included, since the learner pays for it too.
 
-**Robot** (``--robot-steps N``, 0 to skip): one :class:`~graspsrl.rl.actors.RLRobot` in the
+**Robot** (``--robot-steps N``, 0 to skip): one :class:`~graspsrl.rl.loop.robots.RLRobot` in the
 world of ``--world-preset`` plays scripted episodes (learner step 0: every episode is
 scripted) and its wall time per step (resets included) is split into physics (substeps),
 render, ``disentangle``, ``encode``, acting and the rest. ``encode`` runs the frozen encoder
 of ``--encoder RUN``, or a freshly initialised one of ``--srl-preset`` (the same cost).
 **Variants** (``--variant-updates N``, 0 to skip): the learners that train the conv
-(:class:`~graspsrl.rl.pixel_variants.PixelLearner`) on an image replay of random uint8 level
+(:class:`~graspsrl.rl.agent.pixel.PixelLearner`) on an image replay of random uint8 level
 tensors — ``interleaved`` (``--variant-model``, default fm_ae: FM+AE+D4PG) and ``pure`` —
 at each conv preset of ``--variant-nets`` (default tiny,cpu), batch ``--variant-batch``
 (default 32), the RL heads of ``--preset``, the default ``actor_trains_encoder``.
@@ -42,9 +42,9 @@ import numpy as np
 import torch
 
 from graspsrl.collect import ClutterGraspEnv, world_config
-from graspsrl.rl import ALGOS, ImageReplay, Replay, make_learner, rl_config
-from graspsrl.rl.actors import RLRobot
-from graspsrl.rl.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
+from graspsrl.rl import ALGOS, ImageReplay, Replay, make_learner, new_run, rl_config
+from graspsrl.rl.agent.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
+from graspsrl.rl.loop.robots import RLRobot
 
 
 def random_replay(n: int, seed: int) -> Replay:
@@ -112,7 +112,7 @@ def variant_throughput(
 ) -> dict[str, object]:
     """Updates/s of the interleaved and pure learners (d4pg) at each conv preset."""
     from graspsrl.datasets import LEVEL_CHANNELS
-    from graspsrl.rl.pixel_variants import EncoderSpec, PixelLearner
+    from graspsrl.rl import EncoderSpec, PixelLearner
 
     channels = LEVEL_CHANNELS[level]
     replay = random_image_replay(max(2 * batch_size, 64), channels, seed=0)
@@ -168,18 +168,12 @@ class _TimedEnv(ClutterGraspEnv):
 def robot_split(
     steps: int, *, world_preset: str, srl_preset: str, level: str, encoder_run: str | None
 ) -> dict[str, object]:
-    from graspsrl.datasets import LEVEL_CHANNELS
-    from graspsrl.srl import LatentEncoder, load_encoder, make_encoder
-
-    channels = LEVEL_CHANNELS[level]
-    if encoder_run is not None:
-        encoder = load_encoder(encoder_run)
-    else:
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(0)
-            encoder = LatentEncoder(make_encoder(srl_preset, channels).eval(), channels)
     cfg = dataclasses.replace(rl_config("cpu"), level=level, eval_trials=0)
-    robot = RLRobot(cfg, world_config(world_preset), encoder, robot_id=0)
+    # The SRL run's encoder, or an untrained one of ``srl_preset`` (seed 0): a robot's cost
+    # does not depend on the weights.
+    encoder = "random" if encoder_run is None else encoder_run
+    run = new_run(cfg, encoder, world=world_config(world_preset), network=srl_preset)
+    robot = RLRobot(run, 0)
     robot.env.close()
     env = _TimedEnv(config=robot.world)
     robot.env = env

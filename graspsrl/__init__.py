@@ -14,12 +14,12 @@ ENV_ID = "graspsrl/ClutterGrasp-v0"
 
 
 WRAPPED_ENV_IDS = {
-    "graspsrl/ClutterGraspLevel-v0": ("graspsrl.rl.wrappers:make_level_env", {}),
-    "graspsrl/ClutterGraspL3-v0": ("graspsrl.rl.wrappers:make_level_env", {"level": "L3"}),
-    "graspsrl/ClutterGraspLatent-v0": ("graspsrl.rl.wrappers:make_latent_env", {}),
-    "graspsrl/ClutterGraspTruth-v0": ("graspsrl.rl.wrappers:make_truth_env", {}),
+    "graspsrl/ClutterGraspLevel-v0": ("graspsrl.rl.use.wrappers:make_level_env", {}),
+    "graspsrl/ClutterGraspL3-v0": ("graspsrl.rl.use.wrappers:make_level_env", {"level": "L3"}),
+    "graspsrl/ClutterGraspLatent-v0": ("graspsrl.rl.use.wrappers:make_latent_env", {}),
+    "graspsrl/ClutterGraspTruth-v0": ("graspsrl.rl.use.wrappers:make_truth_env", {}),
 }
-"""The observation wrappers of :mod:`graspsrl.rl.wrappers` as env ids (entry point, kwargs)."""
+"""The observation wrappers of :mod:`graspsrl.rl.use.wrappers` as env ids (entry point, kwargs)."""
 
 
 def _register_env() -> None:

@@ -426,8 +426,9 @@ class Plan:
 
     def run_cell(self, cell: Cell, say: Callable[[str], None], backend: str = "process") -> dict:
         """Run the unfinished stages of ``cell``; returns its evaluation (JSON)."""
-        from graspsrl.rl.evaluate import evaluate as rl_evaluate
-        from graspsrl.rl.train import train as rl_train
+        from graspsrl.rl import Backend, new_run
+        from graspsrl.rl import train as rl_train
+        from graspsrl.rl.use.evaluate import evaluate as rl_evaluate
 
         c = self.configs(cell)
         if c.eval_file.is_file():
@@ -443,16 +444,15 @@ class Plan:
             say(f"{cell.id}: rl train {cell.algo} ({cell.variant})")
             resume = (c.rl_dir / "config.json").is_file()
             prefill = c.data_dir if (self.exp.prefill and cell.variant == "frozen") else None
-            rl_train(
+            run = new_run(
                 c.rl,
                 encoder,
-                c.rl_dir,
                 world=c.collect.world,
-                resume=resume,
-                backend="process" if backend == "process" else "serial",
                 prefill=prefill,  # used only until the run's first checkpoint
                 network=network,
+                backend=Backend("process" if backend == "process" else "inline"),
             )
+            rl_train(run, c.rl_dir, resume=resume)
             _mark(c.rl_dir, to_dict(c.rl), c.rl.seed, cell=cell.id)
         say(f"{cell.id}: rl eval, {c.eval_episodes} paired test episodes")
         result = rl_evaluate(
@@ -465,7 +465,7 @@ class Plan:
 
     def run_baselines(self, any_run: Path, say: Callable[[str], None]) -> dict[str, dict]:
         """The scripted policies on the same paired bins (evaluated once per world)."""
-        from graspsrl.rl.evaluate import evaluate as rl_evaluate
+        from graspsrl.rl.use.evaluate import evaluate as rl_evaluate
 
         out = {}
         n = int(self.overrides.get("eval_episodes", 100))
@@ -610,7 +610,7 @@ def _run_cells_on_ray(
         import torch
 
         torch.set_num_threads(1)
-        return plan.run_cell(cells[index], lambda line: None, backend="serial")
+        return plan.run_cell(cells[index], lambda line: None, backend="inline")
 
     # The SRL stages first, one task per distinct artifact: cells sharing one (fig_f's
     # frozen and interleaved at a seed) must not train it twice at once.
@@ -673,7 +673,7 @@ def report(
 ) -> dict[str, Any]:
     """Draw the panel (PNG ``out``) and write its table as markdown beside it (``.md``)."""
     from graspsrl.core.stats import wilson_interval
-    from graspsrl.rl.plot import plot_groups
+    from graspsrl.rl.use.plot import plot_groups
 
     exp = load_experiment(name)
     plan = Plan(exp, scale, Path(root))
@@ -729,11 +729,10 @@ def report(
 
 def _any_object_run(run_dir: Path) -> bool:
     """Whether an RL run trained (and is scored) on any-object success: L0's rule."""
-    from graspsrl.config import from_dict
-    from graspsrl.rl.config import RLConfig, success_rule
-    from graspsrl.rl.run_dir import read_run_config
+    from graspsrl.rl import read_run
+    from graspsrl.rl.config import success_rule
 
-    return success_rule(from_dict(RLConfig, read_run_config(run_dir)["rl"]))
+    return success_rule(read_run(run_dir).rl)
 
 
 def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],

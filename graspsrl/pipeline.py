@@ -83,9 +83,9 @@ def run_pipeline(
     from graspsrl.collect.collector import collect, collect_config
     from graspsrl.datasets.export_lerobot import LeRobotExportConfig, export_lerobot
     from graspsrl.datasets.preprocess import PreprocessConfig, preprocess
-    from graspsrl.rl.config import rl_config
-    from graspsrl.rl.evaluate import evaluate as rl_evaluate
-    from graspsrl.rl.train import train as rl_train
+    from graspsrl.rl import new_run, rl_config
+    from graspsrl.rl import train as rl_train
+    from graspsrl.rl.use.evaluate import evaluate as rl_evaluate
     from graspsrl.srl.config import srl_config
     from graspsrl.srl.train import train as srl_train
 
@@ -151,14 +151,12 @@ def run_pipeline(
     )
     tick = stage("rl")
     rl_run = root / "rl"
+    run = new_run(rcfg, srl_run, world=ccfg.world, prefill=data)
     rres = rl_train(
-        rcfg,
-        srl_run,
+        run,
         rl_run,
-        world=ccfg.world,
         resume=(rl_run / "config.json").exists(),
         callback=lambda p: tick(p.step / max(p.total, 1)),
-        prefill=None if (rl_run / "config.json").exists() else data,
     )
     done(
         "rl",

@@ -2,9 +2,9 @@
 
 `python scripts/bc_aim_probe.py DATASET [--steps N] [--lr LR] [--normalize] [--no-batch-norm]`
 
-Trains the truth baseline's actor network (:class:`graspsrl.rl.networks.Actor`, the `cpu`
+Trains the truth baseline's actor network (:class:`graspsrl.rl.agent.networks.Actor`, the `cpu`
 preset's 256-256 with BatchNorm) on the (12,) truth state of
-:func:`graspsrl.rl.encoders.truth_state` (as the prefill computes it) plus the gripper
+:func:`graspsrl.rl.agent.encoders.truth_state` (as the prefill computes it) plus the gripper
 state, by plain regression on the stored scripted actions, ``‖π(s) − a‖²`` with Adam, no
 critic at all. The last tenth of the
 episodes is held out. Every ``steps / 6`` updates it prints one JSON line with the
@@ -29,8 +29,8 @@ import torch
 
 from graspsrl.collect.world import WORKSPACE
 from graspsrl.datasets.reader import open_dataset
-from graspsrl.rl.encoders import encode_frames
-from graspsrl.rl.networks import Actor
+from graspsrl.rl.agent.encoders import encode_frames
+from graspsrl.rl.agent.networks import Actor
 
 NAMES = ["state", "action", "truth/gripper_pose", "truth/target_pose", "truth/held_id"]
 

@@ -4,7 +4,7 @@
         [--modes script,collected,perpendicular,retry] [--set gripper_force=20 ...]
 
 Plays scripted variants on the same paired test bins as ``graspsrl rl eval
---seed 7`` (``episode_seed(seed, k)``) and prints one JSON object of target success rates
+--seed 7`` (``bin_seed(seed, k)``) and prints one JSON object of target success rates
 with 95 % Wilson intervals:
 
 - ``script``: the noise-free script (``--policy scripted-clean``);
@@ -47,7 +47,7 @@ from graspsrl.collect.env import ClutterGraspEnv
 from graspsrl.collect.scripted import DESCENT_STEPS, NOISE_STD, ScriptedPolicy
 from graspsrl.collect.world import WORKSPACE
 from graspsrl.core.stats import wilson_interval
-from graspsrl.rl.evaluate import episode_seed
+from graspsrl.rl.use.evaluate import bin_seed
 
 OUTCOMES = ("success", "empty_close", "other_object", "target_lost")
 PLANNED = ("offset_retry", "slow_lift", "retry_slow_lift")
@@ -71,7 +71,7 @@ def play(env: ClutterGraspEnv, mode: str, seed: int, k: int) -> tuple[bool, bool
     ``success``; ``empty_close`` (nothing); ``other_object`` (another body: the target's
     neighbour); ``target_lost`` (the target, gone by the end: it slipped on the way up)."""
     policy = ScriptedPolicy(seed=k, noise_std=NOISE_STD if mode == "collected" else 0.0)
-    obs, info = env.reset(seed=episode_seed(seed, k))
+    obs, info = env.reset(seed=bin_seed(seed, k))
     if mode in PLANNED:
         return _play_planned(env, mode, policy, obs, info)
     start = info["gripper_pose"]  # a new script plans from the starting height again

@@ -30,9 +30,9 @@ import numpy as np
 import torch
 
 from graspsrl.collect.world import FLOOR_Z, WORKSPACE
-from graspsrl.rl.learning import load_learner
-from graspsrl.rl.replay import Replay
-from graspsrl.rl.run_dir import CHECKPOINT_DIR, REPLAY_DIR, read_run_config
+from graspsrl.rl.agent.learning import load_learner
+from graspsrl.rl.agent.replay import Replay
+from graspsrl.rl.run import CHECKPOINT_DIR, REPLAY_DIR, read_run
 
 
 def mod_pi_gap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -48,7 +48,7 @@ def main() -> None:
     ap.add_argument("--placement-rows", type=int, default=7000, help="replay rows (placement)")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    if read_run_config(args.run)["encoder"]["kind"] != "truth":
+    if read_run(args.run).encoder.kind != "truth":
         raise SystemExit(f"error: {args.run} is not an --encoder truth run")
     ckpt = Path(args.run) / CHECKPOINT_DIR
     learner = load_learner(ckpt)

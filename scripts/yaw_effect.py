@@ -24,7 +24,7 @@ import numpy as np
 
 from graspsrl.core.stats import wilson_interval
 from graspsrl.datasets.reader import open_dataset
-from graspsrl.rl.encoders import truth_state
+from graspsrl.rl.agent.encoders import truth_state
 
 
 def close_alignment(ds_url: str) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:

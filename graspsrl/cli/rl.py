@@ -70,7 +70,11 @@ def train_cmd(
         help="YAML/JSON file overriding the preset's world (its fields, or a `world:` section "
         "as `collect --config` takes): the world a --prefill dataset was collected in.",
     ),
-    backend: str = typer.Option("process", "--backend", help="process, serial or ray."),
+    backend: str = typer.Option(
+        "process",
+        "--backend",
+        help="process, inline (robots in turn in this process: repeatable) or ray.",
+    ),
     address: str = typer.Option(
         None, "--address", help="With --backend ray: auto or ray://HOST:PORT (default: local)."
     ),
@@ -89,8 +93,7 @@ def train_cmd(
     from graspsrl.collect import world_config
     from graspsrl.collect.config import world_from_file
     from graspsrl.config import resolve
-    from graspsrl.rl import rl_config
-    from graspsrl.rl.train import TrainProgress, train
+    from graspsrl.rl import Backend, TrainProgress, new_run, rl_config, train
 
     cfg = resolve(
         rl_config,
@@ -114,6 +117,15 @@ def train_cmd(
         from graspsrl.srl import srl_config
 
         network = srl_config(preset).network
+    run = new_run(
+        cfg,
+        encoder,
+        world=world_config(preset) if world is None else world_from_file(preset, world),
+        prefill=prefill,
+        network=network,
+        coord_conv=coord_conv,
+        backend=Backend(backend, address, max_restarts),
+    )
     with progress() as bar:
         variant = "" if cfg.variant == "frozen" else f" {cfg.variant}"
         label = f"rl {cfg.algo} {cfg.level}{variant}"
@@ -124,20 +136,7 @@ def train_cmd(
             info = f"{p.transitions} transitions, {p.episodes} episodes, eval {ev}"
             bar.update(task, completed=p.step, total=p.total, info=info)
 
-        result = train(
-            cfg,
-            encoder,
-            out,
-            world=world_config(preset) if world is None else world_from_file(preset, world),
-            resume=resume,
-            backend=backend,
-            address=address,
-            max_restarts=max_restarts,
-            callback=on_progress,
-            prefill=prefill,
-            network=network,
-            coord_conv=coord_conv,
-        )
+        result = train(run, out, resume=resume, callback=on_progress)
     ev = "none yet" if result.mean_success_rate is None else f"{result.mean_success_rate:.1%}"
     console.print(
         f"[green]step {result.steps}[/]: {result.episodes} episodes, {result.transitions} "
@@ -153,8 +152,8 @@ def eval_cmd(
     policy: str = typer.Option(
         "actor",
         "--policy",
-        help="actor (the run's, noise-free), scripted (sigma 0.05 as collected) or "
-        "scripted-clean (noise-free).",
+        help="actor (the run's, noise-free), scripted (sigma 0.05 as collected), "
+        "scripted-clean (noise-free) or random (uniform actions).",
     ),
     seed: int = typer.Option(0, "--seed", help="Seed of the test scenes."),
     paired: bool = typer.Option(
@@ -173,10 +172,10 @@ def eval_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
 ) -> None:
     """Success rate (Wilson 95 % interval) of the run's actor on test objects."""
-    from graspsrl.rl.evaluate import check_bin_trials, evaluate
-    from graspsrl.rl.train import read_run_config
+    from graspsrl.rl import read_run
+    from graspsrl.rl.use.evaluate import check_bin_trials, evaluate
 
-    read_run_config(run)  # a wrong path or value fails before the progress bar shows
+    read_run(run)  # a wrong path or value fails before the progress bar shows
     check_bin_trials(bin_trials, paired, episodes, cli=True)
     with progress(transient=as_json) as bar:
         task = bar.add_task(f"eval {policy}", total=episodes, info="")
@@ -227,7 +226,7 @@ def plot_cmd(
 ) -> None:
     """Raw and smoothed success curves of several runs, overlaid (like the paper's figure)."""
     from graspsrl.errors import ConfigError
-    from graspsrl.rl.plot import plot_runs
+    from graspsrl.rl.use.plot import plot_runs
 
     lines = {}
     for item in line or []:
@@ -258,7 +257,7 @@ def diagnose_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
 ) -> None:
     """The critic's Q on successful, failed and other replay transitions, and the actor's."""
-    from graspsrl.rl.diagnose import critic_diagnostics
+    from graspsrl.rl.use.diagnose import critic_diagnostics
 
     result = critic_diagnostics(run, max_rows=max_rows)
     if as_json:

@@ -37,29 +37,24 @@ def rollout_cmd(
     from graspsrl.collect.config import world_config
     from graspsrl.config import resolve
     from graspsrl.errors import ConfigError
-    from graspsrl.rl.evaluate import play_policy, scripted_acting
+    from graspsrl.rl.use.evaluate import BASELINE_POLICIES, baseline_acting, play_policy
 
-    builtin = ("scripted", "scripted-clean", "random")
+    builtin = BASELINE_POLICIES
     if policy in builtin:
         cfg = resolve(world_config, preset, config, {"split": split})
-        act, observe = scripted_acting(policy, seed)
+        act, observe = baseline_acting(policy, seed)
         label = policy
     else:
         import dataclasses
 
-        from graspsrl.collect import WorldConfig
-        from graspsrl.config import from_dict
-        from graspsrl.rl.policy import load_policy
-        from graspsrl.rl.train import read_run_config
+        from graspsrl.rl.use.policy import load_policy
 
         if not Path(policy).exists():
             raise ConfigError(
                 f"unknown policy {policy!r}: not {', '.join(builtin)} nor an RL run directory"
             )
-        meta = read_run_config(policy)
-        cfg = from_dict(WorldConfig, meta["world"])
-        cfg = dataclasses.replace(cfg, split=split or "test")
         loaded = load_policy(policy)
+        cfg = dataclasses.replace(loaded.spec.world, split=split or "test")
 
         def act(o, i, latent, state):  # type: ignore[no-untyped-def]
             return loaded.actor.act(latent, state, noise=False)

@@ -1,28 +1,31 @@
-"""Online RL on SRL encoders: D4PG and DDPG learners, replays, acting, the paper's variants.
+"""Online RL on SRL encoders: D4PG and DDPG, K robots, one replay, the paper's variants.
 
-Each part stands alone (and is tested alone): :mod:`~graspsrl.rl.networks` (actor and
-critics), :mod:`~graspsrl.rl.distributional` (the categorical projection),
-:mod:`~graspsrl.rl.learning` (one SGD step, targets, checkpoints),
-:mod:`~graspsrl.rl.replay` (ring buffers of latent or image transitions),
-:mod:`~graspsrl.rl.acting` (actor policy, noise, scripted-policy schedule) and
-:mod:`~graspsrl.rl.pixel_variants` (``--variant interleaved|pure``: the conv trained online with
-the RL losses, plus L_SRL when interleaved; lazy, it imports the SRL stage). The loop wires
-them along Acme's seams: :mod:`~graspsrl.rl.actors` (one robot's worker function),
-:mod:`~graspsrl.rl.adder` (episode → replay), :mod:`~graspsrl.rl.learner_loop` (updates,
-logs, checkpoints), :mod:`~graspsrl.rl.driver` (:func:`train`: K robots, one replay, one
-learner, the paper's evaluation protocol; re-exported by :mod:`graspsrl.rl.train`),
-:func:`evaluate` (test objects) and :func:`plot_runs` (success curves). Those three import
-the pybullet world, so they load lazily: ``import graspsrl.rl`` stays light.
+Three subpackages by role, Acme's way (drawn in ``docs/architecture.md``):
+
+- :mod:`graspsrl.rl.agent` — the parts, each usable and tested alone: networks, the
+  categorical projection, the D4PG/DDPG learners (:mod:`~graspsrl.rl.agent.learning`) and
+  the conv-training one (:mod:`~graspsrl.rl.agent.pixel`), replays, the adder, acting
+  (policy, noise, scripted-policy schedule, the episode loop), the encoders' observers, and
+  :mod:`~graspsrl.rl.agent.variants`: one builder per variant (frozen, interleaved, pure)
+  that makes the learner, replay, policy and observer.
+- :mod:`graspsrl.rl.loop` — training: the driver (:func:`train`), the learner loop, the
+  robots (the worker function a backend runs), the run directory and the prefill.
+- :mod:`graspsrl.rl.use` — using a trained run: :func:`evaluate`, :func:`load_policy`,
+  :func:`plot_runs`, diagnostics, the gymnasium wrappers, grasp behaviour. It never
+  imports the loop.
+
+:class:`RLRun` (:mod:`graspsrl.rl.run`) is the whole run, exactly what ``config.json``
+stores; :class:`RLConfig` (:mod:`graspsrl.rl.config`) is its algorithm's part. The loop
+and the use of a run load lazily: ``import graspsrl.rl`` stays light.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from graspsrl.rl.acting import ActorPolicy, perturb, scripted_probability, use_scripted
-from graspsrl.rl.config import ALGOS, VARIANTS, RLConfig, return_bounds, rl_config
-from graspsrl.rl.distributional import project_distribution
-from graspsrl.rl.learning import (
+from graspsrl.rl.agent.acting import ActorPolicy, perturb, scripted_probability, use_scripted
+from graspsrl.rl.agent.distributional import project_distribution
+from graspsrl.rl.agent.learning import (
     LEARNERS,
     ActorCriticLearner,
     D4PGLearner,
@@ -30,59 +33,80 @@ from graspsrl.rl.learning import (
     load_learner,
     make_learner,
 )
-from graspsrl.rl.networks import Actor, Critic, DistributionalCritic
-from graspsrl.rl.replay import Batch, ImageBatch, ImageReplay, Replay, RingReplay
+from graspsrl.rl.agent.networks import Actor, Critic, DistributionalCritic
+from graspsrl.rl.agent.replay import Batch, ImageBatch, ImageReplay, Replay, RingReplay
+from graspsrl.rl.config import ALGOS, VARIANTS, RLConfig, return_bounds, rl_config
+from graspsrl.rl.run import (
+    Backend,
+    EncoderDesc,
+    EncoderSpec,
+    Prefill,
+    RLRun,
+    new_run,
+    read_run,
+    write_run,
+)
 
 __all__ = [
     "ALGOS",
-    "EvalResult",
-    "TrainResult",
     "LEARNERS",
     "VARIANTS",
     "Actor",
     "ActorCriticLearner",
     "ActorPolicy",
+    "Backend",
     "Batch",
     "Critic",
     "D4PGLearner",
     "DDPGLearner",
     "DistributionalCritic",
+    "EncoderDesc",
     "EncoderSpec",
+    "EvalResult",
     "ImageBatch",
     "ImageReplay",
+    "LoadedPolicy",
     "PixelLearner",
     "PixelPolicy",
-    "RingReplay",
+    "Prefill",
     "RLConfig",
+    "RLRun",
+    "RLTrainResult",
     "Replay",
+    "RingReplay",
+    "TrainProgress",
+    "evaluate",
     "load_learner",
     "load_pixel_learner",
-    "make_pixel_learner",
-    "evaluate",
+    "load_policy",
     "make_learner",
+    "make_pixel_learner",
+    "new_run",
     "perturb",
     "plot_runs",
     "project_distribution",
+    "read_run",
     "return_bounds",
     "rl_config",
     "scripted_probability",
     "train",
     "use_scripted",
+    "write_run",
 ]
 
 _LAZY = {
-    "train": "graspsrl.rl.train",
-    "TrainResult": "graspsrl.rl.train",
-    "evaluate": "graspsrl.rl.evaluate",
-    "EvalResult": "graspsrl.rl.evaluate",
-    "plot_runs": "graspsrl.rl.plot",
-    "EncoderSpec": "graspsrl.rl.pixel_variants",
-    "load_policy": "graspsrl.rl.policy",
-    "LoadedPolicy": "graspsrl.rl.policy",
-    "PixelLearner": "graspsrl.rl.pixel_variants",
-    "PixelPolicy": "graspsrl.rl.pixel_variants",
-    "load_pixel_learner": "graspsrl.rl.pixel_variants",
-    "make_pixel_learner": "graspsrl.rl.pixel_variants",
+    "train": "graspsrl.rl.loop.driver",
+    "RLTrainResult": "graspsrl.rl.loop.driver",
+    "TrainProgress": "graspsrl.rl.loop.learner_loop",
+    "evaluate": "graspsrl.rl.use.evaluate",
+    "EvalResult": "graspsrl.rl.use.evaluate",
+    "plot_runs": "graspsrl.rl.use.plot",
+    "load_policy": "graspsrl.rl.use.policy",
+    "LoadedPolicy": "graspsrl.rl.use.policy",
+    "PixelLearner": "graspsrl.rl.agent.pixel",
+    "PixelPolicy": "graspsrl.rl.agent.pixel",
+    "load_pixel_learner": "graspsrl.rl.agent.pixel",
+    "make_pixel_learner": "graspsrl.rl.agent.pixel",
 }
 
 

@@ -33,7 +33,7 @@ Choices where the paper is silent (each also in the field's docstring):
 - **Schedule horizon.** ``paper``: the scripted probability reaches 0.05 after 100k of
   the 300k updates (a third of the run); ``cpu``: 10k of 20k.
 
-The two variants that train the encoder (:mod:`graspsrl.rl.pixel_variants`, paper Eq. 10 and
+The two variants that train the encoder (:mod:`graspsrl.rl.agent.pixel`, paper Eq. 10 and
 Fig. 5(f)) replay level images instead of latents. Their fields:
 
 - ``srl_weight_actor`` / ``srl_weight_critic``: the paper's w_a = w_c = 1.
@@ -185,7 +185,7 @@ class RLConfig:
     few-cm offsets are small inputs next to its other dimensions. Not in the paper (its
     encoders' latents are already standardised by the SRL losses): off in every preset."""
     n_step: int = 1
-    """Steps per TD target (:mod:`graspsrl.rl.adder`); Acme's D4PG uses 5, the paper does
+    """Steps per TD target (:mod:`graspsrl.rl.agent.adder`); Acme's D4PG uses 5, the paper does
     not say, so every preset keeps 1."""
     any_object_success: bool | None = None
     """Success rule of training: holding *any* object (the paper's L0: "the robot gets

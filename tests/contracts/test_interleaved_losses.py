@@ -19,9 +19,9 @@ import dataclasses
 import pytest
 import torch
 
+from graspsrl.rl.agent.pixel import EncoderSpec, PixelLearner
+from graspsrl.rl.agent.replay import ImageBatch
 from graspsrl.rl.config import rl_config
-from graspsrl.rl.pixel_variants import EncoderSpec, PixelLearner
-from graspsrl.rl.replay import ImageBatch
 from tests.contracts.equations import (
     c51_projection,
     cross_entropy,

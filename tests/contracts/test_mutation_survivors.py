@@ -19,8 +19,8 @@ from safetensors.torch import load_file, save_file
 
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl import Replay, load_learner, make_learner, project_distribution, rl_config
-from graspsrl.rl.learning import META_FILE, PIXEL_FORMAT, WEIGHTS_FILE
-from graspsrl.rl.replay import Batch
+from graspsrl.rl.agent.learning import META_FILE, PIXEL_FORMAT, WEIGHTS_FILE
+from graspsrl.rl.agent.replay import Batch
 from graspsrl.srl import MODELS, build_model
 from graspsrl.srl.data import SRLBatch
 

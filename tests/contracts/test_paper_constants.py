@@ -23,7 +23,7 @@ from graspsrl.collect.scripted import NOISE_STD
 from graspsrl.datasets.disentangle import disentangle, disentangle_many
 from graspsrl.datasets.preprocess import PreprocessConfig
 from graspsrl.rl import config as rl
-from graspsrl.rl.acting import scripted_probability
+from graspsrl.rl.agent.acting import scripted_probability
 from graspsrl.srl.config import srl_config
 from graspsrl.srl.models import build_model
 

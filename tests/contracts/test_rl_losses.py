@@ -17,9 +17,9 @@ import math
 import pytest
 import torch
 
+from graspsrl.rl.agent.learning import make_learner
+from graspsrl.rl.agent.replay import Batch
 from graspsrl.rl.config import rl_config
-from graspsrl.rl.learning import make_learner
-from graspsrl.rl.replay import Batch
 from tests.contracts.equations import (
     c51_projection,
     cross_entropy,

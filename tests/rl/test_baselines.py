@@ -13,10 +13,9 @@ import torch
 from graspsrl.collect import world_config
 from graspsrl.datasets import open_dataset
 from graspsrl.errors import ConfigError, DatasetError
-from graspsrl.rl import Replay, RLConfig, rl_config
-from graspsrl.rl.adder import n_step_transitions
-from graspsrl.rl.config import learner_threads, success_rule
-from graspsrl.rl.encoders import (
+from graspsrl.rl import Backend, EncoderDesc, Replay, RLConfig, new_run, read_run, rl_config, train
+from graspsrl.rl.agent.adder import n_step_transitions
+from graspsrl.rl.agent.encoders import (
     TRUTH_DIM,
     TruthObserver,
     encode_frames,
@@ -24,9 +23,10 @@ from graspsrl.rl.encoders import (
     random_encoder,
     truth_state,
 )
-from graspsrl.rl.evaluate import episode_seed, evaluate, recording_dir
-from graspsrl.rl.prefill import any_object_rewards, check_world, prefill_episodes
-from graspsrl.rl.train import CHECKPOINT_DIR, CONFIG_FILE, REPLAY_DIR, STATE_FILE, train
+from graspsrl.rl.config import learner_threads, success_rule
+from graspsrl.rl.loop.prefill import any_object_rewards, check_world, prefill_episodes
+from graspsrl.rl.run import CHECKPOINT_DIR, CONFIG_FILE, REPLAY_DIR, STATE_FILE
+from graspsrl.rl.use.evaluate import bin_seed, evaluate, recording_dir
 
 WORLD = world_config("tiny")
 
@@ -97,33 +97,48 @@ def test_random_encoder_is_seeded_frozen_and_reloads(tmp_path: Path) -> None:
     from safetensors.torch import save_file
 
     save_file({k: v.contiguous() for k, v in a.state_dict().items()}, str(tmp_path / "w.st"))
-    desc = {"kind": "random", "network": "tiny", "level": "L3", "seed": 0,
-            "weights": str(tmp_path / "w.st")}  # fmt: skip
+    desc = EncoderDesc(kind="random", network="tiny", level="L3", seed=0,
+                       weights=str(tmp_path / "w.st"))  # fmt: skip
     loaded = load_frozen(desc)
     assert loaded is not None and torch.equal(loaded(x), za)
 
 
 def test_random_coord_conv_encoder_reloads_and_is_refused_elsewhere(tmp_path: Path) -> None:
-    from graspsrl.rl.encoders import describe
+    from graspsrl.rl.loop.run_dir import open_run
 
-    desc = describe("random", level="L3", network="tiny", seed=0, run_dir=tmp_path, coord_conv=True)
-    assert desc["coord_conv"] is True
+    run = new_run(small_config(), "random", world=WORLD, network="tiny", coord_conv=True)
+    desc = open_run(run, tmp_path / "r", resume=False)[0].encoder  # draws and saves it
+    assert desc.coord_conv is True and Path(str(desc.weights)).is_file()
     loaded = load_frozen(desc)
     assert loaded is not None
     assert loaded.encoder.rows.conv0[0].weight.shape == (4, 14, 3, 3)  # C + 2 coordinates
     x = torch.randint(0, 256, (2, 12, 128, 128), dtype=torch.uint8)
     assert torch.equal(loaded(x), random_encoder("tiny", "L3", 0, coord_conv=True)(x))
-    plain = describe("random", level="L3", network="tiny", seed=0, run_dir=tmp_path / "p")
-    assert plain["coord_conv"] is False
+    plain = new_run(small_config(), "random", world=WORLD, network="tiny").encoder
+    assert plain.coord_conv is False and plain.weights is None
     out = tmp_path / "truth"
     with pytest.raises(ConfigError, match="--coord-conv is for --encoder random"):
-        train(small_config(steps=2), "truth", out, world=WORLD, backend="serial", coord_conv=True)
+        train(
+            new_run(
+                small_config(steps=2),
+                "truth",
+                world=WORLD,
+                coord_conv=True,
+                backend=Backend("inline"),
+            ),
+            out,
+        )
     assert not out.exists()
 
 
 def test_random_baseline_run_trains_and_evaluates(tiny_dataset: str, tmp_path: Path) -> None:
     out = tmp_path / "random"
-    train(small_config(steps=20), "random", out, world=WORLD, backend="serial", network="tiny")
+    train(
+        new_run(
+            small_config(steps=20), "random", world=WORLD, network="tiny", backend=Backend("inline")
+        ),
+        out,
+    )
     meta = json.loads((out / CONFIG_FILE).read_text())
     assert meta["encoder"]["kind"] == "random" and meta["encoder"]["network"] == "tiny"
     assert Path(meta["encoder"]["weights"]).is_file()
@@ -144,7 +159,7 @@ def test_random_baseline_run_trains_and_evaluates(tiny_dataset: str, tmp_path: P
 def truth_prefill_run(tiny_dataset: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("truth") / "run"
     cfg = small_config(steps=24, warmup=16)
-    train(cfg, "truth", out, world=WORLD, backend="serial", prefill=tiny_dataset)
+    train(new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline")), out)
     return out
 
 
@@ -211,8 +226,9 @@ def test_serial_run_is_reproducible_from_its_seed(
     from safetensors.torch import load_file
 
     again = tmp_path / "again"
-    train(small_config(steps=24, warmup=16), "truth", again, world=WORLD, backend="serial",
-          prefill=tiny_dataset)  # fmt: skip
+    cfg = small_config(steps=24, warmup=16)
+    run = new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline"))
+    train(run, again)
     rows = _untimed_rows(again)
     assert rows == _untimed_rows(truth_prefill_run)
     assert sum(r["event"] == "learner" for r in rows) >= 2
@@ -227,7 +243,7 @@ def test_truth_run_evaluates_paired_with_both_success_rules(truth_prefill_run: P
     actor = evaluate(truth_prefill_run, episodes=2, seed=3)
     clean = evaluate(truth_prefill_run, episodes=2, seed=3, policy="scripted-clean")
     seeds_actor = open_dataset(truth_prefill_run / "episodes")
-    assert [e.seed for e in seeds_actor.episodes] == [episode_seed(3, k) for k in range(2)]
+    assert [e.seed for e in seeds_actor.episodes] == [bin_seed(3, k) for k in range(2)]
     j = actor.to_json()
     for key in ("target_success_rate", "any_success_rate", "termination_rate", "close_rate"):
         assert 0.0 <= j[key] <= 1.0
@@ -248,7 +264,7 @@ def test_paper_protocol_plays_its_trials_in_one_persisting_bin(truth_prefill_run
     assert bins.to_json()["bin_trials"] == k and fresh.to_json()["bin_trials"] == 1
     eps = rec.episodes
     # trial 0 of bin b is seeded like fresh episode b; the later trials play on, unseeded
-    assert [e.seed for e in eps] == [episode_seed(4, 0), 0, 0, episode_seed(4, 1), 0, 0]
+    assert [e.seed for e in eps] == [bin_seed(4, 0), 0, 0, bin_seed(4, 1), 0, 0]
     plain = open_dataset(recording_dir(run, "scripted-clean"))
     actors = open_dataset(recording_dir(run, "actor", k))
     for b in range(2):
@@ -276,7 +292,7 @@ def test_paper_protocol_plays_its_trials_in_one_persisting_bin(truth_prefill_run
     pc = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(pc)
     seeds, wins, kk = pc.successes(rec.url)
-    assert kk == k and seeds.tolist() == [episode_seed(4, 0), episode_seed(4, 1)]
+    assert kk == k and seeds.tolist() == [bin_seed(4, 0), bin_seed(4, 1)]
     expected = [np.mean([e.success for e in eps[b * k : (b + 1) * k]]) for b in range(2)]
     np.testing.assert_allclose(wins, expected)
     with pytest.raises(SystemExit, match="bin_trials"):  # one protocol per comparison
@@ -313,7 +329,7 @@ def test_rl_eval_bin_trials_refuses_in_one_line(truth_prefill_run: Path, capsys)
 
 def test_diagnose_reads_the_segmented_replay_and_groups_by_outcome(truth_prefill_run: Path):
     """``rl diagnose``: Q per replay group, from the incremental checkpoint's segments."""
-    from graspsrl.rl.diagnose import critic_diagnostics
+    from graspsrl.rl.use.diagnose import critic_diagnostics
 
     out = critic_diagnostics(truth_prefill_run)
     arrays = Replay.load_any(truth_prefill_run / CHECKPOINT_DIR / REPLAY_DIR).arrays()
@@ -329,18 +345,23 @@ def test_diagnose_reads_the_segmented_replay_and_groups_by_outcome(truth_prefill
 
 def test_paired_evaluation_gives_every_policy_the_same_bins(encoder_run: Path, tmp_path: Path):
     out = tmp_path / "run"
-    train(small_config(steps=16, warmup=16), encoder_run, out, world=WORLD, backend="serial")
+    train(
+        new_run(
+            small_config(steps=16, warmup=16), encoder_run, world=WORLD, backend=Backend("inline")
+        ),
+        out,
+    )
     firsts = []
     for policy in ("actor", "scripted", "scripted-clean"):
         evaluate(out, episodes=2, seed=11, policy=policy)
         ds = open_dataset(recording_dir(out, policy))
         assert ds.config["policy"] == policy
-        assert [e.seed for e in ds.episodes] == [episode_seed(11, 0), episode_seed(11, 1)]
+        assert [e.seed for e in ds.episodes] == [bin_seed(11, 0), bin_seed(11, 1)]
         firsts.append([ds.frame(e.start)["rgb"] for e in ds.episodes])
     for other in firsts[1:]:
         for a, b in zip(firsts[0], other, strict=True):
             np.testing.assert_array_equal(a, b)  # the same bin before the first action
-    assert episode_seed(11, 0) != episode_seed(11, 1) != episode_seed(12, 1)
+    assert bin_seed(11, 0) != bin_seed(11, 1) != bin_seed(12, 1)
     # the scripts' evaluations left the actor's recording (what export and view read) alone
     assert open_dataset(out / "episodes").config["policy"] == "actor"
 
@@ -351,7 +372,7 @@ def test_paired_evaluation_gives_every_policy_the_same_bins(encoder_run: Path, t
     with pytest.raises(KeyboardInterrupt):
         evaluate(out, episodes=3, seed=5, policy="actor", on_episode=killed)
     ds = open_dataset(out / "episodes")  # still the complete recording of seed 11
-    assert [e.seed for e in ds.episodes] == [episode_seed(11, 0), episode_seed(11, 1)]
+    assert [e.seed for e in ds.episodes] == [bin_seed(11, 0), bin_seed(11, 1)]
     assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
 
 
@@ -398,7 +419,7 @@ def test_cli_train_takes_its_world_from_a_file_and_refuses_a_prefill_of_another(
     config = tmp_path / "rl.json"
     config.write_text(json.dumps({"warmup": 8, "eval_every_attempts": 50, "log_every": 2}))
     run = tmp_path / "run"
-    main([*base, "--out", str(run), "--steps", "2", "--robots", "1", "--backend", "serial",
+    main([*base, "--out", str(run), "--steps", "2", "--robots", "1", "--backend", "inline",
           "--config", str(config)])  # fmt: skip
     saved = json.loads((run / CONFIG_FILE).read_text())["world"]
     assert saved["gripper_force"] == 12.0 and saved["finger_friction"] == WORLD.finger_friction
@@ -466,12 +487,15 @@ def test_l0_prefill_relabels_and_target_successes_stay_successes(tiny_dataset: s
 
 def test_l0_rule_is_recorded_in_the_run_config(encoder_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "l0"
-    train(small_config(steps=2, level="L0"), "truth", out, world=WORLD, backend="serial")
+    train(
+        new_run(small_config(steps=2, level="L0"), "truth", world=WORLD, backend=Backend("inline")),
+        out,
+    )
     meta = json.loads((out / CONFIG_FILE).read_text())
     assert meta["rl"]["any_object_success"] is True
     assert meta["world"]["any_object_success"] is True
     with pytest.raises(ConfigError, match="trained on L3"):
-        train(small_config(level="L0"), encoder_run, tmp_path / "bad", world=WORLD)
+        train(new_run(small_config(level="L0"), encoder_run, world=WORLD), tmp_path / "bad")
 
 
 # -- threads ------------------------------------------------------------------------------------
@@ -489,7 +513,15 @@ def test_learner_threads_leave_one_core_per_robot() -> None:
 def test_train_sets_and_restores_the_learner_threads(tmp_path: Path) -> None:
     before = torch.get_num_threads()
     out = tmp_path / "t"
-    train(small_config(steps=2, learner_threads=1), "truth", out, world=WORLD, backend="serial")
+    train(
+        new_run(
+            small_config(steps=2, learner_threads=1),
+            "truth",
+            world=WORLD,
+            backend=Backend("inline"),
+        ),
+        out,
+    )
     state = json.loads((out / CHECKPOINT_DIR / STATE_FILE).read_text())
     assert state["learner_threads"] == 1
     assert torch.get_num_threads() == before
@@ -529,13 +561,18 @@ def test_a_run_killed_before_its_first_checkpoint_prefills_on_resume(
     """The run directory exists (config.json written) but no checkpoint does, as after a
     kill during the prefill: resuming with the dataset fills the replay again, the same way
     a new run does, and records it."""
-    from graspsrl.rl.run_dir import prepare_run
+    from graspsrl.rl.loop.run_dir import open_run
 
     out = tmp_path / "run"
     cfg = small_config(steps=20, warmup=16)
-    prepare_run(cfg, "truth", out, WORLD, False)  # what train() does first
+    run = new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline"))
+    open_run(run, out, resume=False)  # what train() does first
     assert (out / CONFIG_FILE).is_file() and not (out / CHECKPOINT_DIR).exists()
-    train(cfg, "truth", out, world=WORLD, backend="serial", prefill=tiny_dataset, resume=True)
+    train(
+        new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline")),
+        out,
+        resume=True,
+    )
     record = json.loads((out / CONFIG_FILE).read_text())["prefill"]
     ds = open_dataset(tiny_dataset)
     assert record["transitions"] == sum(e.length for e in ds.episodes)
@@ -560,7 +597,7 @@ def test_object_scale_is_part_of_the_world_a_prefill_must_match():
 
 
 def test_truth_statistics_floor_and_standardize_by_hand() -> None:
-    from graspsrl.rl.encoders import STD_FLOOR, standardize, truth_statistics
+    from graspsrl.rl.agent.encoders import STD_FLOOR, standardize, truth_statistics
 
     x = np.array([[0.0, 1.0, 5.0], [2.0, 1.0, 7.0], [4.0, 1.0, 9.0]])
     stats = truth_statistics(x)
@@ -580,11 +617,11 @@ def test_standardized_truth_run_agrees_online_offline_and_in_eval(
     tiny_dataset: str, tmp_path: Path
 ) -> None:
     from graspsrl.rl import load_policy
-    from graspsrl.rl.encoders import make_observer, standardize
+    from graspsrl.rl.agent.encoders import make_observer, standardize
 
     out = tmp_path / "run"
     cfg = small_config(steps=4, warmup=16, truth_standardize=True)
-    train(cfg, "truth", out, world=WORLD, backend="serial", prefill=tiny_dataset)
+    train(new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline")), out)
     meta = json.loads((out / CONFIG_FILE).read_text())
     stats = meta["encoder"]["standardize"]
     ds = open_dataset(tiny_dataset)
@@ -597,16 +634,15 @@ def test_standardized_truth_run_agrees_online_offline_and_in_eval(
     # The prefilled rows are the standardised states: mean 0, std 1 where the data varies.
     arrays = Replay.load_any(out / CHECKPOINT_DIR / REPLAY_DIR).arrays()
     first = ds.episodes[0]
-    z = standardize(
-        encode_frames(None, ds.episode_arrays(first.index, names), "L3"), meta["encoder"]
-    )
+    desc = read_run(out).encoder
+    z = standardize(encode_frames(None, ds.episode_arrays(first.index, names), "L3"), desc)
     np.testing.assert_allclose(arrays["latent"][: first.length], z[:-1], atol=1e-5)
     # Online, the robot's observer applies the same statistics.
     gripper = np.array([0.1, -0.05, 0.2, 0.3])
     target = np.array([0.12, -0.02, 0.03, 0.0, 0.0, 0.0, 1.0])
     info = {"gripper_pose": gripper, "target_pose": target, "held_id": -1}
     obs = {"state": np.array([1.0, 0.2], np.float32)}
-    online, _ = make_observer(meta["encoder"], "L3")(obs, info)
+    online, _ = make_observer(desc, "L3")(obs, info)
     expect = (truth_state(gripper, target, 1.0, 0.0) - np.array(stats["mean"])) / np.array(
         stats["std"]
     )
@@ -621,9 +657,12 @@ def test_standardized_truth_run_agrees_online_offline_and_in_eval(
 def test_truth_standardize_needs_truth_and_a_prefill(tiny_dataset: str, tmp_path: Path) -> None:
     cfg = small_config(steps=2, truth_standardize=True)
     with pytest.raises(ConfigError, match="needs --prefill"):
-        train(cfg, "truth", tmp_path / "a", world=WORLD, backend="serial")
+        train(new_run(cfg, "truth", world=WORLD, backend=Backend("inline")), tmp_path / "a")
     with pytest.raises(ConfigError, match="for --encoder truth"):
-        train(cfg, "random", tmp_path / "b", world=WORLD, backend="serial", prefill=tiny_dataset)
+        train(
+            new_run(cfg, "random", world=WORLD, prefill=tiny_dataset, backend=Backend("inline")),
+            tmp_path / "b",
+        )
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 
 
@@ -644,7 +683,7 @@ def test_the_replay_marks_prefilled_rows_scripted_and_actor_rows_not(
         scripted_start=0.0,
         scripted_end=0.0,
     )
-    train(cfg, "truth", out, world=WORLD, backend="serial", prefill=tiny_dataset)
+    train(new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline")), out)
     total = sum(e.length for e in open_dataset(tiny_dataset).episodes)
     replay = Replay.load_any(out / CHECKPOINT_DIR / REPLAY_DIR)
     assert replay.marks_known and replay.scripted_rows == total < len(replay)
@@ -660,8 +699,8 @@ def test_online_scripted_episodes_are_marked_and_only_they_are_cloned(tmp_path: 
     """LearnerLoop marks an episode's rows by its ``scripted`` flag; with bc_source scripted
     and no marked row in the replay the actor learns exactly as without the BC term."""
     from graspsrl.rl import make_learner
-    from graspsrl.rl.learner_loop import LearnerLoop
-    from graspsrl.rl.networks import ACTION_DIM, STATE_DIM
+    from graspsrl.rl.agent.networks import ACTION_DIM, STATE_DIM
+    from graspsrl.rl.loop.learner_loop import LearnerLoop
 
     rng = np.random.default_rng(0)
 

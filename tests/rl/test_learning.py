@@ -21,7 +21,7 @@ from graspsrl.rl import (
     make_learner,
     rl_config,
 )
-from graspsrl.rl.learning import META_FILE, WEIGHTS_FILE, soft_update
+from graspsrl.rl.agent.learning import META_FILE, WEIGHTS_FILE, soft_update
 
 DIMS = {"latent_dim": 3, "state_dim": 1, "action_dim": 2}
 

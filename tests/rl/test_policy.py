@@ -14,8 +14,7 @@ import graspsrl  # noqa: F401 - registers the ids
 from graspsrl.cli.main import main
 from graspsrl.collect import ClutterGraspEnv, world_config
 from graspsrl.datasets import open_dataset
-from graspsrl.rl import load_policy, rl_config
-from graspsrl.rl.train import train
+from graspsrl.rl import Backend, load_policy, new_run, rl_config, train
 
 WORLD = world_config("tiny")
 
@@ -26,7 +25,7 @@ def truth_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
         rl_config("tiny"), robots=1, steps=20, warmup=16, eval_trials=0, checkpoint_every=20
     )
     out = tmp_path_factory.mktemp("policy") / "truth"
-    train(cfg, "truth", out, world=WORLD, backend="serial")
+    train(new_run(cfg, "truth", world=WORLD, backend=Backend("inline")), out)
     return out
 
 

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from graspsrl.rl import Replay
-from graspsrl.rl.train import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE
+from graspsrl.rl.run import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE
 
 EVERY = 10
 STEPS = 60
@@ -27,7 +27,7 @@ def _train(out: Path, config: Path, *extra: str) -> subprocess.Popen[bytes]:
     cmd = [
         sys.executable, "-m", "graspsrl", "rl", "train",
         "--encoder", "truth", "--level", "L1", "--algo", "ddpg", "--out", str(out),
-        "--backend", "serial", "--robots", "1", "--steps", str(STEPS), "--config", str(config),
+        "--backend", "inline", "--robots", "1", "--steps", str(STEPS), "--config", str(config),
         *extra,
     ]  # fmt: skip
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}

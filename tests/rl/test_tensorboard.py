@@ -11,8 +11,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from graspsrl.collect import world_config
 from graspsrl.core.tblog import TENSORBOARD_DIR, MetricsLog
 from graspsrl.errors import ConfigError
-from graspsrl.rl import rl_config
-from graspsrl.rl.train import train
+from graspsrl.rl import Backend, new_run, rl_config, train
 
 
 def _events(run: Path) -> EventAccumulator:
@@ -27,7 +26,7 @@ def test_rl_train_writes_losses_q_rates_and_eval_intervals(tmp_path: Path) -> No
         eval_trials=1, checkpoint_every=10,
     )  # fmt: skip
     out = tmp_path / "run"
-    train(cfg, "truth", out, world=world_config("tiny"), backend="serial")
+    train(new_run(cfg, "truth", world=world_config("tiny"), backend=Backend("inline")), out)
     tags = set(_events(out).Tags()["scalars"])
     for tag in (
         "learner/critic_loss",

@@ -13,10 +13,10 @@ import pytest
 from graspsrl.cli.main import main
 from graspsrl.collect import world_config
 from graspsrl.errors import ArtifactError, ConfigError
-from graspsrl.rl import Replay, RLConfig, rl_config
-from graspsrl.rl.evaluate import evaluate
-from graspsrl.rl.plot import eval_curve, plot_runs
-from graspsrl.rl.train import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE, train
+from graspsrl.rl import Backend, Replay, RLConfig, new_run, rl_config, train
+from graspsrl.rl.run import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE
+from graspsrl.rl.use.evaluate import evaluate
+from graspsrl.rl.use.plot import eval_curve, plot_runs
 
 WORLD = world_config("tiny")
 
@@ -43,7 +43,7 @@ def rows(run: Path, event: str) -> list[dict[str, object]]:
 @pytest.fixture(scope="module")
 def serial_run(encoder_run: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("rl") / "run"
-    train(small_config(), encoder_run, out, world=WORLD, backend="serial")
+    train(new_run(small_config(), encoder_run, world=WORLD, backend=Backend("inline")), out)
     return out
 
 
@@ -84,10 +84,14 @@ def test_resume_extends_the_run_without_duplicate_rows(
     serial_run: Path, encoder_run: Path, tmp_path: Path
 ) -> None:
     with pytest.raises(ArtifactError, match="--resume"):
-        train(small_config(), encoder_run, serial_run, world=WORLD, backend="serial")
+        train(
+            new_run(small_config(), encoder_run, world=WORLD, backend=Backend("inline")), serial_run
+        )
     run = tmp_path / "resumed"
     shutil.copytree(serial_run, run)
-    result = train(small_config(steps=60), encoder_run, run, backend="serial", resume=True)
+    result = train(
+        new_run(small_config(steps=60), encoder_run, backend=Backend("inline")), run, resume=True
+    )
     assert result.steps == 60
     state = json.loads((run / CHECKPOINT_DIR / STATE_FILE).read_text())
     assert state["generation"] == 1 and state["step"] == 60
@@ -97,7 +101,7 @@ def test_resume_extends_the_run_without_duplicate_rows(
 def test_same_seed_same_run(encoder_run: Path, tmp_path: Path) -> None:
     cfg = small_config(steps=4, warmup=16, eval_trials=0)
     for name in ("a", "b"):
-        train(cfg, encoder_run, tmp_path / name, world=WORLD, backend="serial")
+        train(new_run(cfg, encoder_run, world=WORLD, backend=Backend("inline")), tmp_path / name)
     a, b = (Replay.load_any(tmp_path / n / CHECKPOINT_DIR / REPLAY_DIR) for n in ("a", "b"))
     assert len(a) == len(b)
     for key in ("latent", "action", "reward", "next_state"):
@@ -106,13 +110,13 @@ def test_same_seed_same_run(encoder_run: Path, tmp_path: Path) -> None:
 
 def test_bad_runs_are_refused(encoder_run: Path, tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="trained on L3, not L2"):
-        train(small_config(level="L2"), encoder_run, tmp_path / "x", world=WORLD)
+        train(new_run(small_config(level="L2"), encoder_run, world=WORLD), tmp_path / "x")
     with pytest.raises(ConfigError, match="'frozen' needs --encoder"):
-        train(small_config(), None, tmp_path / "y", world=WORLD)
+        train(new_run(small_config(), None, world=WORLD), tmp_path / "y")
     with pytest.raises(ConfigError, match="unknown backend"):
-        train(small_config(), encoder_run, tmp_path / "z", backend="threads")
+        train(new_run(small_config(), encoder_run, backend=Backend("threads")), tmp_path / "z")
     with pytest.raises(ArtifactError, match="not an SRL run"):
-        train(small_config(), tmp_path, tmp_path / "w", world=WORLD)
+        train(new_run(small_config(), tmp_path, world=WORLD), tmp_path / "w")
 
 
 def test_evaluate_actor_and_scripted_on_test_objects(serial_run: Path) -> None:
@@ -162,7 +166,7 @@ def test_cli_train_with_robot_processes_then_eval_and_plot(
 
 def test_default_smoothing_window_smooths_short_curves() -> None:
     """A tenth of the curve, at least 3 points, never more than the curve."""
-    from graspsrl.rl.plot import default_window, moving_average
+    from graspsrl.rl.use.plot import default_window, moving_average
 
     assert [default_window(n) for n in (1, 2, 11, 30, 100, 400)] == [1, 2, 3, 3, 10, 40]
     smooth = moving_average(np.array([0.0, 0.3, 0.0, 0.3]), default_window(4))

@@ -14,18 +14,29 @@ import torch
 from graspsrl.cli.main import main
 from graspsrl.collect import world_config
 from graspsrl.errors import ArtifactError, ConfigError
-from graspsrl.rl import ImageBatch, ImageReplay, Replay, RLConfig, load_learner, rl_config
-from graspsrl.rl.actors import load_policy
-from graspsrl.rl.learning import PIXEL_FORMAT
-from graspsrl.rl.pixel_variants import (
+from graspsrl.rl import (
+    EncoderDesc,
     EncoderSpec,
+    ImageBatch,
+    ImageReplay,
+    Replay,
+    RLConfig,
+    RLRun,
+    load_learner,
+    new_run,
+    rl_config,
+    train,
+)
+from graspsrl.rl.agent.encoders import Timings
+from graspsrl.rl.agent.learning import PIXEL_FORMAT
+from graspsrl.rl.agent.pixel import (
     PixelLearner,
     PixelPolicy,
-    encoder_spec,
     load_pixel_learner,
     make_pixel_learner,
 )
-from graspsrl.rl.train import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE, train
+from graspsrl.rl.agent.variants import BUILDERS
+from graspsrl.rl.run import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE, encoder_spec
 
 C = 3  # L0/L1 images keep the synthetic unit tests cheap; the end-to-end runs use L3
 
@@ -238,8 +249,10 @@ def test_robot_policy_acts_like_the_learner_after_a_refresh(tmp_path: Path) -> N
     assert policy.learner_step == 2
 
     learner.save(tmp_path / "ckpt")
-    loaded, encoder, step = load_policy(tmp_path / "ckpt", None)
-    assert isinstance(loaded, PixelPolicy) and encoder is None and step == 2
+    run = RLRun(cfg, EncoderDesc(kind="none", level=cfg.level), world_config("tiny"), network=spec)
+    loaded, observe, step = BUILDERS["pure"].trained(run, tmp_path / "ckpt", Timings())
+    assert isinstance(loaded, PixelPolicy) and getattr(observe, "encoder", 0) is None
+    assert step == 2
     np.testing.assert_allclose(loaded.act(image, state, noise=False), expected, atol=1e-6)
 
 
@@ -251,10 +264,14 @@ def test_load_policy_of_a_frozen_run_uses_the_srl_encoder(
 
     learner = make_learner(rl_config("tiny"))
     learner.save(tmp_path / "ckpt")
-    policy, encoder, step = load_policy(tmp_path / "ckpt", str(encoder_run))
+    world = world_config("tiny")
+    run = RLRun(rl_config("tiny"), EncoderDesc(kind="srl", run=str(encoder_run)), world)
+    policy, observe, step = BUILDERS["frozen"].trained(run, tmp_path / "ckpt", Timings())
+    encoder = getattr(observe, "encoder", None)
     assert type(policy) is ActorPolicy and isinstance(encoder, LatentEncoder) and step == 0
+    no_encoder = RLRun(rl_config("tiny"), EncoderDesc(kind="srl", run=None), world)
     with pytest.raises(ConfigError, match="names no encoder"):
-        load_policy(tmp_path / "ckpt", None)
+        BUILDERS["frozen"].trained(no_encoder, tmp_path / "ckpt", Timings())
 
 
 def test_init_from_encoder_starts_from_the_srl_run(encoder_run: Path) -> None:
@@ -292,12 +309,12 @@ def test_cli_trains_interleaved_then_resumes(encoder_run: Path, tmp_path: Path) 
     overrides = {"warmup": 8, "batch_size": 4, "eval_every_attempts": 2, "eval_trials": 1}
     config.write_text(json.dumps({**overrides, "log_every": 1, "checkpoint_every": 2}))
     argv = ["rl", "train", "--encoder", str(encoder_run), "--level", "L3", "--out", str(run)]
-    common = ["--variant", "interleaved", "--robots", "1", "--backend", "serial"]
+    common = ["--variant", "interleaved", "--robots", "1", "--backend", "inline"]
     main([*argv, *common, "--steps", "2", "--config", str(config)])
 
     saved = json.loads((run / "config.json").read_text())
     assert saved["rl"]["variant"] == "interleaved"
-    assert saved["spec"] == {
+    assert saved["network"] == {
         "network": "tiny",
         "channels": 12,
         "srl_model": "fm_ae",
@@ -333,9 +350,9 @@ def test_cli_trains_interleaved_then_resumes(encoder_run: Path, tmp_path: Path) 
 
 def test_pure_trains_without_an_srl_run_with_robot_processes(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="needs --encoder RUN"):
-        train(pixel_config("pure"), None, tmp_path / "no", world=world_config("tiny"))
+        train(new_run(pixel_config("pure"), None, world=world_config("tiny")), tmp_path / "no")
     with pytest.raises(ConfigError, match="'frozen' needs --encoder"):
-        train(rl_config("tiny"), None, tmp_path / "no", world=world_config("tiny"))
+        train(new_run(rl_config("tiny"), None, world=world_config("tiny")), tmp_path / "no")
     cfg = pixel_config(
         "pure",
         level="L1",
@@ -347,11 +364,11 @@ def test_pure_trains_without_an_srl_run_with_robot_processes(tmp_path: Path) -> 
         log_every=1,
         checkpoint_every=2,
     )
-    result = train(cfg, None, tmp_path / "pure", world=world_config("tiny"))
+    result = train(new_run(cfg, None, world=world_config("tiny")), tmp_path / "pure")
     assert result.steps == 2 and result.transitions >= 8
     saved = json.loads((tmp_path / "pure" / "config.json").read_text())
     assert saved["encoder"]["run"] is None
-    assert saved["spec"]["srl_model"] is None and saved["spec"]["channels"] == 3
+    assert saved["network"]["srl_model"] is None and saved["network"]["channels"] == 3
     rows = learner_rows(tmp_path / "pure")
     assert [r["step"] for r in rows] == [1, 2] and "srl_loss" not in rows[0]
     learner = load_pixel_learner(tmp_path / "pure" / CHECKPOINT_DIR)

@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 import graspsrl  # noqa: F401 - registers the ids
 from graspsrl.datasets import disentangle
 from graspsrl.errors import ConfigError
-from graspsrl.rl.encoders import TRUTH_DIM, truth_state
+from graspsrl.rl.agent.encoders import TRUTH_DIM, truth_state
 
 
 def test_level_wrapper_passes_check_env_and_matches_disentangle() -> None:

@@ -17,10 +17,11 @@
   dataset's frames, frozen at the start of the run and stored in the description
   (``"standardize"``), so robots, the prefill, ``rl eval`` and ``load_policy`` agree.
 
-Each kind is described by one JSON dict (``config.json``'s ``"encoder"``), and
-:func:`make_observer` turns such a description into the ``(obs, info) -> (latent, state)``
-callable robots act on. :func:`encode_frames` applies the same function to stored dataset
-frames (the replay prefill), so online and stored transitions agree.
+Each kind is described by an :class:`~graspsrl.rl.run.EncoderDesc` (``config.json``'s
+``"encoder"``), and :func:`make_observer` turns such a description into the
+``(obs, info) -> (latent, state)`` callable robots act on. :func:`encode_frames` applies the
+same function to stored dataset frames (the replay prefill), so online and stored
+transitions agree.
 """
 
 from __future__ import annotations
@@ -32,17 +33,15 @@ from typing import Any
 
 import numpy as np
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 from torch import nn
 
 from graspsrl.config import check_preset
 from graspsrl.datasets import LEVEL_CHANNELS, disentangle
 from graspsrl.errors import ArtifactError, ConfigError
+from graspsrl.rl.run import LATENT_DIM, TRUTH_DIM, EncoderDesc
 
-KINDS = ("srl", "random", "truth")
-TRUTH_DIM = 12
-"""Size of :func:`truth_state`."""
-RANDOM_ENCODER_FILE = "random_encoder.safetensors"
+__all__ = ["TRUTH_DIM", "Observer", "Timings", "TruthObserver", "make_observer", "truth_state"]
 
 Obs = dict[str, np.ndarray]
 Info = dict[str, Any]
@@ -100,10 +99,10 @@ def truth_statistics(states: np.ndarray) -> dict[str, list[float]]:
     return {"mean": [float(v) for v in x.mean(axis=0)], "std": [float(v) for v in std]}
 
 
-def standardize(states: np.ndarray, desc: Mapping[str, Any] | None) -> np.ndarray:
-    """``(states - mean) / std`` with the description's ``"standardize"`` statistics, as
+def standardize(states: np.ndarray, desc: EncoderDesc | None) -> np.ndarray:
+    """``(states - mean) / std`` with the description's ``standardize`` statistics, as
     float32 ``(..., D)``; the states unchanged where the description has none."""
-    stats = None if desc is None else desc.get("standardize")
+    stats = None if desc is None else desc.standardize
     if not stats:
         return np.asarray(states, np.float32)
     d = np.asarray(states).shape[-1]
@@ -128,101 +127,29 @@ def random_encoder(network: str, level: str, seed: int, coord_conv: bool = False
     return LatentEncoder(encoder, channels)
 
 
-def _load_random_encoder(desc: Mapping[str, Any]) -> nn.Module:
-    path = Path(desc["weights"])
-    if not path.is_file():
-        raise ArtifactError(f"random encoder weights missing: {path}")
-    encoder = random_encoder(
-        desc["network"], desc["level"], int(desc["seed"]), bool(desc.get("coord_conv", False))
-    )
-    encoder.load_state_dict(load_file(str(path)), strict=True)
-    return encoder.eval()
+def load_frozen(desc: EncoderDesc) -> nn.Module | None:
+    """The frozen image encoder a description names (None for ``truth`` and ``none``).
 
-
-def describe(
-    encoder: str | Path | None,
-    *,
-    level: str,
-    network: str,
-    seed: int,
-    run_dir: Path,
-    coord_conv: bool = False,
-) -> dict[str, Any]:
-    """The JSON description (``config.json``'s ``"encoder"``) of ``--encoder`` for a new run.
-
-    ``encoder`` is ``"truth"``, ``"random"`` or an SRL run directory. ``random`` writes its
-    weights into ``run_dir`` here, once; ``coord_conv`` gives it the two coordinate input
-    channels of an SRL run trained with ``coord_conv`` (see :class:`graspsrl.srl.Encoder`).
+    ``random``: its saved weights (``desc.weights``), or, before the run has written them,
+    the same seeded initialisation drawn again.
     """
-    if str(encoder) == "truth":
-        return {
-            "kind": "truth",
-            "run": None,
-            "model": None,
-            "level": level,
-            "in_channels": 0,
-            "latent_dim": TRUTH_DIM,
-        }
-    if str(encoder) == "random":
-        enc = random_encoder(network, level, seed, coord_conv)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        path = run_dir / RANDOM_ENCODER_FILE
-        save_file({k: v.contiguous() for k, v in enc.state_dict().items()}, str(path))
-        return {
-            "kind": "random",
-            "run": None,
-            "model": None,
-            "level": level,
-            "in_channels": LEVEL_CHANNELS[level],
-            "latent_dim": 256,
-            "network": network,
-            "coord_conv": coord_conv,
-            "seed": seed,
-            "weights": str(path.resolve()),
-        }
-    from graspsrl.srl.checkpoint import read_run_info
-
-    info = read_run_info(encoder)  # type: ignore[arg-type]
-    if info.config.level != level:
-        raise ConfigError(
-            f"encoder {encoder} was trained on {info.config.level}, not {level}; "
-            f"pass --level {info.config.level}"
-        )
-    return {
-        "kind": "srl",
-        "run": str(Path(str(encoder)).resolve()),
-        "model": info.config.model,
-        "level": info.config.level,
-        "in_channels": info.in_channels,
-        "latent_dim": 256,
-        "network": info.config.network,
-        "coord_conv": info.config.coord_conv,
-    }
-
-
-def kind(desc: Mapping[str, Any] | None) -> str:
-    """The kind of an encoder description; runs written before kinds existed are ``srl``."""
-    if desc is None:
-        return "srl"
-    return str(desc.get("kind") or "srl")
-
-
-def latent_dim(desc: Mapping[str, Any]) -> int:
-    return int(desc.get("latent_dim") or 256)
-
-
-def load_frozen(desc: Mapping[str, Any]) -> nn.Module | None:
-    """The frozen image encoder a description names (None for ``truth``)."""
-    k = kind(desc)
-    if k == "truth":
+    if desc.kind in ("truth", "none"):
         return None
-    if k == "random":
-        return _load_random_encoder(desc)
-    if desc.get("run") is None:
+    if desc.kind == "random":
+        encoder = random_encoder(
+            str(desc.network), desc.level, int(desc.seed or 0), desc.coord_conv
+        )
+        if desc.weights is not None:
+            path = Path(desc.weights)
+            if not path.is_file():
+                raise ArtifactError(f"random encoder weights missing: {path}")
+            encoder.load_state_dict(load_file(str(path)), strict=True)
+        return encoder.eval()
+    if desc.run is None:
         raise ArtifactError("the run's encoder description names no SRL run")
     from graspsrl.srl import load_encoder
 
-    return load_encoder(desc["run"])
+    return load_encoder(desc.run)
 
 
 class Timings:
@@ -301,7 +228,7 @@ class TruthObserver:
         timings: Timings | None = None,
         *,
         dim: int = TRUTH_DIM,
-        desc: Mapping[str, Any] | None = None,
+        desc: EncoderDesc | None = None,
     ) -> None:
         self.timings = timings if timings is not None else Timings()
         self.dim = dim
@@ -319,11 +246,12 @@ class TruthObserver:
 
 
 def make_observer(
-    desc: Mapping[str, Any], level: str, timings: Timings | None = None
+    desc: EncoderDesc, level: str, timings: Timings | None = None
 ) -> Observer | TruthObserver:
-    """The observer of an encoder description (loads the frozen encoder when there is one)."""
-    if kind(desc) == "truth":
-        return TruthObserver(timings, dim=latent_dim(desc), desc=desc)
+    """The observer of an encoder description (loads the frozen encoder when there is one;
+    without one, kind ``none``, it passes the level image through)."""
+    if desc.kind == "truth":
+        return TruthObserver(timings, dim=desc.latent_dim, desc=desc)
     return Observer(load_frozen(desc), level, timings)
 
 
@@ -333,7 +261,7 @@ def encode_frames(
     level: str,
     *,
     batch_size: int = 256,
-    desc: Mapping[str, Any] | None = None,
+    desc: EncoderDesc | None = None,
 ) -> np.ndarray:
     """Latents of stored frames: ``(N, L)`` float32, the same function robots apply online.
 
@@ -354,4 +282,4 @@ def encode_frames(
         for lo in range(0, len(images), batch_size):
             batch = torch.from_numpy(np.ascontiguousarray(images[lo : lo + batch_size]))
             out.append(encoder(batch).numpy().astype(np.float32, copy=False))
-    return np.concatenate(out) if out else np.zeros((0, 256), np.float32)
+    return np.concatenate(out) if out else np.zeros((0, LATENT_DIM), np.float32)

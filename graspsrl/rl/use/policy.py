@@ -6,7 +6,7 @@
 
 ``obs`` may be the raw env's observation (``rgb``, ``mask``, ``state``: the run's own
 observer disentangles and encodes it, ``info`` supplies the ids and, for truth runs, the
-poses) or any wrapped one of :mod:`graspsrl.rl.wrappers`: ``{"latent", "state"}`` (used as
+poses) or any wrapped one of :mod:`graspsrl.rl.use.wrappers`: ``{"latent", "state"}`` (used as
 is), ``{"truth", "state"}`` (truth runs), ``{"level", "state"}`` (encoded by the run's
 encoder). The object is built from the run's ``config.json`` and ``checkpoint/``
 (safetensors) only.
@@ -21,24 +21,23 @@ import numpy as np
 import torch
 
 from graspsrl.errors import ConfigError
-from graspsrl.rl.encoders import Timings, kind, standardize
+from graspsrl.rl.agent.encoders import Timings, standardize
+from graspsrl.rl.agent.variants import variant_of
+from graspsrl.rl.run import CHECKPOINT_DIR, read_run
 
 
 class LoadedPolicy:
     """A run's noise-free actor: ``act(obs, info) -> (6,)`` float32 (see the module doc)."""
 
     def __init__(self, run: str | Path) -> None:
-        from graspsrl.rl.actors import load_acting
-        from graspsrl.rl.train import CHECKPOINT_DIR, read_run_config
-
         self.run = Path(run)
-        meta = read_run_config(run)
-        self.meta = meta
-        self.level = str(meta["rl"]["level"])
-        self.encoder_kind = kind(meta.get("encoder"))
+        self.spec = read_run(run)
+        """The run's :class:`~graspsrl.rl.run.RLRun` (its ``config.json``)."""
+        self.level = self.spec.rl.level
+        self.encoder_kind = self.spec.encoder.kind
         self.timings = Timings()
-        self.actor, self.observe, self.learner_step = load_acting(
-            self.run / CHECKPOINT_DIR, meta.get("encoder"), self.level, self.timings
+        self.actor, self.observe, self.learner_step = variant_of(self.spec).trained(
+            self.spec, self.run / CHECKPOINT_DIR, self.timings
         )
 
     def latent(self, obs: dict[str, Any], info: dict[str, Any] | None) -> np.ndarray:
@@ -48,7 +47,7 @@ class LoadedPolicy:
         if "truth" in obs:
             if self.encoder_kind != "truth":
                 raise ConfigError(f"{self.run} acts on {self.encoder_kind} latents, not truth")
-            return standardize(obs["truth"], self.meta.get("encoder"))
+            return standardize(obs["truth"], self.spec.encoder)
         if "level" in obs:
             encoder = getattr(self.observe, "encoder", None)
             if encoder is None:

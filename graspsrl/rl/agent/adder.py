@@ -60,7 +60,7 @@ class NStepAdder:
         if n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {n_step}")
         self.replay = replay
-        """Anything with ``extend(fields)``: :class:`~graspsrl.rl.replay.RingReplay`."""
+        """Anything with ``extend(fields)``: :class:`~graspsrl.rl.agent.replay.RingReplay`."""
         self.n_step = n_step
         self.gamma = gamma
 

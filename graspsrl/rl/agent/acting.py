@@ -9,18 +9,39 @@ actions of both policies and the result clipped to [-1, 1] (:func:`perturb`). Ev
 runs the actor alone without noise.
 
 Every random draw comes from a ``np.random.Generator`` the caller owns.
+
+:func:`play_episode` is the one episode loop of training robots and of ``rl eval``:
+env → observer → policy → env, recording the transitions when asked.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import time
+from collections.abc import Callable, Mapping
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
+from graspsrl.collect.world import FLOOR_Z
 from graspsrl.errors import ConfigError
+from graspsrl.rl.agent.encoders import Timings
+from graspsrl.rl.agent.networks import ACTION_DIM, LATENT_DIM, STATE_DIM, Actor
 from graspsrl.rl.config import RLConfig
-from graspsrl.rl.networks import ACTION_DIM, LATENT_DIM, STATE_DIM, Actor
+
+Obs = dict[str, np.ndarray]
+Info = dict[str, Any]
+Observe = Callable[[Obs, Info], tuple[np.ndarray, np.ndarray]]
+"""``(obs, info) -> (latent or level image, state (2,))``: an observer of
+:mod:`graspsrl.rl.agent.encoders`."""
+Act = Callable[[Obs, Info, np.ndarray, np.ndarray], np.ndarray]
+"""``(obs, info, latent, state) -> action (6,)``."""
+
+
+class Env(Protocol):
+    """What :func:`play_episode` needs of an env (a gymnasium ``step``)."""
+
+    def step(self, action: np.ndarray) -> tuple[Obs, float, bool, bool, Info]: ...
 
 
 def scripted_probability(step: int, horizon: int, start: float = 1.0, end: float = 0.05) -> float:
@@ -97,3 +118,68 @@ class ActorPolicy:
         s = torch.as_tensor(np.asarray(state, dtype=np.float32))[None]  # (1, S)
         action = self.actor(z, s)[0].numpy()  # (A,)
         return perturb(action, self.config.noise_sigma if noise else 0.0, self.rng)
+
+
+def outcomes(info: Info, lift_height: float) -> tuple[bool, bool]:
+    """``(target success, any-object success)`` of an episode from its last ``info``.
+
+    Both need an end without collision and the tool point ``lift_height`` above the floor;
+    the first needs the target between the pads (``info["grasped"]``), the second any
+    object (``info["held_id"] >= 0``): the paper's L0 rule.
+    """
+    if info.get("collision"):
+        return False, False
+    lifted = float(info["gripper_pose"][2]) - FLOOR_Z >= lift_height
+    return bool(info["grasped"]), bool(lifted and int(info["held_id"]) >= 0)
+
+
+def play_episode(
+    env: Env,
+    obs: Obs,
+    info: Info,
+    act: Act,
+    observe: Observe,
+    timings: Timings,
+    *,
+    record: bool = True,
+    obs_key: str = "latent",
+) -> tuple[dict[str, np.ndarray], Info]:
+    """Play one episode from ``(obs, info)`` (just reset); ``act(obs, info, latent, state)``.
+
+    Returns the stacked transitions (empty dict unless ``record``) and the last ``info``;
+    the observation fields are ``obs_key`` and ``next_<obs_key>`` (``latent``: float32;
+    ``obs``: the uint8 level images). Unless ``record`` the terminal observation is not
+    encoded (evaluation needs no s_T).
+    """
+    next_key = f"next_{obs_key}"
+    fields = (obs_key, "state", "action", "reward", "discount", next_key, "next_state")
+    rows: dict[str, list[Any]] = {k: [] for k in fields}
+    latent, state = observe(obs, info)
+    done = False
+    while not done:
+        t0 = time.perf_counter()
+        action = np.clip(act(obs, info, latent, state), -1.0, 1.0).astype(np.float32)  # (6,)
+        t1 = time.perf_counter()
+        obs, reward, terminated, truncated, info = env.step(action)
+        timings.act += t1 - t0
+        timings.env += time.perf_counter() - t1
+        timings.steps += 1
+        done = bool(terminated or truncated)
+        if not record:
+            if not done:
+                latent, state = observe(obs, info)
+            continue
+        next_latent, next_state = observe(obs, info)
+        values = (latent, state, action, reward, 0.0 if done else 1.0, next_latent, next_state)
+        for key, value in zip(fields, values, strict=True):
+            rows[key].append(value)
+        latent, state = next_latent, next_state
+    if not record:
+        return {}, info
+    return {k: _stack(v) for k, v in rows.items()}, info
+
+
+def _stack(values: list[Any]) -> np.ndarray:
+    """Rows -> (N, ...): images stay uint8, every other field becomes float32."""
+    array = np.asarray(values)
+    return array if array.dtype == np.uint8 else array.astype(np.float32)

@@ -9,7 +9,7 @@ computed by the same functions:
 - :class:`EncoderObservation` — a frozen SRL encoder's latent mean ``latent`` (256,)
   float32 of that level tensor, plus ``state``.
 - :class:`TruthObservation` — the truth baseline's ground-truth vector ``truth`` (12,)
-  float32 (:func:`graspsrl.rl.encoders.truth_state`, from ``info``, never pixels), plus
+  float32 (:func:`graspsrl.rl.agent.encoders.truth_state`, from ``info``, never pixels), plus
   ``state``.
 
 ``state`` is the env's (gripper open flag, gripper height [m]). Registered ids (importing
@@ -37,7 +37,7 @@ import torch
 from gymnasium import spaces
 
 from graspsrl.datasets import LEVEL_CHANNELS, disentangle
-from graspsrl.rl.encoders import TRUTH_DIM, truth_state
+from graspsrl.rl.agent.encoders import TRUTH_DIM, truth_state
 
 LEVEL_SIZE = 128
 

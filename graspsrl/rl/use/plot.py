@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from graspsrl.errors import ArtifactError, ConfigError
-from graspsrl.rl.train import METRICS_FILE, read_run_config
+from graspsrl.rl.run import METRICS_FILE, read_run
 
 X_AXES = ("steps", "transitions")
 SIZE_INCHES = (9.6, 6.0)
@@ -36,7 +36,7 @@ def eval_curve(run: str | Path, x: str = "steps") -> tuple[np.ndarray, np.ndarra
     if x not in X_AXES:
         raise ConfigError(f"unknown x axis {x!r}; known: {', '.join(X_AXES)}")
     path = Path(run) / METRICS_FILE
-    read_run_config(run)
+    read_run(run)
     if not path.is_file():
         raise ArtifactError(f"RL run {run} has no {METRICS_FILE}")
     xs, rates = [], []
@@ -184,10 +184,9 @@ def plot_groups(
 
 
 def _label(run: str | Path) -> str:
-    meta = read_run_config(run)
-    rl, enc = meta["rl"], meta["encoder"]
-    kind = enc.get("kind") or "srl"
-    model = enc.get("model") if kind == "srl" else kind
-    prefill = (meta.get("prefill") or {}).get("transitions")
+    spec = read_run(run)
+    enc = spec.encoder
+    model = enc.model if enc.kind == "srl" else enc.kind
+    prefill = spec.prefill.transitions if spec.prefill is not None else 0
     extra = f", prefill {prefill:,}" if prefill else ""
-    return f"{Path(run).name}: {rl['algo']} {model} {rl['level']}{extra}"
+    return f"{Path(run).name}: {spec.rl.algo} {model} {spec.rl.level}{extra}"

@@ -16,7 +16,7 @@ network is shared by the actor and the critic and trained online from level imag
 - ``pure``: the same, without L_SRL: a conv encoder trained by the RL losses alone.
 
 How an update is computed (:meth:`PixelLearner.sgd_step`) — the latent learner's own
-critic, actor and target code (:class:`~graspsrl.rl.learning.ActorCriticLearner`) runs
+critic, actor and target code (:class:`~graspsrl.rl.agent.learning.ActorCriticLearner`) runs
 on features instead of frozen latents:
 
 1. ``s = φ(x_t)`` (online conv, train mode) and ``s' = φ'(x_t+1)`` (target conv, eval
@@ -55,18 +55,17 @@ Decisions where the paper is silent:
 - **Cost.** L_SRL runs the encoder again inside the model's loss (the models' loss
   interface encodes its own batch), and twice per update with ``actor_trains_encoder``.
 
-Robots of these variants send level images (:class:`~graspsrl.rl.replay.ImageReplay`)
+Robots of these variants send level images (:class:`~graspsrl.rl.agent.replay.ImageReplay`)
 and act with :class:`PixelPolicy`: the actor and the online conv (eval mode), refreshed
 together. Checkpoints: the latent learner's files (``learner.safetensors`` +
 ``learner.json``) with the conv, the SRL heads, the target conv and the SRL sampling
-generator added, and ``format`` = :data:`~graspsrl.rl.learning.PIXEL_FORMAT`.
+generator added, and ``format`` = :data:`~graspsrl.rl.agent.learning.PIXEL_FORMAT`.
 """
 
 from __future__ import annotations
 
 import copy
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -74,93 +73,28 @@ import numpy as np
 import torch
 from torch import nn
 
-from graspsrl.config import PRESETS, from_dict, require, to_dict
-from graspsrl.datasets import LEVEL_CHANNELS
+from graspsrl.config import from_dict, to_dict
 from graspsrl.errors import ArtifactError, ConfigError
-from graspsrl.rl.acting import ActorPolicy
-from graspsrl.rl.config import RLConfig
-from graspsrl.rl.learning import (
+from graspsrl.rl.agent.acting import ActorPolicy
+from graspsrl.rl.agent.learning import (
     LEARNER_FORMAT,
     LEARNERS,
     META_FILE,
     PIXEL_FORMAT,
     ActorCriticLearner,
-    read_checkpoint,
+    read_learner_checkpoint,
     soft_update,
-    write_checkpoint,
+    write_learner_checkpoint,
 )
-from graspsrl.rl.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
-from graspsrl.rl.replay import Batch, ImageBatch
-from graspsrl.srl.config import MODELS
+from graspsrl.rl.agent.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
+from graspsrl.rl.agent.replay import Batch, ImageBatch
+from graspsrl.rl.config import RLConfig
+from graspsrl.rl.run import EncoderSpec
 from graspsrl.srl.data import SRLBatch, scale_images
 from graspsrl.srl.models import LossOutput, SRLModel, build_model
 from graspsrl.srl.networks import Encoder, make_encoder, make_spatial_encoder
 
 PIXEL_VARIANTS = ("interleaved", "pure")
-
-
-@dataclass(frozen=True)
-class EncoderSpec:
-    """The shared conv of a pixel variant and, for ``interleaved``, the SRL model around it."""
-
-    network: str
-    """Size preset of the conv (and SRL heads): tiny, cpu or paper (``graspsrl.srl``)."""
-    channels: int
-    """Level channels C of the images it reads: 3 (L0, L1), 6 (L2), 12 (L3)."""
-    srl_model: str | None = None
-    """``interleaved``: the SRL model whose loss is added (ae … fm_beta_vae); None: pure."""
-    beta: float = 0.1
-    """β of the SRL model (beta_vae, fm_beta_vae), from the SRL run's config."""
-    alpha: float = 0.1
-    """α of the SRL model (fm_ae, fm_beta_vae), from the SRL run's config."""
-    coord_conv: bool = False
-    """Table I's conv reads two coordinate channels more (the SRL run's ``coord_conv``)."""
-
-    def __post_init__(self) -> None:
-        require(
-            self.network in PRESETS,
-            f"unknown network {self.network!r}; known: {', '.join(PRESETS)}",
-        )
-        require(self.channels >= 1, f"channels must be >= 1, got {self.channels}")
-        require(
-            self.srl_model is None or self.srl_model in MODELS,
-            f"unknown SRL model {self.srl_model!r}; known: {', '.join(MODELS)}",
-        )
-
-
-def encoder_spec(config: RLConfig, encoder_run: str | Path | None) -> EncoderSpec:
-    """The spec of ``config``'s variant: the SRL run's model (interleaved) or a conv (pure).
-
-    ``interleaved`` needs the run (its model, network, β, α define L_SRL); ``pure`` needs
-    the run only when ``config.encoder_network`` is ``auto``. The level is checked by
-    the caller (:func:`graspsrl.rl.train.describe_encoder`).
-    """
-    if config.variant not in PIXEL_VARIANTS:
-        raise ConfigError(f"variant {config.variant!r} trains no encoder")
-    if config.variant == "interleaved":
-        if encoder_run is None:
-            raise ConfigError(
-                "variant 'interleaved' needs --encoder RUN: its SRL model defines L_SRL"
-            )
-        from graspsrl.srl.checkpoint import read_run_info
-
-        info = read_run_info(encoder_run)
-        srl = info.config
-        return EncoderSpec(
-            srl.network, info.in_channels, srl.model, srl.beta, srl.alpha, srl.coord_conv
-        )
-    network = config.encoder_network
-    if network == "auto":
-        if encoder_run is None:
-            raise ConfigError(
-                "variant 'pure' needs --encoder RUN (for its network preset) or "
-                "encoder_network tiny|cpu|paper"
-            )
-        from graspsrl.srl.checkpoint import read_run_info
-
-        srl = read_run_info(encoder_run).config
-        return EncoderSpec(srl.network, LEVEL_CHANNELS[config.level], coord_conv=srl.coord_conv)
-    return EncoderSpec(network, LEVEL_CHANNELS[config.level])
 
 
 def make_shared_encoder(spec: EncoderSpec) -> nn.Module:
@@ -280,7 +214,7 @@ class PixelLearner:
     def sgd_step(self, batch: ImageBatch, bc_mask: torch.Tensor | None = None) -> dict[str, float]:
         """One update of critic, actor, conv (+ SRL heads) and targets on ``batch``.
 
-        ``bc_mask``: as in :meth:`graspsrl.rl.learning.ActorCriticLearner.sgd_step`.
+        ``bc_mask``: as in :meth:`graspsrl.rl.agent.learning.ActorCriticLearner.sgd_step`.
         """
         cfg = self.config
         b = ImageBatch(*(t.to(self.device, non_blocking=True) for t in batch))
@@ -372,11 +306,11 @@ class PixelLearner:
 
     def save(self, directory: str | Path) -> Path:
         """Write ``learner.safetensors`` + ``learner.json`` under ``directory`` (atomically)."""
-        return write_checkpoint(directory, *self.state_dict())
+        return write_learner_checkpoint(directory, *self.state_dict())
 
     def restore(self, directory: str | Path) -> None:
         """Load a checkpoint written by :meth:`save` into this learner."""
-        self.load_state_dict(*read_checkpoint(Path(directory)))
+        self.load_state_dict(*read_learner_checkpoint(Path(directory)))
 
     def init_from(self, encoder_run: str | Path) -> None:
         """Start the SRL model (conv and heads) and φ' from SRL run ``encoder_run``'s weights."""
@@ -421,7 +355,7 @@ def load_pixel_learner(
 ) -> PixelLearner:
     """Rebuild the pixel learner saved in ``directory`` (config and spec from its JSON)."""
     path = Path(directory)
-    tensors, meta = read_checkpoint(path)
+    tensors, meta = read_learner_checkpoint(path)
     if meta.get("format") != PIXEL_FORMAT:
         raise ArtifactError(f"{path} is not a pixel-learner checkpoint (variant frozen?)")
     try:

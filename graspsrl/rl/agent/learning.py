@@ -10,11 +10,11 @@ Both learners share the update's skeleton (:meth:`ActorCriticLearner.sgd_step`):
 and differ in the critic: DDPG's is a scalar fitted by MSE to
 ``r + γ d Q_ω'(s', π_θ'(s'))`` (Eq. 3); D4PG's is a 51-atom categorical distribution fitted by
 cross-entropy (KL up to a constant) to the projection of ``r + γ d Z_ω'(s', π_θ'(s'))``
-onto its atoms (Eq. 5, :func:`~graspsrl.rl.distributional.project_distribution`). As in the
+onto its atoms (Eq. 5, :func:`~graspsrl.rl.agent.distributional.project_distribution`). As in the
 paper, our D4PG is DDPG plus the distributional critic: no N-step returns, no prioritised
 replay. ``d`` is the replay's environment discount (0 on the terminal step).
 
-BatchNorm modes are documented in :mod:`graspsrl.rl.networks`. Initialisation is seeded
+BatchNorm modes are documented in :mod:`graspsrl.rl.agent.networks`. Initialisation is seeded
 by ``config.seed`` under a forked torch RNG, so building a learner leaves the global RNG
 untouched. Checkpoints are one safetensors file (all four networks and both Adam states)
 plus one JSON file (algorithm, step, dims, config, Adam hyper-parameters, versions).
@@ -42,9 +42,8 @@ from graspsrl.core.checkpoint import (
 )
 from graspsrl.core.files import write_json_atomic
 from graspsrl.errors import ArtifactError, ConfigError
-from graspsrl.rl.config import RLConfig
-from graspsrl.rl.distributional import project_distribution
-from graspsrl.rl.networks import (
+from graspsrl.rl.agent.distributional import project_distribution
+from graspsrl.rl.agent.networks import (
     ACTION_DIM,
     LATENT_DIM,
     STATE_DIM,
@@ -52,14 +51,15 @@ from graspsrl.rl.networks import (
     Critic,
     DistributionalCritic,
 )
-from graspsrl.rl.replay import Batch
+from graspsrl.rl.agent.replay import Batch
+from graspsrl.rl.config import RLConfig
 from graspsrl.versions import package_versions
 
 WEIGHTS_FILE = "learner.safetensors"
 META_FILE = "learner.json"
 LEARNER_FORMAT = "graspsrl.learner/1"
 PIXEL_FORMAT = "graspsrl.pixel_learner/1"
-"""Format of the checkpoints of :mod:`graspsrl.rl.pixel_variants` (written with the same files)."""
+"""Format of the checkpoints of :mod:`graspsrl.rl.agent.pixel` (written with the same files)."""
 _NETWORKS = ("actor", "critic", "target_actor", "target_critic")
 _OPTIMIZERS = ("actor_opt", "critic_opt")
 
@@ -159,7 +159,7 @@ class ActorCriticLearner:
         metrics = {"critic_loss": critic_loss, "actor_loss": actor_loss, **metrics}
         return {k: float(v) for k, v in metrics.items()}
 
-    # The three parts of an update, also driven by the pixel learners (graspsrl.rl.pixel_variants),
+    # The three parts of an update, also driven by the pixel learners (graspsrl.rl.agent.pixel),
     # which compute ``batch.latent`` with a trained encoder and add an auxiliary loss.
 
     def critic_step(
@@ -310,11 +310,11 @@ class ActorCriticLearner:
 
     def save(self, directory: str | Path) -> Path:
         """Write ``learner.safetensors`` + ``learner.json`` under ``directory`` (atomically)."""
-        return write_checkpoint(directory, *self.state_dict())
+        return write_learner_checkpoint(directory, *self.state_dict())
 
     def restore(self, directory: str | Path) -> None:
         """Load a checkpoint written by :meth:`save` into this learner."""
-        tensors, meta = read_checkpoint(Path(directory))
+        tensors, meta = read_learner_checkpoint(Path(directory))
         self.load_state_dict(tensors, meta)
 
 
@@ -331,7 +331,7 @@ class Learner(Protocol):
     def save(self, directory: str | Path) -> Path: ...
 
 
-def write_checkpoint(
+def write_learner_checkpoint(
     directory: str | Path, tensors: dict[str, torch.Tensor], meta: dict[str, Any]
 ) -> Path:
     """``learner.safetensors`` (``tensors``) + ``learner.json`` (``meta``), each atomically."""
@@ -361,8 +361,8 @@ def _optimizer_entry(
     return {"param_groups": saved["param_groups"], "scalars": saved["extra"]}, legacy
 
 
-def read_checkpoint(directory: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
-    """``(tensors, meta)`` of a checkpoint written by :func:`write_checkpoint`."""
+def read_learner_checkpoint(directory: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """``(tensors, meta)`` of a checkpoint written by :func:`write_learner_checkpoint`."""
     weights, meta_path = directory / WEIGHTS_FILE, directory / META_FILE
     for p in (weights, meta_path):
         if not p.is_file():
@@ -467,11 +467,11 @@ def load_learner(
 ) -> ActorCriticLearner:
     """Rebuild the learner saved in ``directory`` (its config and dims come from the JSON)."""
     path = Path(directory)
-    tensors, meta = read_checkpoint(path)
+    tensors, meta = read_learner_checkpoint(path)
     if meta.get("format") == PIXEL_FORMAT:
         raise ArtifactError(
             f"{path} holds a {meta.get('variant')!r} learner with its own encoder; "
-            "load it with graspsrl.rl.pixel_variants.load_pixel_learner"
+            "load it with graspsrl.rl.load_pixel_learner"
         )
     try:
         config = from_dict(RLConfig, meta["config"])

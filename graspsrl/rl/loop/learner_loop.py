@@ -1,11 +1,11 @@
 """The learner loop: robot messages in, learner updates, metrics rows, checkpoints.
 
 :class:`LearnerLoop` owns the learner, the replay and the adder. It inserts every training
-episode's transitions (through :class:`~graspsrl.rl.adder.NStepAdder`), answers weight
+episode's transitions (through :class:`~graspsrl.rl.agent.adder.NStepAdder`), answers weight
 requests with the newest actor, and takes learner updates while
 ``updates ≤ updates_per_transition × (transitions − warmup)``; it is finished at
 ``config.steps`` updates. Which process the robots run in is the driver's business
-(:mod:`graspsrl.rl.driver`).
+(:mod:`graspsrl.rl.loop.driver`).
 
 ``metrics.jsonl`` rows::
 
@@ -21,7 +21,7 @@ requests with the newest actor, and takes learner updates while
      "success_rate", "mean_success_rate" (mean of each robot's latest), "time_s"}
     {"event": "robot_timings", "worker", "step", ...seconds per part}  at the end
     {"event": "robot_restarted", "worker", "restarts", "step", "time_s"}  ray backend: a
-     robot lost mid-run came back (:mod:`graspsrl.rl.driver`)
+     robot lost mid-run came back (:mod:`graspsrl.rl.loop.driver`)
 """
 
 from __future__ import annotations
@@ -37,11 +37,12 @@ import numpy as np
 from graspsrl.core.stats import wilson_interval
 from graspsrl.core.tblog import MetricsLog
 from graspsrl.errors import ArtifactError
-from graspsrl.rl.adder import NStepAdder
+from graspsrl.rl.agent.adder import NStepAdder
+from graspsrl.rl.agent.learning import Learner
+from graspsrl.rl.agent.replay import RingReplay
 from graspsrl.rl.config import RLConfig
-from graspsrl.rl.learning import Learner
-from graspsrl.rl.replay import RingReplay
-from graspsrl.rl.run_dir import METRICS_FILE, write_checkpoint
+from graspsrl.rl.loop.run_dir import write_checkpoint
+from graspsrl.rl.run import METRICS_FILE
 
 
 class TrainProgress(NamedTuple):

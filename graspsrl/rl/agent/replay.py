@@ -59,7 +59,7 @@ from safetensors.numpy import load_file, save_file
 
 from graspsrl.core.files import write_json_atomic
 from graspsrl.errors import ArtifactError, ConfigError
-from graspsrl.rl.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
+from graspsrl.rl.agent.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
 
 _FORMAT = "graspsrl.replay/1"
 _IMAGE_FORMAT = "graspsrl.image_replay/1"

@@ -1,6 +1,6 @@
 """``evaluate(run)``: the trained actor (or a scripted baseline) on test objects.
 
-Paired evaluation (the default): episode ``k`` starts from ``reset(seed=episode_seed(seed,
+Paired evaluation (the default): episode ``k`` starts from ``reset(seed=bin_seed(seed,
 k))``, a fresh bin of test objects that depends only on ``(seed, k)``, so every policy —
 the actor, ``scripted`` (σ = 0.05 as collected) and ``scripted-clean`` (σ = 0) — faces
 exactly the same bins and targets, and their difference is not scene luck.
@@ -9,7 +9,7 @@ leaves the bin, refilled when empty or after a collision).
 
 ``bin_trials=K`` (paired) is the paper's evaluation: "20 objects were randomly chosen from
 the test dataset ... Each robot performed 10 grasping trials" (Sec. IV, ``K = 10``). Episode
-``k`` is trial ``k % K`` of bin ``k // K``; the bin starts from ``reset(seed=episode_seed(seed,
+``k`` is trial ``k % K`` of bin ``k // K``; the bin starts from ``reset(seed=bin_seed(seed,
 k // K))`` and then persists through its trials, as in training: a grasped object leaves it,
 objects a failed grasp pushed stay where they were, and a collision refills it. Every policy
 meets the same bins at their first trial, so the bin (not the trial) is the paired unit.
@@ -40,15 +40,18 @@ from graspsrl.collect import (
     WorldConfig,
 )
 from graspsrl.collect.scripted import NOISE_STD
-from graspsrl.config import from_dict, require
+from graspsrl.config import require
 from graspsrl.core.files import recover_swap, swap_dir
 from graspsrl.datasets.recorder import EpisodeRecorder
 from graspsrl.datasets.writer import ShardWriter, create_dataset
-from graspsrl.rl.actors import play_episode
-from graspsrl.rl.encoders import Timings
-from graspsrl.rl.train import CHECKPOINT_DIR, read_run_config
+from graspsrl.rl.agent.acting import Act, Observe, outcomes, play_episode
+from graspsrl.rl.agent.encoders import Timings
+from graspsrl.rl.agent.variants import variant_of
+from graspsrl.rl.run import CHECKPOINT_DIR, read_run
 
-POLICIES = ("actor", "scripted", "scripted-clean")
+BASELINE_POLICIES = ("scripted", "scripted-clean", "random")
+"""The policies :func:`baseline_acting` builds: no learning, the same bins as the actor."""
+POLICIES = ("actor", *BASELINE_POLICIES)
 
 
 def check_bin_trials(
@@ -65,8 +68,8 @@ def check_bin_trials(
     require(paired or bin_trials == 1, f"{bins} > 1 needs paired bins, not --persistent")
 
 
-def episode_seed(seed: int, k: int) -> int:
-    """The reset seed of paired episode ``k`` (the same for every policy evaluated)."""
+def bin_seed(seed: int, k: int) -> int:
+    """The reset seed of paired bin ``k`` (the same for every policy evaluated)."""
     return int(np.random.SeedSequence([int(seed), int(k)]).generate_state(1)[0])
 
 
@@ -146,13 +149,14 @@ def _recording(
     )
 
 
-Act = Callable[[Any, Any, np.ndarray, np.ndarray], np.ndarray]
-Observe = Callable[[Any, Any], tuple[np.ndarray, np.ndarray]]
-
-
-def scripted_acting(policy: str, seed: int) -> tuple[Act, Observe]:
-    """``act, observe`` of ``scripted`` (σ = 0.05), ``scripted-clean`` (σ = 0) or ``random``
-    (uniform actions in the box, seeded); none of them reads a latent."""
+def baseline_acting(policy: str, seed: int) -> tuple[Act, Observe]:
+    """``act, observe`` of a baseline of :data:`BASELINE_POLICIES`: ``scripted`` (σ = 0.05),
+    ``scripted-clean`` (σ = 0) or ``random`` (uniform actions in the box, seeded); none of
+    them reads a latent. The one place ``rl eval`` and ``rollout`` build a baseline."""
+    require(
+        policy in BASELINE_POLICIES,
+        f"unknown policy {policy!r}; known: {', '.join(BASELINE_POLICIES)}",
+    )
     if policy == "random":
         rng = np.random.default_rng(seed + 1)
 
@@ -193,8 +197,6 @@ def play_policy(
     episodes in each seeded bin (see the module doc); ``paired`` is needed for K > 1.
     """
     check_bin_trials(bin_trials, paired)
-    from graspsrl.rl.actors import outcomes
-
     timings = timings if timings is not None else Timings()
     actions: list[np.ndarray] = []
 
@@ -214,7 +216,7 @@ def play_policy(
     try:
         for index in range(episodes):
             if paired and index % bin_trials == 0:
-                obs, info = env.reset(seed=episode_seed(seed, index // bin_trials))
+                obs, info = env.reset(seed=bin_seed(seed, index // bin_trials))
             elif paired:
                 obs, info = env.reset()  # the next trial in the same bin
             else:
@@ -222,7 +224,7 @@ def play_policy(
             counts["respawn"] += int(info["respawned"])
             before = timings.steps
             actions.clear()
-            _, info = play_episode(env, obs, info, acting, observe, timings, record=False)  # type: ignore[arg-type]
+            _, info = play_episode(env, obs, info, acting, observe, timings, record=False)
             if writer is not None:
                 writer.append(env.episode())
             target, any_object = outcomes(info, world.lift_height)
@@ -269,25 +271,23 @@ def evaluate(
     recording as it was. See the module doc for ``paired`` and ``bin_trials`` (the paper's
     protocol is ``bin_trials=10``; ``episodes`` must then be a whole number of bins).
     """
-    from graspsrl.rl.actors import load_acting
-
     require(episodes >= 1, f"episodes must be >= 1, got {episodes}")
     check_bin_trials(bin_trials, paired, episodes)
     require(policy in POLICIES, f"unknown policy {policy!r}; known: {', '.join(POLICIES)}")
-    meta = read_run_config(run)
-    world = dataclasses.replace(from_dict(WorldConfig, meta["world"]), split="test")
+    rl_run = read_run(run)
+    world = dataclasses.replace(rl_run.world, split="test")
     timings = Timings()
     learner_step = 0
     if policy == "actor":
-        actor, observe, learner_step = load_acting(
-            Path(run) / CHECKPOINT_DIR, meta.get("encoder"), meta["rl"]["level"], timings
+        actor, observe, learner_step = variant_of(rl_run).trained(
+            rl_run, Path(run) / CHECKPOINT_DIR, timings
         )
 
         def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
             return actor.act(latent, state, noise=False)
 
     else:
-        act, observe = scripted_acting(policy, seed)  # type: ignore[assignment]
+        act, observe = baseline_acting(policy, seed)
     config = {
         "source": "rl eval",
         "run": str(run),
@@ -303,7 +303,7 @@ def evaluate(
         out = play_policy(
             world,
             act,
-            observe,  # type: ignore[arg-type]
+            observe,
             episodes=episodes,
             seed=seed,
             paired=paired,

@@ -25,9 +25,10 @@ import numpy as np
 import torch
 
 from graspsrl.errors import ArtifactError
-from graspsrl.rl.learning import load_learner
-from graspsrl.rl.replay import Batch, Replay
-from graspsrl.rl.run_dir import CHECKPOINT_DIR, REPLAY_DIR, REPLAY_FILE, read_run_config
+from graspsrl.rl.agent.learning import ActorCriticLearner
+from graspsrl.rl.agent.replay import Batch
+from graspsrl.rl.agent.variants import variant_of
+from graspsrl.rl.run import CHECKPOINT_DIR, STATE_FILE, read_run
 
 
 def _newest(index: np.ndarray, cursor: int, size: int, max_rows: int) -> np.ndarray:
@@ -39,16 +40,14 @@ def _newest(index: np.ndarray, cursor: int, size: int, max_rows: int) -> np.ndar
 @torch.no_grad()
 def critic_diagnostics(run: str | Path, *, max_rows: int = 5000) -> dict[str, Any]:
     """Mean, std and count of the critic's Q per replay group (see the module doc)."""
-    meta = read_run_config(run)
-    if meta["rl"].get("variant", "frozen") != "frozen":
+    spec = read_run(run)
+    if spec.rl.variant != "frozen":
         raise ArtifactError(f"{run}: diagnose reads a latent replay (variant frozen)")
     ckpt = Path(run) / CHECKPOINT_DIR
-    segments = ckpt / REPLAY_DIR  # incremental segments; a single file before them
-    source = segments if segments.is_dir() else ckpt / REPLAY_FILE
-    if not source.exists():
+    if not (ckpt / STATE_FILE).is_file():
         raise ArtifactError(f"{run} has no checkpoint yet")
-    learner = load_learner(ckpt)
-    replay = Replay.load_any(source)
+    learner, replay = variant_of(spec).restore(ckpt, torch.device("cpu"))
+    assert isinstance(learner, ActorCriticLearner)
     data = replay.arrays()
     size = len(replay)
     reward, discount = data["reward"][:size], data["discount"][:size]

@@ -3,7 +3,7 @@
 A collected dataset already holds what the paper's warm-up collects: episodes of the
 scripted policy on train objects. :func:`prefill_episodes` turns each committed episode of
 ``L`` steps into ``L`` transitions, with the observation computed by the run's own frozen
-function (:func:`graspsrl.rl.encoders.encode_frames`): the materialized ``levels/Lk``
+function (:func:`graspsrl.rl.agent.encoders.encode_frames`): the materialized ``levels/Lk``
 through the SRL (or random) encoder, in batches, or the truth vector from ``truth/*``.
 
 Row ``t`` of an episode is ``(z_t, s_t, a_t, r_t, d_t, z_{t+1}, s_{t+1})`` with ``z`` the
@@ -24,6 +24,8 @@ A collision is recognised as an early end without the terminate command
 
 from __future__ import annotations
 
+import dataclasses
+import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -33,7 +35,10 @@ import numpy as np
 from graspsrl.collect import WorldConfig
 from graspsrl.config import from_dict, to_dict
 from graspsrl.errors import ArtifactError, DatasetError
-from graspsrl.rl.encoders import encode_frames, kind, load_frozen
+from graspsrl.rl.agent.adder import NStepAdder
+from graspsrl.rl.agent.encoders import encode_frames, load_frozen, truth_statistics
+from graspsrl.rl.agent.replay import RingReplay
+from graspsrl.rl.run import EncoderDesc, Prefill, RLRun
 
 #: World fields that may differ between the dataset and the run: which objects (the
 #: dataset must be train objects anyway) and which success rule (relabelled here).
@@ -43,7 +48,7 @@ _FREE_FIELDS = ("split", "any_object_success")
 @dataclass(frozen=True)
 class PrefillEpisode:
     transitions: dict[str, np.ndarray]
-    """Fields of :class:`~graspsrl.rl.replay.Batch`, stacked (L, ...), float32."""
+    """Fields of :class:`~graspsrl.rl.agent.replay.Batch`, stacked (L, ...), float32."""
     success: bool
     """Success under the run's rule (target, or any object when relabelled)."""
 
@@ -96,9 +101,42 @@ def any_object_rewards(
     return reward, success
 
 
+def prefill_replay(replay: RingReplay, run: RLRun, dataset: Any) -> RLRun:
+    """Insert ``dataset``'s episodes into ``replay`` (through the adder); returns the run
+    with its :class:`~graspsrl.rl.run.Prefill` record filled in."""
+    cfg = run.rl
+    episodes = successes = 0
+    adder = NStepAdder(replay, n_step=cfg.n_step, gamma=cfg.gamma)
+    t0 = time.perf_counter()
+    rule = bool(cfg.any_object_success)
+    for ep in prefill_episodes(dataset, run.encoder, cfg.level, run.world, any_object=rule):
+        adder.add_episode(ep.transitions, scripted=True)
+        episodes += 1
+        successes += int(ep.success)
+    record = Prefill(
+        url=str(dataset.url),
+        dataset_id=dataset.id,
+        episodes=episodes,
+        transitions=replay.inserted,
+        successes=successes,
+        any_object_relabelled=rule,
+        seconds=round(time.perf_counter() - t0, 3),
+    )
+    return dataclasses.replace(run, prefill=record)
+
+
+def standardized(run: RLRun, dataset: Any) -> RLRun:
+    """A ``truth_standardize`` run with its encoder's statistics from the prefill ``dataset``
+    (computed once, before the run exists; any other run unchanged)."""
+    if not run.rl.truth_standardize or run.encoder.standardize:
+        return run
+    stats = truth_statistics_of(dataset)
+    return dataclasses.replace(run, encoder=dataclasses.replace(run.encoder, standardize=stats))
+
+
 def prefill_episodes(
     dataset: Any,
-    encoder_desc: Mapping[str, Any],
+    encoder_desc: EncoderDesc,
     level: str,
     world: WorldConfig,
     *,
@@ -110,7 +148,7 @@ def prefill_episodes(
     Frames of several episodes are encoded together, ``batch_size`` at a time.
     """
     check_world(dataset.config.get("world", {}), world, dataset.url, dataset.format_version)
-    truth = kind(encoder_desc) == "truth"
+    truth = encoder_desc.kind == "truth"
     if not truth and level not in dataset.levels:
         have = ", ".join(dataset.levels) or "none"
         raise DatasetError(
@@ -155,11 +193,9 @@ def _require_held_id(dataset: Any, why: str) -> None:
 def truth_statistics_of(dataset: Any) -> dict[str, Any]:
     """The ``"standardize"`` entry of a truth run whose prefill is ``dataset``.
 
-    Mean and std (:func:`~graspsrl.rl.encoders.truth_statistics`) of the truth state over
+    Mean and std (:func:`~graspsrl.rl.agent.encoders.truth_statistics`) of the truth state over
     every stored frame of every committed episode, with the dataset's id and frame count.
     """
-    from graspsrl.rl.encoders import truth_statistics
-
     _require_held_id(dataset, "the truth state needs it")
     names = ["state", "truth/gripper_pose", "truth/target_pose", "truth/held_id"]
     parts = [
@@ -172,14 +208,14 @@ def truth_statistics_of(dataset: Any) -> dict[str, Any]:
     return {**truth_statistics(states), "dataset_id": dataset.id, "frames": int(len(states))}
 
 
-def cached_latents(dataset: Any, encoder_desc: Mapping[str, Any], level: str) -> Any:
+def cached_latents(dataset: Any, encoder_desc: EncoderDesc, level: str) -> Any:
     """The ``srl encode`` latents of an SRL encoder's run over ``dataset``, or None."""
-    if kind(encoder_desc) != "srl" or encoder_desc.get("run") is None:
+    if encoder_desc.kind != "srl" or encoder_desc.run is None:
         return None
     from graspsrl.srl.encode import find_latents
 
     try:
-        return find_latents(dataset, encoder_desc["run"], level)
+        return find_latents(dataset, encoder_desc.run, level)
     except (OSError, ArtifactError):
         return None
 
@@ -187,7 +223,7 @@ def cached_latents(dataset: Any, encoder_desc: Mapping[str, Any], level: str) ->
 def _flush(
     pending: list[tuple[Any, dict[str, np.ndarray]]],
     encoder: Any,
-    desc: Mapping[str, Any],
+    desc: EncoderDesc,
     level: str,
     world: WorldConfig,
     any_object: bool,
