@@ -1,6 +1,7 @@
 """One way to run workers: a backend starts ``target(index, payload, outbox, inbox)`` per worker.
 
-Collection workers and RL robots are both written as such a function (DESIGN invariant 4).
+Collection workers and RL robots are both written as such a function (the layering rules
+are in ``docs/architecture.md``).
 A worker reports through ``outbox.put(dict)``; it must finish with
 ``{"event": "done"}``, and any exception it raises is sent as ``{"event": "error"}``.
 ``inbox`` carries messages from the driver (e.g. fresh policy weights, "stop").
@@ -8,7 +9,9 @@ A worker reports through ``outbox.put(dict)``; it must finish with
 Backends:
 - ``"process"`` (default): one ``multiprocessing`` *spawn* process per worker; a worker that
   dies (SIGKILL, OOM) is detected and reported as :class:`WorkerError` naming it.
-- ``"inline"``: workers run one after another in the calling process (debugging, tests).
+- ``"inline"``: workers run in the calling process, in turns (:class:`InlineWorker`): a
+  worker runs until it reads an empty inbox, then the next one; deterministic, for tests,
+  debugging and repeatable RL runs.
 - ``"ray"``: one Ray actor per worker (:mod:`graspsrl.core.ray_backend`), on a local Ray
   or a cluster (``address``), each asking ``cpus_per_worker`` CPUs; the queues live in a
   mailbox actor and driver messages travel through Ray's object store. A lost actor
@@ -22,116 +25,26 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import queue as queue_mod
 import sys
-import traceback
-from collections.abc import Callable, Iterator, Sequence
-from typing import Any, Protocol
+from collections.abc import Iterator, Sequence
+from typing import Any
 
+from graspsrl.core.workers import (
+    InlineWorker,
+    WorkerError,
+    WorkerTarget,
+    drain,
+    guarded,
+    normal_scheduling,
+    poll,
+)
 from graspsrl.errors import GraspSRLError
+
+__all__ = ["BACKENDS", "Pool", "WorkerError", "WorkerTarget", "normal_scheduling"]
 
 _QUIET_TRACKER = "ignore:resource_tracker:UserWarning"
 
 BACKENDS = ("process", "inline", "ray")
-
-
-class WorkerError(GraspSRLError):
-    """A worker died or raised; committed work is kept."""
-
-    exit_code = 1
-
-
-class Outbox(Protocol):
-    def put(self, item: Any) -> None: ...
-
-
-WorkerTarget = Callable[[int, Any, Any, Any], None]
-
-
-def _exit_with_parent(parent: int) -> None:
-    """In a worker process: exit as soon as the driver is gone (killed or crashed)."""
-    import threading
-    import time
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="graspsrl-parent-watch", daemon=True).start()
-
-
-def normal_scheduling() -> None:
-    """Put the calling thread back on the normal scheduler (SCHED_OTHER).
-
-    libsvtav1 (lerobot's AV1 encoder), run as root, switches the thread that encodes to
-    SCHED_FIFO 99; every process spawned after that inherits it, and real-time robots then
-    starve their own driver on a 2-core machine. Workers and the video exporter call this.
-    """
-    import os
-
-    if hasattr(os, "sched_setscheduler"):
-        try:
-            if os.sched_getscheduler(0) != os.SCHED_OTHER:
-                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-        except OSError:
-            pass
-
-
-def _guarded(
-    target: WorkerTarget,
-    index: int,
-    payload: Any,
-    outbox: Any,
-    inbox: Any,
-    parent: int | None = None,
-) -> None:
-    normal_scheduling()  # never inherit a real-time policy from the driver
-    if parent is not None:
-        _exit_with_parent(parent)
-    try:
-        target(index, payload, outbox, inbox)
-    except GraspSRLError as exc:
-        outbox.put({"event": "error", "worker": index, "message": str(exc)})
-    except BaseException as exc:  # noqa: BLE001 - report everything to the driver
-        last = traceback.format_exception_only(type(exc), exc)[-1].strip()
-        outbox.put({"event": "error", "worker": index, "message": last})
-    else:
-        outbox.put({"event": "done", "worker": index})
-
-
-Handler = Callable[[dict[str, Any], set[int]], Iterator[dict[str, Any]]]
-
-
-def poll(outbox: Any, timeout: float) -> Any:
-    """The next message of ``outbox`` within ``timeout`` seconds, or None."""
-    try:
-        return outbox.get(timeout=timeout)
-    except queue_mod.Empty:
-        return None
-
-
-def drain(outbox: Any, handle: Handler, running: set[int]) -> Iterator[dict[str, Any]]:
-    """``handle`` every message already in ``outbox`` (what a dead worker sent last)."""
-    while True:
-        try:
-            msg = outbox.get_nowait()
-        except queue_mod.Empty:
-            return
-        yield from handle(msg, running)
-
-
-class _ListQueue:
-    def __init__(self) -> None:
-        self.items: list[Any] = []
-
-    def put(self, item: Any) -> None:
-        self.items.append(item)
-
-    def get_nowait(self) -> Any:
-        if not self.items:
-            raise queue_mod.Empty
-        return self.items.pop(0)
 
 
 class Pool:
@@ -168,6 +81,7 @@ class Pool:
         self._procs: list[Any] = []
         self._inboxes: list[Any] = []
         self._outbox: Any = None
+        self._inline: list[InlineWorker] = []
 
     def __enter__(self) -> Pool:
         n = len(self.payloads)
@@ -183,7 +97,7 @@ class Pool:
             self._inboxes = [ctx.Queue() for _ in range(n)]
             for i, payload in enumerate(self.payloads):
                 proc = ctx.Process(
-                    target=_guarded,
+                    target=guarded,
                     args=(self.target, i, payload, self._outbox, self._inboxes[i], os.getpid()),
                     name=f"graspsrl-worker-{i}",
                     daemon=True,
@@ -195,11 +109,14 @@ class Pool:
 
             self._ray = RayWorkers(self.target, self.payloads, **self.ray_options)
         else:
-            self._outbox = _ListQueue()
-            self._inboxes = [_ListQueue() for _ in range(n)]
+            self._inline = [InlineWorker(self.target, i, p) for i, p in enumerate(self.payloads)]
+            self._inboxes = [w.inbox for w in self._inline]
         return self
 
     def __exit__(self, *exc: object) -> None:
+        for worker in self._inline:
+            worker.abandon()  # an inline worker still waiting for a turn unwinds
+        self._inline = []
         if self._ray is not None:
             self._ray.close()
             self._ray = None
@@ -267,12 +184,13 @@ class Pool:
         yield msg
 
     def _inline_messages(self) -> Iterator[dict[str, Any]]:
-        running = set(range(len(self.payloads)))
-        for i, payload in enumerate(self.payloads):
-            _guarded(self.target, i, payload, self._outbox, self._inboxes[i])
-            while True:
-                try:
-                    msg = self._outbox.get_nowait()
-                except queue_mod.Empty:
-                    break
-                yield from self._handle(msg, running)
+        """The inline workers' messages, one turn of each worker after another."""
+        running = set(range(len(self._inline)))
+        while running:
+            for i, worker in enumerate(self._inline):
+                if i not in running:
+                    continue
+                for msg in worker.turn():
+                    yield from self._handle(msg, running)
+                if worker.done:
+                    running.discard(i)

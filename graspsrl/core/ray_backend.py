@@ -1,7 +1,7 @@
 """The ``"ray"`` backend of :class:`~graspsrl.core.pool.Pool`: workers as Ray actors.
 
 Only the transport changes: each worker is an actor whose ``run`` method calls the same
-``_guarded(target, index, payload, outbox, inbox)`` as the process backend, so a target is
+``guarded(target, index, payload, outbox, inbox)`` as the process backend, so a target is
 written once. Ray is imported only when this backend is chosen (``pip install
 'graspsrl[ray]'``).
 
@@ -43,7 +43,7 @@ import uuid
 from collections.abc import Iterator, Sequence
 from typing import Any
 
-from graspsrl.core.pool import Handler, WorkerError, WorkerTarget, _guarded, drain, poll
+from graspsrl.core.workers import Handler, WorkerError, WorkerTarget, drain, guarded, poll
 from graspsrl.errors import GraspSRLError
 
 STARTED = "_started"
@@ -169,7 +169,7 @@ class _Worker:
         outbox.put({"event": STARTED, "worker": index})  # again on every restart
 
     def run(self, target: WorkerTarget, index: int, payload: Any, outbox: Any, inbox: Any) -> int:
-        _guarded(target, index, payload, outbox, inbox)
+        guarded(target, index, payload, outbox, inbox)
         return index
 
 

@@ -249,7 +249,8 @@ def read_run(run_dir: str | Path) -> RLRun:
 
 def write_run(run_dir: str | Path, run: RLRun) -> None:
     """Write ``RUN/config.json`` (atomically): the one writer of a run's config."""
-    write_json_atomic(Path(run_dir) / CONFIG_FILE, run.to_json())
+    meta = run.to_json()
+    write_json_atomic(Path(run_dir) / CONFIG_FILE, meta)
 
 
 def new_run(

@@ -24,7 +24,7 @@ from graspsrl.rl.agent.encoders import (
     truth_state,
 )
 from graspsrl.rl.config import learner_threads, success_rule
-from graspsrl.rl.loop.prefill import any_object_rewards, check_world, prefill_episodes
+from graspsrl.rl.agent.prefill import any_object_rewards, check_world, prefill_episodes
 from graspsrl.rl.run import CHECKPOINT_DIR, CONFIG_FILE, REPLAY_DIR, STATE_FILE
 from graspsrl.rl.use.evaluate import bin_seed, evaluate, recording_dir
 
@@ -107,7 +107,7 @@ def test_random_coord_conv_encoder_reloads_and_is_refused_elsewhere(tmp_path: Pa
     from graspsrl.rl.loop.run_dir import open_run
 
     run = new_run(small_config(), "random", world=WORLD, network="tiny", coord_conv=True)
-    desc = open_run(run, tmp_path / "r", resume=False)[0].encoder  # draws and saves it
+    desc = open_run(run, tmp_path / "r", resume=False).run.encoder  # draws and saves it
     assert desc.coord_conv is True and Path(str(desc.weights)).is_file()
     loaded = load_frozen(desc)
     assert loaded is not None
@@ -172,7 +172,7 @@ def test_prefill_counts_alignment_reward_and_done(truth_prefill_run: Path, tiny_
     assert record["transitions"] == total
     assert record["successes"] == sum(e.success for e in ds.episodes)
     # The prefill is in the first checkpoint, row for row (robots append after it).
-    episodes = list(prefill_episodes(ds, meta["encoder"], "L3", WORLD, any_object=False))
+    episodes = list(prefill_episodes(ds, read_run(truth_prefill_run).encoder, "L3", WORLD, any_object=False))
     arrays = Replay.load_any(truth_prefill_run / CHECKPOINT_DIR / REPLAY_DIR).arrays()
     lo = 0
     for ep, pe in zip(ds.episodes, episodes, strict=True):
@@ -381,7 +381,7 @@ def test_prefill_refuses_another_world_and_missing_level(tiny_dataset: str) -> N
     other = dataclasses.replace(WORLD, num_objects=WORLD.num_objects - 1)
     with pytest.raises(DatasetError, match="num_objects"):
         check_world(ds.config["world"], other, ds.url)
-    desc = {"kind": "srl", "run": "x"}
+    desc = EncoderDesc(kind="srl", run="x")
     with pytest.raises(DatasetError, match="no level L9|has no level"):
         next(prefill_episodes(ds, desc, "L9", WORLD, any_object=False))
 
@@ -429,7 +429,7 @@ def test_prefill_encodes_levels_like_the_robot(tiny_dataset: str, encoder_run: P
     from graspsrl.srl import load_encoder
 
     ds = open_dataset(tiny_dataset)
-    desc = {"kind": "srl", "run": str(encoder_run)}
+    desc = EncoderDesc(kind="srl", run=str(encoder_run))
     ep = next(prefill_episodes(ds, desc, "L3", WORLD, any_object=False))
     first = ds.episodes[0]
     images = ds.episode_arrays(first.index, ["levels/L3"])["levels/L3"]
@@ -477,7 +477,7 @@ def test_l0_relabel_by_hand() -> None:
 def test_l0_prefill_relabels_and_target_successes_stay_successes(tiny_dataset: str) -> None:
     ds = open_dataset(tiny_dataset)
     assert "truth/held_id" in ds.frame_arrays
-    truth = {"kind": "truth"}
+    truth = EncoderDesc(kind="truth", latent_dim=TRUTH_DIM)
     target = list(prefill_episodes(ds, truth, "L0", WORLD, any_object=False))
     anyobj = list(prefill_episodes(ds, truth, "L0", WORLD, any_object=True))
     for t, a in zip(target, anyobj, strict=True):

@@ -19,7 +19,7 @@ from graspsrl.srl.encode import encode, find_latents, run_id
 def test_encode_writes_latents_and_prefill_uses_them(
     srl_run, tiny_dataset: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import graspsrl.rl.loop.prefill as prefill
+    import graspsrl.rl.agent.prefill as prefill
 
     run = srl_run("ae").run_dir
     data = tmp_path / "data"

@@ -26,6 +26,7 @@ transitions agree.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -39,7 +40,7 @@ from torch import nn
 from graspsrl.config import check_preset
 from graspsrl.datasets import LEVEL_CHANNELS, disentangle
 from graspsrl.errors import ArtifactError, ConfigError
-from graspsrl.rl.run import LATENT_DIM, TRUTH_DIM, EncoderDesc
+from graspsrl.rl.run import LATENT_DIM, RANDOM_ENCODER_FILE, TRUTH_DIM, EncoderDesc
 
 __all__ = ["TRUTH_DIM", "Observer", "Timings", "TruthObserver", "make_observer", "truth_state"]
 
@@ -125,6 +126,20 @@ def random_encoder(network: str, level: str, seed: int, coord_conv: bool = False
         torch.manual_seed(seed)
         encoder = make_encoder(network, channels, coord_conv=coord_conv)
     return LatentEncoder(encoder, channels)
+
+
+def save_random_encoder(desc: EncoderDesc, run_dir: Path) -> EncoderDesc:
+    """Draw a new ``random`` run's encoder and keep its weights in the run
+    (``RUN/random_encoder.safetensors``); returns the description naming them. Any other
+    kind is returned as it is."""
+    if desc.kind != "random":
+        return desc
+    from safetensors.torch import save_file
+
+    encoder = random_encoder(str(desc.network), desc.level, int(desc.seed or 0), desc.coord_conv)
+    path = run_dir / RANDOM_ENCODER_FILE
+    save_file({k: v.contiguous() for k, v in encoder.state_dict().items()}, str(path))
+    return dataclasses.replace(desc, weights=str(path.resolve()))
 
 
 def load_frozen(desc: EncoderDesc) -> nn.Module | None:

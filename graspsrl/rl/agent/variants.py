@@ -8,7 +8,8 @@ asked for              ``frozen``                       ``interleaved``, ``pure`
 =====================  ===============================  ====================================
 ``obs_key``            ``latent`` (float32 (L,))        ``obs`` (uint8 level (C, 128, 128))
 :meth:`~Variant.build`    D4PG/DDPG learner, latent        :class:`~.pixel.PixelLearner`, image
-                       :class:`~.replay.Replay`         :class:`~.replay.ImageReplay`
+                       :class:`~.replay.Replay`,        :class:`~.replay.ImageReplay`
+                       prefilled from a dataset
 :meth:`~Variant.restore`  the same, from ``checkpoint/``   the same, from ``checkpoint/``
 :meth:`~Variant.acting`   :class:`~.acting.ActorPolicy` +  :class:`~.pixel.PixelPolicy` + the
                        the encoder's observer           level image passed through
@@ -22,7 +23,7 @@ process rebuilds the run and asks :meth:`~Variant.acting`.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch
 
@@ -36,6 +37,7 @@ from graspsrl.rl.agent.pixel import (
     load_pixel_learner,
     make_pixel_learner,
 )
+from graspsrl.rl.agent.prefill import prefill_replay
 from graspsrl.rl.agent.replay import ImageReplay, Replay, RingReplay
 from graspsrl.rl.run import REPLAY_DIR, REPLAY_FILE, EncoderSpec, RLRun
 
@@ -48,8 +50,11 @@ class Variant:
     """The observation field of its transitions: ``latent`` or ``obs``."""
     replay_class: ClassVar[type[RingReplay]]
 
-    def build(self, run: RLRun, device: torch.device) -> tuple[Learner, RingReplay]:
-        """A fresh learner and an empty replay."""
+    def build(
+        self, run: RLRun, device: torch.device, dataset: Any = None
+    ) -> tuple[RLRun, Learner, RingReplay]:
+        """A fresh learner and a replay, filled from ``dataset`` (the run's ``prefill``; a
+        latent replay only) or empty; the run comes back with what the prefill recorded."""
         raise NotImplementedError
 
     def load_learner(self, checkpoint: Path, device: torch.device) -> Learner:
@@ -82,11 +87,15 @@ class Frozen(Variant):
     obs_key = "latent"
     replay_class = Replay
 
-    def build(self, run: RLRun, device: torch.device) -> tuple[Learner, RingReplay]:
+    def build(
+        self, run: RLRun, device: torch.device, dataset: Any = None
+    ) -> tuple[RLRun, Learner, RingReplay]:
         cfg, dim = run.rl, run.encoder.latent_dim
         learner = make_learner(cfg, device=device, latent_dim=dim)
         replay = Replay(cfg.replay_capacity, warmup=cfg.warmup, seed=cfg.seed, latent_dim=dim)
-        return learner, replay
+        if dataset is not None:
+            run = prefill_replay(replay, run, dataset)
+        return run, learner, replay
 
     def load_learner(self, checkpoint: Path, device: torch.device) -> Learner:
         return load_learner(checkpoint, device=device)
@@ -124,13 +133,17 @@ class Pixel(Variant):
             raise ConfigError(f"a {run.rl.variant!r} run needs the spec of its conv")
         return run.network
 
-    def build(self, run: RLRun, device: torch.device) -> tuple[Learner, RingReplay]:
+    def build(
+        self, run: RLRun, device: torch.device, dataset: Any = None
+    ) -> tuple[RLRun, Learner, RingReplay]:
+        if dataset is not None:
+            raise ConfigError("--prefill fills a latent replay: use it with --variant frozen")
         cfg, spec = run.rl, self._spec(run)
         learner = make_pixel_learner(cfg, spec, encoder_run=run.encoder.run, device=device)
         replay = ImageReplay(
             cfg.image_replay_capacity, channels=spec.channels, warmup=cfg.warmup, seed=cfg.seed
         )
-        return learner, replay
+        return run, learner, replay
 
     def load_learner(self, checkpoint: Path, device: torch.device) -> Learner:
         return load_pixel_learner(checkpoint, device=device)

@@ -7,6 +7,12 @@ requests with the newest actor, and takes learner updates while
 ``config.steps`` updates. Which process the robots run in is the driver's business
 (:mod:`graspsrl.rl.loop.driver`).
 
+:meth:`LearnerLoop.serve` runs the robots on a :class:`~graspsrl.core.pool.Pool` and plays
+their messages against learner updates: on the ``process`` and ``ray`` backends a reader
+thread moves the pool's messages onto a local queue so updates go on between messages; on
+the ``inline`` backend the robots take turns with the learner (one robot's episode, then the
+updates it allows), so a run is repeatable.
+
 ``metrics.jsonl`` rows::
 
     {"event": "learner", "step", "time_s", "transitions", "online_transitions",
@@ -27,20 +33,24 @@ requests with the newest actor, and takes learner updates while
 from __future__ import annotations
 
 import json
+import queue as queue_mod
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+import torch
 
+from graspsrl.core.pool import Pool, WorkerError, WorkerTarget
 from graspsrl.core.stats import wilson_interval
 from graspsrl.core.tblog import MetricsLog
 from graspsrl.errors import ArtifactError
 from graspsrl.rl.agent.adder import NStepAdder
 from graspsrl.rl.agent.learning import Learner
 from graspsrl.rl.agent.replay import RingReplay
-from graspsrl.rl.config import RLConfig
+from graspsrl.rl.config import RLConfig, learner_threads
 from graspsrl.rl.loop.run_dir import write_checkpoint
 from graspsrl.rl.run import METRICS_FILE
 
@@ -56,6 +66,19 @@ class TrainProgress(NamedTuple):
     """Mean over robots of their latest evaluation success rate (None before any)."""
     row: dict[str, Any] | None
     """The metrics row just written, if any."""
+
+
+class RLTrainResult(NamedTuple):
+    """What a run's training returns (:func:`graspsrl.rl.train`)."""
+
+    run_dir: Path
+    steps: int
+    transitions: int
+    episodes: int
+    mean_success_rate: float | None
+    elapsed_s: float
+    robot_timings: list[dict[str, float]]
+    """Per robot: seconds in env (physics + render), disentangle, encode, act, and steps."""
 
 
 class LearnerLoop:
@@ -79,17 +102,26 @@ class LearnerLoop:
         self.run_dir = run_dir
         self.learner = learner
         self.replay = replay
-        self.adder = NStepAdder(replay, n_step=config.n_step, gamma=config.gamma)
         self.state = state
         self.callback = callback
-        self.metrics = (run_dir / METRICS_FILE).open("a")
-        self.tb = MetricsLog(run_dir, config.log)
         self.start = time.perf_counter() - float(state["elapsed_s"])
         self._window = {"episodes": 0, "successes": 0, "scripted": 0}
+        prefill = state.get("prefill")
+        if prefill and learner.steps == 0:  # prefilled episodes: scripted experience in the mix
+            episodes = int(prefill["episodes"])
+            self._window = {"episodes": episodes, "successes": int(prefill["successes"])}
+            self._window["scripted"] = episodes
         self.timings: dict[int, dict[str, float]] = {}
         self.split = dict.fromkeys(("update", "handle", "wait", "checkpoint"), 0.0)
         """Seconds of the driver's time per part since the last learner row."""
-        self._mark = (time.perf_counter(), self.learner.steps, self.online_transitions)
+        self._mark = (
+            time.perf_counter(),
+            learner.steps,
+            replay.inserted - self.prefill_transitions,
+        )
+        self.adder = NStepAdder(replay, n_step=config.n_step, gamma=config.gamma)
+        self.metrics = (run_dir / METRICS_FILE).open("a")
+        self.tb = MetricsLog(run_dir, config.log)
 
     @property
     def prefill_transitions(self) -> int:
@@ -244,5 +276,157 @@ class LearnerLoop:
         write_checkpoint(self.run_dir, self.learner, self.replay, self.state)
 
     def close(self) -> None:
+        """Close ``metrics.jsonl`` and the TensorBoard mirror."""
         self.metrics.close()
         self.tb.close()
+
+    def __enter__(self) -> LearnerLoop:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- serving the robots --------------------------------------------------------------
+
+    def serve(
+        self,
+        target: WorkerTarget,
+        payloads: Sequence[dict[str, Any]],
+        pool_options: dict[str, Any],
+    ) -> RLTrainResult:
+        """Run the robots (``target`` with one payload each, on a :class:`Pool` of
+        ``pool_options``) until ``config.steps`` updates and return the result."""
+        if self.finished:
+            return self.result()
+        threads_before = torch.get_num_threads()
+        inline = pool_options.get("backend") == "inline"
+        torch.set_num_threads(learner_threads(self.config, robots=0 if inline else None))
+        self.state["learner_threads"] = torch.get_num_threads()
+        try:
+            with Pool(target, payloads, **pool_options) as pool:
+                return self._play(pool, inline=inline)
+        finally:
+            torch.set_num_threads(threads_before)
+
+    def result(self) -> RLTrainResult:
+        """What the run has done so far."""
+        return RLTrainResult(
+            run_dir=self.run_dir,
+            steps=self.learner.steps,
+            transitions=self.replay.inserted,
+            episodes=self.state["episodes"],
+            mean_success_rate=self.mean_success_rate(),
+            elapsed_s=self.elapsed(),
+            robot_timings=[self.timings[i] for i in sorted(self.timings)],
+        )
+
+    def _robot_timings(self) -> None:
+        """One ``robot_timings`` row per robot: where its time went."""
+        for worker in sorted(self.timings):
+            row = {"event": "robot_timings", "worker": worker, "step": self.learner.steps}
+            self.write({**row, **self.timings[worker]})
+
+    def _dispatch(self, pool: Pool, message: dict[str, Any]) -> None:
+        if message["event"] == "_all_done":
+            raise WorkerError("every robot stopped before the learner finished")
+        if message["event"] == "worker_restarted":  # Ray brought a lost robot back
+            self._restarted(message)
+            return
+        for worker, reply in self.handle(message):
+            pool.send(worker, reply)
+
+    def _play(self, pool: Pool, *, inline: bool) -> RLTrainResult:
+        """Checkpoint (a prefilled replay is then never encoded again), serve the pool's
+        robots to the end, checkpoint (also when interrupted) and return the result."""
+        self.checkpoint()
+        try:
+            if inline:
+                self._take_turns(pool)
+            else:
+                self._alternate(pool)
+            self._robot_timings()
+        finally:
+            self.checkpoint()
+        return self.result()
+
+    def _take_turns(self, pool: Pool) -> None:
+        """Inline: each robot's turn (its episode's messages), then the updates it allows."""
+        for message in pool.messages():
+            self._dispatch(pool, message)
+            while self.can_update():
+                self.update()
+            if self.finished:
+                break
+        else:
+            raise WorkerError("every robot stopped before the learner finished")
+        pool.broadcast({"event": "stop"})
+        for message in pool.messages():  # each robot sends its timings and ends
+            self.handle(message)
+
+    def _alternate(self, pool: Pool) -> None:
+        """Processes or Ray actors: messages as they come, updates in between."""
+        reader = _Reader(pool)
+        try:
+            while not self.finished:
+                handled = False
+                while (message := reader.get()) is not None:
+                    self._dispatch(pool, message)
+                    handled = True
+                if self.can_update():
+                    self.update()
+                elif not handled and (message := reader.get(timeout=0.5)) is not None:
+                    self._dispatch(pool, message)
+        finally:
+            pool.broadcast({"event": "stop"})
+        deadline = time.monotonic() + 120.0  # robots finish their episode, then stop
+        while reader.thread.is_alive() and time.monotonic() < deadline:
+            message = reader.get(timeout=0.5)
+            if message is not None and message["event"] == "timings":
+                self.handle(message)
+            elif message is not None and message["event"] == "worker_restarted":
+                self._restarted(message)
+                pool.send(int(message["worker"]), {"event": "stop"})  # its stop was lost
+
+    def _restarted(self, message: dict[str, Any]) -> None:
+        """Log a robot Ray restarted: it plays again from its payload (same seeds, attempts)."""
+        row = {
+            "event": "robot_restarted",
+            "worker": int(message["worker"]),
+            "restarts": int(message["restarts"]),
+            "step": self.learner.steps,
+            "time_s": round(self.elapsed(), 3),
+        }
+        self.write(row)
+
+
+class _Reader:
+    """Moves a pool's messages onto a local queue from a thread (the loop never blocks on
+    the pool, so it can take learner updates between messages)."""
+
+    def __init__(self, pool: Pool) -> None:
+        self.queue: queue_mod.Queue[dict[str, Any]] = queue_mod.Queue()
+        self.pool = pool
+        self.thread = threading.Thread(target=self._pump, name="graspsrl-rl-reader", daemon=True)
+        self.thread.start()
+
+    def _pump(self) -> None:
+        try:
+            for message in self.pool.messages():
+                self.queue.put(message)
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the loop's thread
+            self.queue.put({"event": "_failed", "error": exc})
+        else:
+            self.queue.put({"event": "_all_done"})
+
+    def get(self, timeout: float | None = None) -> dict[str, Any] | None:
+        """The next message (None if none within ``timeout``; ``timeout=None``: no wait)."""
+        try:
+            if timeout is None:
+                message = self.queue.get_nowait()
+            else:
+                message = self.queue.get(timeout=timeout)
+        except queue_mod.Empty:
+            return None
+        if message["event"] == "_failed":
+            raise message["error"]
+        return message

@@ -208,9 +208,20 @@ class RLRobot:
             self._test_env.close()
 
 
-def robot_payload(run: RLRun, *, generation: int, attempts: int) -> dict[str, Any]:
-    """The JSON-able payload :func:`run_robot` needs (one per robot; the index is separate)."""
-    return {"run": run.to_json(), "generation": generation, "attempts": attempts}
+def robot_payloads(run: RLRun, state: dict[str, Any]) -> list[dict[str, Any]]:
+    """The JSON-able payload of each robot :func:`run_robot` plays (the index is separate):
+    the run, the resume count (``generation``) and the robot's attempts so far. Robots in
+    their own process run one torch thread; inline robots leave the learner's setting."""
+    threads = None if run.backend.name == "inline" else 1
+    return [
+        {
+            "run": run.to_json(),
+            "generation": int(state["generation"]),
+            "attempts": int(state["attempts"][i]),
+            "torch_threads": threads,
+        }
+        for i in range(run.rl.robots)
+    ]
 
 
 def _drain(inbox: Any) -> Iterator[dict[str, Any]]:
@@ -227,7 +238,8 @@ def run_robot(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> N
     It first asks for the learner's weights and waits for them, then alternates between
     reading its inbox (weights, stop) and :meth:`RLRobot.work`.
     """
-    torch.set_num_threads(1)  # this process's own pool: one core per robot
+    if payload.get("torch_threads"):
+        torch.set_num_threads(int(payload["torch_threads"]))  # one core per robot process
     robot = RLRobot(
         RLRun.from_json(payload["run"]),
         index,

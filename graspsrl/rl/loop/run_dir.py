@@ -20,21 +20,21 @@ import dataclasses
 import json
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
-import torch
-from safetensors.torch import save_file
-
-from graspsrl.core.files import recover_swap, swap_dir, write_json_atomic
+from graspsrl.config import to_dict
+from graspsrl.core.device import resolve_device
+from graspsrl.core.files import recover_swap, swap_dir, trim_jsonl, write_json_atomic
+from graspsrl.datasets import open_dataset
 from graspsrl.errors import ArtifactError
-from graspsrl.rl.agent.encoders import random_encoder
+from graspsrl.rl.agent.encoders import save_random_encoder
 from graspsrl.rl.agent.learning import Learner
 from graspsrl.rl.agent.replay import RingReplay
-from graspsrl.rl.agent.variants import Variant
+from graspsrl.rl.agent.variants import variant_of
 from graspsrl.rl.run import (
     CHECKPOINT_DIR,
     CONFIG_FILE,
-    RANDOM_ENCODER_FILE,
+    METRICS_FILE,
     REPLAY_DIR,
     STATE_FILE,
     RLRun,
@@ -43,59 +43,67 @@ from graspsrl.rl.run import (
 )
 
 
-def open_run(run: RLRun, out: Path, *, resume: bool) -> tuple[RLRun, bool]:
-    """Create the run directory ``out`` for ``run``, or reopen it (``resume``).
+class OpenedRun(NamedTuple):
+    """A run directory ready to train: the run as recorded, its learner, replay and state."""
 
-    Returns the run as it is recorded there and whether it holds a checkpoint. A new
-    ``--encoder random`` run draws its encoder here and keeps its weights in the run.
+    run: RLRun
+    learner: Learner
+    replay: RingReplay
+    state: dict[str, Any]
+    """The driver state (see the module doc); ``"prefill"``: what the prefill inserted."""
+
+
+def open_run(run: RLRun, out: Path, *, resume: bool) -> OpenedRun:
+    """Create the run directory ``out`` for ``run``, or reopen it (``resume``), and give the
+    learner, replay and driver state it trains with.
+
+    A new run opens its prefill dataset before anything is written (a bad dataset leaves
+    nothing behind), draws its encoder if it is ``--encoder random``, and has its builder
+    fill the replay; ``config.json`` is written once that is done, so a run killed during
+    its prefill starts again from the beginning. A reopened run keeps its saved config (a
+    larger ``steps`` extends it; ``device`` and the backend are the caller's) and comes
+    back from its checkpoint, if it has one, with fresh robot seeds (``generation`` + 1).
     """
-    if (out / CONFIG_FILE).is_file():
-        if not resume:
-            raise ArtifactError(f"{out} already holds an RL run; pass --resume to continue it")
+    fresh = not (out / CONFIG_FILE).is_file()
+    if not fresh and not resume:
+        raise ArtifactError(f"{out} already holds an RL run; pass --resume to continue it")
+    dataset = None
+    if fresh and run.prefill is not None:
+        dataset = open_dataset(run.prefill.url)
+    if fresh:
+        out.mkdir(parents=True, exist_ok=True)
+        run = dataclasses.replace(run, encoder=save_random_encoder(run.encoder, out))
+    else:
         saved = read_run(out)
-        rl = dataclasses.replace(
-            saved.rl, steps=max(run.rl.steps, saved.rl.steps), device=run.rl.device
-        )
-        saved = dataclasses.replace(saved, rl=rl, backend=run.backend)
-        write_run(out, saved)
-        checkpoint = out / CHECKPOINT_DIR
-        recover_swap(checkpoint)  # a swap was interrupted: the previous one is whole
-        return saved, checkpoint.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    enc = run.encoder
-    if enc.kind == "random":
-        module = random_encoder(str(enc.network), enc.level, int(enc.seed or 0), enc.coord_conv)
-        path = out / RANDOM_ENCODER_FILE
-        save_file({k: v.contiguous() for k, v in module.state_dict().items()}, str(path))
-        enc = dataclasses.replace(enc, weights=str(path.resolve()))
-        run = dataclasses.replace(run, encoder=enc)
-    write_run(out, run)
-    return run, False
-
-
-def new_state(robots: int) -> dict[str, Any]:
-    """The driver state of a new run (see the module doc)."""
-    return {
+        steps = max(run.rl.steps, saved.rl.steps)
+        rl = dataclasses.replace(saved.rl, steps=steps, device=run.rl.device)
+        run = dataclasses.replace(saved, rl=rl, backend=run.backend)
+    checkpoint = out / CHECKPOINT_DIR
+    recover_swap(checkpoint)  # a swap was interrupted: the previous one is whole
+    variant = variant_of(run)
+    device = resolve_device(run.rl.device)
+    state: dict[str, Any] = {
         "step": 0,
         "episodes": 0,
-        "attempts": [0] * robots,
-        "latest_eval": [None] * robots,
+        "attempts": [0] * run.rl.robots,
+        "latest_eval": [None] * run.rl.robots,
         "generation": 0,
         "elapsed_s": 0.0,
     }
-
-
-def restore_checkpoint(
-    run: RLRun, run_dir: Path, variant: Variant, device: torch.device
-) -> tuple[Learner, RingReplay, dict[str, Any]]:
-    """The learner, replay and driver state as ``RUN/checkpoint/`` holds them; the state's
-    ``generation`` is advanced (fresh robot seeds), the learner takes the run's config."""
-    ckpt = run_dir / CHECKPOINT_DIR
-    learner, replay = variant.restore(ckpt, device)
-    learner.config = run.rl
-    state = json.loads((ckpt / STATE_FILE).read_text())
-    state["generation"] = int(state["generation"]) + 1
-    return learner, replay, state
+    if checkpoint.exists():
+        learner, replay = variant.restore(checkpoint, device)
+        learner.config = run.rl  # a larger ``steps`` extends the run
+        state = json.loads((checkpoint / STATE_FILE).read_text())
+        state["generation"] = int(state["generation"]) + 1
+        trim_jsonl(out / METRICS_FILE, learner.steps)  # logged again after the checkpoint
+    else:
+        if run.prefill is not None and dataset is None:  # killed before its first checkpoint
+            dataset = open_dataset(run.prefill.url)
+        run, learner, replay = variant.build(run, device, dataset)
+        if run.prefill is not None:
+            state["prefill"] = to_dict(run.prefill)
+    write_run(out, run)
+    return OpenedRun(run, learner, replay, state)
 
 
 def write_checkpoint(

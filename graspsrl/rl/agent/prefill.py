@@ -103,7 +103,10 @@ def any_object_rewards(
 
 def prefill_replay(replay: RingReplay, run: RLRun, dataset: Any) -> RLRun:
     """Insert ``dataset``'s episodes into ``replay`` (through the adder); returns the run
-    with its :class:`~graspsrl.rl.run.Prefill` record filled in."""
+    with its :class:`~graspsrl.rl.run.Prefill` record filled in (and, for a
+    ``truth_standardize`` run, its encoder's statistics, computed first: the prefilled rows
+    and the robots use them alike)."""
+    run = standardized(run, dataset)
     cfg = run.rl
     episodes = successes = 0
     adder = NStepAdder(replay, n_step=cfg.n_step, gamma=cfg.gamma)
