@@ -1,9 +1,11 @@
-"""The package's layers, read from the source (ast): imports never run upward, no stage cycle.
+"""The package's layers, read from the source (ast): imports never run upward, no cycle.
 
-Bottom up (DESIGN.md): the shared module ``core`` (with the top-level ``config``, ``errors``
-and ``versions``) → ``datasets`` → ``collect``, ``srl`` → ``rl`` → ``pipeline``, ``cli``.
-Every import counts, the lazy ones inside functions included. No module imports another
-stage's private (underscore) names.
+Bottom up (``docs/architecture.md``): the shared module ``core`` (with the top-level
+``config``, ``errors`` and ``versions``) → ``datasets`` → ``collect``, ``srl`` → ``rl`` →
+``pipeline``, ``experiment``, ``cli``. Inside ``rl``: ``config`` and ``run`` → ``agent`` →
+``loop`` and ``use``, and using a run (``use``) never imports training (``loop``). Every
+import counts, the lazy ones inside functions included. No two modules import each other,
+however indirectly, and no module imports another stage's private (underscore) names.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ LAYER = {
 
 
 def _stage(module: str) -> str:
-    """``graspsrl.rl.train`` → ``rl``; ``graspsrl`` itself → ``__init__``."""
+    """``graspsrl.rl.loop.driver`` → ``rl``; ``graspsrl`` itself → ``__init__``."""
     parts = module.split(".")
     return parts[1] if len(parts) > 1 else "__init__"
 
@@ -133,3 +135,106 @@ def test_no_stage_imports_another_stages_private_names() -> None:
         if name.startswith("_")
     ]
     assert private == []
+
+
+# -- module by module ----------------------------------------------------------------------
+
+
+def _module_graph() -> dict[str, set[str]]:
+    """``module -> the graspsrl modules it imports`` (a name imported from a package is the
+    submodule of that name when there is one, else the package's ``__init__``)."""
+    modules = {_dotted(p): p for p in ROOT.rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for module, path in modules.items():
+        out: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                out |= {a.name for a in node.names if a.name in modules}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module in modules:
+                for alias in node.names:
+                    sub = f"{node.module}.{alias.name}"
+                    out.add(sub if sub in modules else str(node.module))
+        graph[module] = out - {module}
+    return graph
+
+
+def _dotted(path: Path) -> str:
+    parts = list(path.relative_to(ROOT.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+GRAPH = _module_graph()
+
+
+def _reach(start: str) -> set[str]:
+    """Every module ``start`` imports, directly or through others."""
+    seen: set[str] = set()
+    todo = [start]
+    while todo:
+        for nxt in GRAPH.get(todo.pop(), ()):
+            if nxt not in seen:
+                seen.add(nxt)
+                todo.append(nxt)
+    return seen
+
+
+KNOWN_CYCLES = [
+    # Fixed by the torch-data-path work (issue 33), which owns these three files.
+    {"graspsrl.datasets.reader", "graspsrl.datasets.fastread", "graspsrl.datasets.torchdata"},
+]
+
+
+def test_no_import_cycle_between_modules() -> None:
+    """No module reaches itself through its imports (Tarjan's strongly connected parts)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[set[str]] = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        for nxt in sorted(GRAPH[node]):
+            if nxt not in index:
+                visit(nxt)
+                low[node] = min(low[node], low[nxt])
+            elif nxt in stack:
+                low[node] = min(low[node], index[nxt])
+        if low[node] == index[node]:
+            part = set()
+            while True:
+                top = stack.pop()
+                part.add(top)
+                if top == node:
+                    break
+            if len(part) > 1:
+                cycles.append(part)
+
+    for node in sorted(GRAPH):
+        if node not in index:
+            visit(node)
+    assert len(GRAPH) > 80  # the scan sees every module
+    assert [c for c in cycles if c not in KNOWN_CYCLES] == []
+
+
+def test_using_a_run_never_imports_training() -> None:
+    """Evaluation, the policy object, plots, diagnostics and the wrappers (``rl.use``) never
+    reach the driver, the learner loop, the robots or the run directory (``rl.loop``)."""
+    use = sorted(m for m in GRAPH if m.startswith("graspsrl.rl.use."))
+    assert {"graspsrl.rl.use.evaluate", "graspsrl.rl.use.policy", "graspsrl.rl.use.plot",
+            "graspsrl.rl.use.wrappers"} <= set(use)  # fmt: skip
+    reached = {m: sorted(r for r in _reach(m) if r.startswith("graspsrl.rl.loop")) for m in use}
+    assert {m: r for m, r in reached.items() if r} == {}
+
+
+def test_the_agent_imports_neither_its_loop_nor_its_use() -> None:
+    """``rl.agent`` (networks, learners, replays, builders) stands below ``rl.loop`` and
+    ``rl.use``; ``rl.config`` and ``rl.run`` stand below all three."""
+    for module in sorted(m for m in GRAPH if m.startswith("graspsrl.rl.agent")):
+        above = [r for r in _reach(module) if r.startswith(("graspsrl.rl.loop", "graspsrl.rl.use"))]
+        assert above == [], module
+    for module in ("graspsrl.rl.config", "graspsrl.rl.run"):
+        assert not any(
+            r.startswith(("graspsrl.rl.agent", "graspsrl.rl.loop", "graspsrl.rl.use"))
+            for r in _reach(module)
+        ), module

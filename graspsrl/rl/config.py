@@ -63,6 +63,13 @@ VARIANTS = ("frozen", "interleaved", "pure")
 BC_SOURCES = ("all", "scripted")
 """``bc_source`` values: which replay rows the behaviour-cloning term clones."""
 
+LATENT_DIM = 256
+"""Size of the SRL encoder's latent mean (the paper: 256)."""
+STATE_DIM = 2
+"""Gripper state: (open flag 0/1, height above the bin floor in m)."""
+ACTION_DIM = 6
+"""Action: (x, y, z, yaw, gripper, terminate), each in [-1, 1]."""
+
 #: The task's reward and horizon (the paper's MDP paragraph).
 STEP_REWARD = -0.05
 SUCCESS_REWARD = 1.0

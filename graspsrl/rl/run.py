@@ -36,8 +36,7 @@ from graspsrl.core.files import write_json_atomic
 from graspsrl.core.pool import BACKENDS
 from graspsrl.datasets import LEVEL_CHANNELS
 from graspsrl.errors import ArtifactError, ConfigError
-from graspsrl.rl.agent.networks import LATENT_DIM
-from graspsrl.rl.config import RLConfig, success_rule
+from graspsrl.rl.config import LATENT_DIM, RLConfig, success_rule
 from graspsrl.versions import package_versions
 
 RUN_FORMAT = "graspsrl.rl.run/2"

@@ -31,12 +31,9 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-LATENT_DIM = 256
-"""Size of the SRL encoder's latent mean (the paper: 256)."""
-STATE_DIM = 2
-"""Gripper state: (open flag 0/1, height above the bin floor in m)."""
-ACTION_DIM = 6
-"""Action: (x, y, z, yaw, gripper, terminate), each in [-1, 1]."""
+from graspsrl.rl.config import ACTION_DIM, LATENT_DIM, STATE_DIM
+
+__all__ = ["ACTION_DIM", "LATENT_DIM", "STATE_DIM", "Actor", "Critic", "DistributionalCritic"]
 
 _FINAL_INIT = 3e-3
 
