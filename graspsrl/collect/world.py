@@ -279,30 +279,5 @@ def write_assets(directory: Path = ASSETS) -> Path:
     return path
 
 
-def overlay_mask(
-    rgb: np.ndarray,
-    mask: np.ndarray,
-    *,
-    robot_ids: tuple[int, ...],
-    target_id: int,
-    alpha: float = 0.55,
-) -> np.ndarray:
-    """A picture of the mask over the image: rgb (H,W,3) uint8, mask (H,W) int16 -> (H,W,3) uint8.
-
-    Every body gets a colour from a fixed palette (hashed from its id); the robot is drawn
-    white, the target (almost opaque) red; background (-1) and the table (id 0) are left as they
-    are.
-    """
-    palette = np.array(
-        [[31, 119, 180], [255, 127, 14], [44, 160, 44], [148, 103, 189], [140, 86, 75],
-         [227, 119, 194], [127, 127, 127], [188, 189, 34], [23, 190, 207], [174, 199, 232]],
-        dtype=np.float32,
-    )  # fmt: skip
-    colours = palette[np.abs(mask.astype(np.int64)) % len(palette)]
-    colours[np.isin(mask, robot_ids)] = (255, 255, 255)
-    weight = np.where(mask > 0, alpha, 0.0)  # background and table stay as they are
-    weight[mask == target_id] = 0.9
-    colours[mask == target_id] = (255, 0, 0)
-    w = weight[..., None]
-    out = (1 - w) * rgb.astype(np.float32) + w * colours
-    return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+# The mask drawn over the image: one implementation, the dataset viewer's.
+from graspsrl.datasets.sheet import overlay_mask  # noqa: E402, F401

@@ -132,13 +132,15 @@ def overlay_mask(
     *,
     target_id: int | None = None,
     alpha: float = 0.45,
+    robot_ids: tuple[int, ...] = (),
 ) -> np.ndarray:
     """Each body of ``mask`` tinted with its colour over ``rgb``, the target outlined.
 
     ``rgb (H,W,3) uint8``, ``mask (H,W)`` integer body ids (negative: background, left as
     is) ``-> (H,W,3) uint8`` RGB: ``(1-alpha)·rgb + alpha·colour`` on every body pixel
     (colours from :func:`body_colours`), and, when ``target_id`` is given and visible, a
-    bright yellow outline (black-edged, ``max(2, min(H,W)//120)`` px) around it.
+    bright yellow outline (black-edged, ``max(2, min(H,W)//120)`` px) around it. The bodies
+    of ``robot_ids`` (the arm and gripper) are tinted white.
     """
     rgb, mask = check_frame(rgb, mask)
     if isinstance(alpha, bool) or not isinstance(alpha, int | float) or not 0 <= alpha <= 1:
@@ -147,6 +149,7 @@ def overlay_mask(
     out = rgb.copy()
     if body.any():
         colour = body_colours(mask[body]).astype(np.float32)  # (N,3)
+        colour[np.isin(mask[body], robot_ids)] = 255.0
         tinted = (1.0 - alpha) * rgb[body].astype(np.float32) + alpha * colour
         out[body] = np.round(tinted).astype(np.uint8)
     if target_id is not None:

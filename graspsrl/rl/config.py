@@ -16,7 +16,7 @@ Choices where the paper is silent (each also in the field's docstring):
   without re-tuning, and nothing a real return can fall outside of.
 - **Network sizes.** ``paper``: 400-300 for actor and critic, the DDPG paper's sizes
   (Lillicrap et al. 2016), which this paper cites for its actor/critic figure. ``cpu``:
-  256-256 (the common SAC/TD3 size; FACTS measures ~70–85 D4PG updates/s at batch 256
+  256-256 (the common SAC/TD3 size; ``bench/rl.py`` measures ~70–85 D4PG updates/s at batch 256
   on 2 cores). ``tiny``: 64-64.
 - **Schedule unit.** The scripted-policy probability decays over ``scripted_horizon``
   *learner updates* (the step number robots receive with each weight refresh): the
