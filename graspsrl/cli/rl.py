@@ -1,7 +1,8 @@
-"""``graspsrl rl train``, ``graspsrl rl eval`` and ``graspsrl rl plot``."""
+"""``graspsrl rl train|eval|plot|diagnose|behaviour`` and ``graspsrl compare``."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import typer
@@ -268,5 +269,67 @@ def diagnose_cmd(
         console.print(f"{name:16s} {g['count']:7d} transitions, Q {q}", highlight=False)
 
 
+@rl_app.command("behaviour")
+def behaviour_cmd(
+    datasets: list[str] = typer.Argument(
+        ..., help="Recordings of `rl eval` (RUN/episodes[-POLICY][-binsK]) or any dataset."
+    ),
+) -> None:
+    """How a policy grasps: closes, close height, placement error, holds (one JSON line each)."""
+    from graspsrl.rl.use.behaviour import behaviour
+
+    for url in datasets:
+        print(json.dumps(behaviour(url)))
+
+
+COMPARE_HELP = (
+    "Paired comparison of two sides on the bins both played (JSON on stdout).\n\n"
+    "graspsrl compare --a REC... --b REC... [--by-run] [--resamples N] [--seed S]\n\n"
+    "Each REC is an `rl eval` recording (RUN/episodes for an actor, RUN/episodes-POLICY for "
+    "a script); bins are matched by their reset seed and the interval is a paired bootstrap "
+    "over bins. --by-run: each recording is one training run, and the interval includes the "
+    "spread between runs (with Welch's test over the runs)."
+)
+
+
+def compare_cmd(ctx: typer.Context) -> None:
+    from graspsrl.errors import ConfigError
+    from graspsrl.rl.use.compare import compare
+
+    sides: dict[str, list[str]] = {"--a": [], "--b": []}
+    options = {"--resamples": "10000", "--seed": "0"}
+    by_run, current = False, None
+    args = list(ctx.args)
+    while args:
+        arg = args.pop(0)
+        if arg in sides:
+            current = sides[arg]
+        elif arg in options:
+            if not args:
+                raise ConfigError(f"{arg} needs a value")
+            options[arg] = args.pop(0)
+        elif arg == "--by-run":
+            by_run = True
+        elif arg.startswith("-"):
+            raise ConfigError(
+                f"unknown option {arg!r}; known: --a, --b, --by-run, --resamples, --seed"
+            )
+        elif current is None:
+            raise ConfigError(f"{arg!r}: name the side first (--a REC... --b REC...)")
+        else:
+            current.append(arg)
+    try:
+        resamples, seed = int(options["--resamples"]), int(options["--seed"])
+    except ValueError:
+        raise ConfigError("--resamples and --seed take whole numbers") from None
+    out = compare(sides["--a"], sides["--b"], resamples=resamples, seed=seed, runs=by_run)
+    print(json.dumps(out))
+
+
 def register(app: typer.Typer) -> None:
     app.add_typer(rl_app, name="rl")
+    app.command(
+        "compare",
+        help=COMPARE_HELP,
+        context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
+    )(compare_cmd)

@@ -23,8 +23,8 @@ from graspsrl.rl.agent.encoders import (
     random_encoder,
     truth_state,
 )
-from graspsrl.rl.config import learner_threads, success_rule
 from graspsrl.rl.agent.prefill import any_object_rewards, check_world, prefill_episodes
+from graspsrl.rl.config import learner_threads, success_rule
 from graspsrl.rl.run import CHECKPOINT_DIR, CONFIG_FILE, REPLAY_DIR, STATE_FILE
 from graspsrl.rl.use.evaluate import bin_seed, evaluate, recording_dir
 
@@ -253,7 +253,6 @@ def test_truth_run_evaluates_paired_with_both_success_rules(truth_prefill_run: P
 def test_paper_protocol_plays_its_trials_in_one_persisting_bin(truth_prefill_run: Path) -> None:
     """``bin_trials=K``: K trials per seeded bin (the paper's 10 on 20 test objects); the bin
     persists between them, and every policy meets the same bins at their first trial."""
-    import importlib.util
 
     run, k = truth_prefill_run, 3
     bins = evaluate(run, episodes=2 * k, seed=4, policy="scripted-clean", bin_trials=k)
@@ -285,29 +284,21 @@ def test_paper_protocol_plays_its_trials_in_one_persisting_bin(truth_prefill_run
                 persisted += 1
     assert persisted + (bins.stats.respawns - 2) == 2 * (k - 1)
     assert persisted >= 1
-    # paired_compare reads the bins as its units: the fraction of each bin's trials won
-    script = Path(__file__).resolve().parents[2] / "scripts" / "paired_compare.py"
-    spec = importlib.util.spec_from_file_location("paired_compare_bins", script)
-    assert spec is not None and spec.loader is not None
-    pc = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(pc)
+    # compare reads the bins as its units: the fraction of each bin's trials won
+    from graspsrl.rl.use import compare as pc
+    from graspsrl.rl.use.behaviour import behaviour
+
     seeds, wins, kk = pc.successes(rec.url)
     assert kk == k and seeds.tolist() == [bin_seed(4, 0), bin_seed(4, 1)]
     expected = [np.mean([e.success for e in eps[b * k : (b + 1) * k]]) for b in range(2)]
     np.testing.assert_allclose(wins, expected)
-    with pytest.raises(SystemExit, match="bin_trials"):  # one protocol per comparison
+    with pytest.raises(ConfigError, match="bin_trials"):  # one protocol per comparison
         pc.per_run([rec.url, plain.url])
-    # grasp_behaviour.py: success by trial index, and how far each close moves in the bin
-    spec = importlib.util.spec_from_file_location(
-        "grasp_behaviour", script.parent / "grasp_behaviour.py"
-    )
-    assert spec is not None and spec.loader is not None
-    gb = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(gb)
-    out = gb.behaviour(rec.url)
+    # rl behaviour: success by trial index, and how far each close moves in the bin
+    out = behaviour(rec.url)
     by_trial = [np.mean([eps[b * k + t].success for b in range(2)]) for t in range(k)]
     np.testing.assert_allclose(out["success_by_trial"], by_trial, atol=1e-3)
-    assert out["bin_trials"] == k and "success_by_trial" not in gb.behaviour(plain.url)
+    assert out["bin_trials"] == k and "success_by_trial" not in behaviour(plain.url)
     with pytest.raises(ConfigError, match="multiple of bin_trials"):
         evaluate(run, episodes=4, seed=4, policy="scripted", bin_trials=k)
 

@@ -1,9 +1,10 @@
-"""How a policy grasps, from its recorded episodes: `grasp_behaviour.py DATASET [DATASET ...]`.
+"""How a policy grasps, from its recorded episodes: ``graspsrl rl behaviour DATASET...``.
 
 Reads any graspsrl dataset: a collected one, or the recording ``rl eval`` leaves in
 ``RUN/episodes`` (the actor) and ``RUN/episodes-<policy>`` (a script), truth vectors only.
 For each episode's first close (the first ``action[4] <= 0.5`` with the gripper open) it
-takes the frame right after the close and prints one JSON line per dataset:
+takes the frame right after the close; :func:`behaviour` gives, per dataset (the command
+prints one JSON line each):
 
 - ``closes``: the share of episodes that reach a close (the rest ended earlier: a collision
   with the bin, or the policy's own termination);
@@ -26,14 +27,11 @@ bin) adds:
 
 from __future__ import annotations
 
-import argparse
-import json
-
 import numpy as np
 
 from graspsrl.collect.world import FLOOR_Z
-from graspsrl.datasets.reader import open_dataset
-from graspsrl.errors import GraspSRLError
+from graspsrl.datasets import open_dataset
+from graspsrl.errors import DatasetError
 
 NAMES = ["state", "action", "truth/gripper_pose", "truth/target_pose", "truth/held_id"]
 
@@ -41,6 +39,11 @@ NAMES = ["state", "action", "truth/gripper_pose", "truth/target_pose", "truth/he
 def behaviour(url: str) -> dict[str, object]:
     """The figures of the module doc for one dataset."""
     ds = open_dataset(url)
+    missing = [n for n in NAMES if n not in ds.frame_arrays]
+    if missing:
+        raise DatasetError(f"{url} has no {missing[0]} (format 1.1 or later is needed)")
+    if not ds.episodes:
+        raise DatasetError(f"{url} holds no committed episode")
     closes, height, dxy, held, ok = 0, [], [], [], []
     at_close: list[np.ndarray | None] = []  # per episode: tool-point xy at its close
     for k, ep in enumerate(ds.episodes):
@@ -90,17 +93,3 @@ def behaviour(url: str) -> dict[str, object]:
             else None
         )
     return out
-
-
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("datasets", nargs="+")
-    for url in ap.parse_args().datasets:
-        try:
-            print(json.dumps(behaviour(url)))
-        except GraspSRLError as exc:  # a missing or wrong recording: one line, exit 1
-            raise SystemExit(f"error: {exc}") from None
-
-
-if __name__ == "__main__":
-    main()

@@ -1,16 +1,16 @@
-"""Paired comparison of policies on the same bins: `paired_compare.py --a REC... --b REC...`.
+"""Paired comparison of policies on the same bins: ``graspsrl compare --a REC... --b REC...``.
 
 Each ``REC`` is an ``rl eval`` recording (``RUN/episodes`` for an actor,
 ``RUN/episodes-<policy>`` for a script). Episodes are matched by bin: episode *k* of a
-recording played with ``--seed S`` starts from the bin ``episode_seed(S, k)``, and each
-stored episode keeps its reset seed. Several recordings on one side (two seeds of one
+recording played with ``--seed S`` starts from the bin ``bin_seed(S, k)``
+(:mod:`graspsrl.rl.use.evaluate`), and each stored episode keeps its reset seed. Several recordings on one side (two seeds of one
 configuration, or ``--seed 7`` and ``--seed 8`` recordings covering more bins) are averaged
 per bin; only the bins both sides played count. A recording of the paper's protocol
 (``rl eval --bin-trials 10``: ten trials in each persisting bin) is matched the same way,
 bin by bin, with each bin's success the fraction of its trials won; every recording compared
 must use the same protocol.
 
-Prints one JSON object:
+:func:`compare` returns one JSON object (the command prints it):
 
 - ``a_rate`` / ``b_rate``: target success of each side over the common bins;
 - ``difference``: ``a_rate - b_rate`` (percentage points / 100), with a 95 % interval from
@@ -32,14 +32,14 @@ which the bins' interval leaves out (two training seeds of one configuration can
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from graspsrl.datasets.reader import open_dataset
-from graspsrl.errors import GraspSRLError
+from graspsrl.datasets import open_dataset
+from graspsrl.errors import ConfigError
 
 
 def successes(url: str) -> tuple[np.ndarray, np.ndarray, int]:
@@ -56,12 +56,12 @@ def successes(url: str) -> tuple[np.ndarray, np.ndarray, int]:
     wins = np.array([float(e.success) for e in ds.episodes])
     if k > 1:
         if len(wins) % k:
-            raise SystemExit(f"error: {url} has {len(wins)} episodes, not whole bins of {k}")
+            raise ConfigError(f"{url} has {len(wins)} episodes, not whole bins of {k}")
         seeds, wins = seeds[::k], wins.reshape(-1, k).mean(axis=1)
     return seeds, wins, k
 
 
-def per_run(urls: list[str]) -> list[dict[int, float]]:
+def per_run(urls: Sequence[str]) -> list[dict[int, float]]:
     """Per recording: bin seed → its success (the mean, if it played a bin twice).
 
     Every recording must use the same protocol (``bin_trials``): the first bins of the
@@ -73,7 +73,7 @@ def per_run(urls: list[str]) -> list[dict[int, float]]:
         seeds, oks, k = successes(u)
         protocols.add(k)
         if len(protocols) > 1:
-            raise SystemExit(f"error: {u} has bin_trials {k}; the others {sorted(protocols - {k})}")
+            raise ConfigError(f"{u} has bin_trials {k}; the others {sorted(protocols - {k})}")
         wins: dict[int, list[float]] = {}
         for seed, ok in zip(seeds, oks, strict=True):
             wins.setdefault(int(seed), []).append(float(ok))
@@ -90,18 +90,20 @@ def side(runs: list[dict[int, float]]) -> dict[int, float]:
     return {k: float(np.mean(v)) for k, v in wins.items()}
 
 
-def run_matrix(urls: list[str], runs: list[dict[int, float]], common: list[int]) -> np.ndarray:
+def run_matrix(urls: Sequence[str], runs: list[dict[int, float]], common: list[int]) -> np.ndarray:
     """``(runs, bins)`` success of each recording on the ``common`` bins (one play each)."""
     rows = []
     for u, wins in zip(urls, runs, strict=True):
         missing = [k for k in common if k not in wins]
         if missing:
-            raise SystemExit(f"error: {u} did not play {len(missing)} of the common bins")
+            raise ConfigError(f"{u} did not play {len(missing)} of the common bins")
         rows.append([wins[k] for k in common])
     return np.array(rows)
 
 
-def by_run(ma: np.ndarray, mb: np.ndarray, resamples: int, rng: np.random.Generator) -> dict:
+def by_run(
+    ma: np.ndarray, mb: np.ndarray, resamples: int, rng: np.random.Generator
+) -> dict[str, Any]:
     """The two-level bootstrap and Welch's test over runs; ``ma``/``mb``: (runs, bins)."""
     from scipy import stats
 
@@ -140,54 +142,51 @@ def mcnemar_p(b: int, c: int) -> float:
     return min(1.0, 2.0 * tail)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--a", nargs="+", required=True)
-    ap.add_argument("--b", nargs="+", required=True)
-    ap.add_argument("--resamples", type=int, default=10_000)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument(
-        "--by-run", action="store_true", help="each recording is a training run: add their spread"
-    )
-    args = ap.parse_args()
-    try:
-        runs = per_run(args.a + args.b)  # one protocol on both sides
-        runs_a, runs_b = runs[: len(args.a)], runs[len(args.a) :]
-    except GraspSRLError as exc:  # a missing or wrong recording: one line, exit 1
-        raise SystemExit(f"error: {exc}") from None
+def compare(
+    a: Sequence[str],
+    b: Sequence[str],
+    *,
+    resamples: int = 10_000,
+    seed: int = 0,
+    runs: bool = False,
+) -> dict[str, Any]:
+    """Side ``a`` against side ``b`` (recordings) on their common bins; see the module doc.
+    ``runs``: each recording is one training run (``--by-run``)."""
+    if not a or not b:
+        raise ConfigError("compare needs recordings on both sides: --a REC... --b REC...")
+    if resamples < 100:
+        raise ConfigError(f"--resamples must be >= 100, got {resamples}")
+    both = per_run([*a, *b])  # one protocol on both sides
+    runs_a, runs_b = both[: len(a)], both[len(a) :]
     side_a, side_b = side(runs_a), side(runs_b)
     common = sorted(set(side_a) & set(side_b))
     if not common:
-        raise SystemExit("error: the two sides share no bin (were they played with --seed?)")
-    a = np.array([side_a[k] for k in common])
-    b = np.array([side_b[k] for k in common])
+        raise ConfigError("the two sides share no bin (were they played with --seed?)")
+    wa = np.array([side_a[k] for k in common])
+    wb = np.array([side_b[k] for k in common])
     n = len(common)
-    rng = np.random.default_rng(args.seed)
-    idx = rng.integers(0, n, size=(args.resamples, n))
-    diffs = a[idx].mean(axis=1) - b[idx].mean(axis=1)
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, n, size=(resamples, n))
+    diffs = wa[idx].mean(axis=1) - wb[idx].mean(axis=1)
     lo, hi = np.quantile(diffs, [0.025, 0.975])
-    out: dict[str, object] = {
+    out: dict[str, Any] = {
         "bins": int(n),
-        "a": args.a,
-        "b": args.b,
-        "a_rate": round(float(a.mean()), 4),
-        "b_rate": round(float(b.mean()), 4),
-        "difference": round(float(a.mean() - b.mean()), 4),
+        "a": list(a),
+        "b": list(b),
+        "a_rate": round(float(wa.mean()), 4),
+        "b_rate": round(float(wb.mean()), 4),
+        "difference": round(float(wa.mean() - wb.mean()), 4),
         "difference_ci95": [round(float(lo), 4), round(float(hi), 4)],
         "p_difference_le_0": round(float((diffs <= 0).mean()), 4),
     }
-    if set(a) <= {0.0, 1.0} and set(b) <= {0.0, 1.0}:  # one play per bin and side
-        only_a, only_b = int(((a == 1) & (b == 0)).sum()), int(((a == 0) & (b == 1)).sum())
+    if set(wa) <= {0.0, 1.0} and set(wb) <= {0.0, 1.0}:  # one play per bin and side
+        only_a, only_b = int(((wa == 1) & (wb == 0)).sum()), int(((wa == 0) & (wb == 1)).sum())
         out["discordant"] = {
             "only_a": only_a,
             "only_b": only_b,
             "mcnemar_p": mcnemar_p(only_a, only_b),
         }
-    if args.by_run:
-        ma, mb = run_matrix(args.a, runs_a, common), run_matrix(args.b, runs_b, common)
-        out |= by_run(ma, mb, args.resamples, rng)
-    print(json.dumps(out))
-
-
-if __name__ == "__main__":
-    main()
+    if runs:
+        ma, mb = run_matrix(a, runs_a, common), run_matrix(b, runs_b, common)
+        out |= by_run(ma, mb, resamples, rng)
+    return out
