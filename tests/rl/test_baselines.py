@@ -172,7 +172,8 @@ def test_prefill_counts_alignment_reward_and_done(truth_prefill_run: Path, tiny_
     assert record["transitions"] == total
     assert record["successes"] == sum(e.success for e in ds.episodes)
     # The prefill is in the first checkpoint, row for row (robots append after it).
-    episodes = list(prefill_episodes(ds, read_run(truth_prefill_run).encoder, "L3", WORLD, any_object=False))
+    desc = read_run(truth_prefill_run).encoder
+    episodes = list(prefill_episodes(ds, desc, "L3", WORLD, any_object=False))
     arrays = Replay.load_any(truth_prefill_run / CHECKPOINT_DIR / REPLAY_DIR).arrays()
     lo = 0
     for ep, pe in zip(ds.episodes, episodes, strict=True):
