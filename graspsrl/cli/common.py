@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,19 @@ def progress(transient: bool = False) -> Progress:
         console=console,
         transient=transient,
     )
+
+
+def episode_task(bar: Progress, label: str, episodes: int) -> Callable[[int, bool], None]:
+    """A task of ``episodes`` on ``bar``; returns the ``on_episode(index, success)`` callback
+    that advances it and shows the successes so far."""
+    task = bar.add_task(label, total=episodes, info="")
+    wins = {"n": 0}
+
+    def on_episode(index: int, success: bool) -> None:
+        wins["n"] += int(success)
+        bar.update(task, advance=1, info=f"success {wins['n']}/{index + 1}")
+
+    return on_episode
 
 
 def print_json(data: Any) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import console, print_json, progress
+from graspsrl.cli.common import console, episode_task, print_json, progress
 
 rl_app = typer.Typer(
     help="Online RL on SRL encoders: D4PG/DDPG with parallel robots (frozen, interleaved, pure).",
@@ -179,13 +179,7 @@ def eval_cmd(
     read_run(run)  # a wrong path or value fails before the progress bar shows
     check_bin_trials(bin_trials, paired, episodes, cli=True)
     with progress(transient=as_json) as bar:
-        task = bar.add_task(f"eval {policy}", total=episodes, info="")
-        wins = {"n": 0}
-
-        def on_episode(index: int, success: bool) -> None:
-            wins["n"] += int(success)
-            bar.update(task, advance=1, info=f"success {wins['n']}/{index + 1}")
-
+        on_episode = episode_task(bar, f"eval {policy}", episodes)
         result = evaluate(
             run,
             episodes=episodes,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import print_json, progress
+from graspsrl.cli.common import episode_task, print_json, progress
 
 
 def rollout_cmd(
@@ -62,13 +62,7 @@ def rollout_cmd(
         observe = loaded.observe
         label = f"{Path(policy).name} (step {loaded.learner_step})"
     with progress(transient=as_json) as bar:
-        task = bar.add_task(f"rollout {label}", total=episodes, info="")
-        wins = {"n": 0}
-
-        def on_episode(index: int, success: bool) -> None:
-            wins["n"] += int(success)
-            bar.update(task, advance=1, info=f"success {wins['n']}/{index + 1}")
-
+        on_episode = episode_task(bar, f"rollout {label}", episodes)
         out = play_policy(
             cfg,
             act,

@@ -66,8 +66,11 @@ def trim_jsonl(path: Path, step: int) -> None:
     write_text_atomic(path, "".join(f"{line}\n" for line in kept))
 
 
-def read_run_json(run: str | Path, name: str, fmt: str, kind: str) -> dict[str, Any]:
-    """``RUN/name`` of a ``kind`` run (e.g. ``"RL"``) whose ``"format"`` is ``fmt``.
+def read_run_json(
+    run: str | Path, name: str, fmt: str | tuple[str, ...], kind: str
+) -> dict[str, Any]:
+    """``RUN/name`` of a ``kind`` run (e.g. ``"RL"``) whose ``"format"`` is ``fmt`` (or one of
+    them: the current format first, then older ones still read).
 
     Missing, unreadable or foreign: an :class:`~graspsrl.errors.ArtifactError` in one line.
     """
@@ -78,6 +81,7 @@ def read_run_json(run: str | Path, name: str, fmt: str, kind: str) -> dict[str, 
         meta = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise ArtifactError(f"unreadable {path}: {exc.msg}") from None
-    if not isinstance(meta, dict) or meta.get("format") != fmt:
-        raise ArtifactError(f"{path} is not a graspsrl {kind} run config ({fmt})")
+    formats = (fmt,) if isinstance(fmt, str) else fmt
+    if not isinstance(meta, dict) or meta.get("format") not in formats:
+        raise ArtifactError(f"{path} is not a graspsrl {kind} run config ({formats[0]})")
     return meta

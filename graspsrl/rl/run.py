@@ -25,14 +25,13 @@ The layers of ``graspsrl.rl`` are drawn in ``docs/architecture.md``.
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from graspsrl.collect import WorldConfig, world_config
 from graspsrl.config import PRESETS, check_preset, from_dict, require, to_dict
-from graspsrl.core.files import write_json_atomic
+from graspsrl.core.files import read_run_json, write_json_atomic
 from graspsrl.core.pool import BACKENDS
 from graspsrl.datasets import LEVEL_CHANNELS
 from graspsrl.errors import ArtifactError, ConfigError
@@ -227,14 +226,7 @@ def read_run(run_dir: str | Path) -> RLRun:
     file is there, wherever the run was written, so a moved or copied run loads them.
     """
     path = Path(run_dir) / CONFIG_FILE
-    if not path.is_file():
-        raise ArtifactError(f"not an RL run (no {CONFIG_FILE}): {run_dir}")
-    try:
-        meta = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ArtifactError(f"unreadable {path}: {exc.msg}") from None
-    if not isinstance(meta, dict) or meta.get("format") not in (RUN_FORMAT, *OLD_RUN_FORMATS):
-        raise ArtifactError(f"{path} is not a graspsrl RL run config ({RUN_FORMAT})")
+    meta = read_run_json(run_dir, CONFIG_FILE, (RUN_FORMAT, *OLD_RUN_FORMATS), "RL")
     try:
         run = RLRun.from_json(meta)
     except (KeyError, TypeError, ConfigError) as exc:

@@ -4,11 +4,11 @@ Each ``REC`` is an ``rl eval`` recording (``RUN/episodes`` for an actor,
 ``RUN/episodes-<policy>`` for a script). Episodes are matched by bin: episode *k* of a
 recording played with ``--seed S`` starts from the bin ``bin_seed(S, k)``
 (:mod:`graspsrl.rl.use.evaluate`), and each stored episode keeps its reset seed. Several
-recordings on one side (two seeds of one configuration, or ``--seed 7`` and ``--seed 8`` recordings covering more bins) are averaged
-per bin; only the bins both sides played count. A recording of the paper's protocol
-(``rl eval --bin-trials 10``: ten trials in each persisting bin) is matched the same way,
-bin by bin, with each bin's success the fraction of its trials won; every recording compared
-must use the same protocol.
+recordings on one side (two seeds of one configuration, or ``--seed 7`` and ``--seed 8``
+recordings covering more bins) are averaged per bin; only the bins both sides played count.
+A recording of the paper's protocol (``rl eval --bin-trials 10``: ten trials in each
+persisting bin) is matched the same way, bin by bin, with each bin's success the fraction of
+its trials won; every recording compared must use the same protocol.
 
 :func:`compare` returns one JSON object (the command prints it):
 
