@@ -153,8 +153,8 @@ def eval_cmd(
     policy: str = typer.Option(
         "actor",
         "--policy",
-        help="actor (the run's, noise-free), scripted (sigma 0.05 as collected), "
-        "scripted-clean (noise-free) or random (uniform actions).",
+        help="actor (the run's, noise-free), scripted (sigma 0.05 as collected) or "
+        "scripted-clean (noise-free).",
     ),
     seed: int = typer.Option(0, "--seed", help="Seed of the test scenes."),
     paired: bool = typer.Option(

@@ -596,11 +596,11 @@ def test_truth_statistics_floor_and_standardize_by_hand() -> None:
     np.testing.assert_allclose(stats["mean"], [2.0, 1.0, 7.0])
     # population std; the constant column is floored, not divided by zero
     np.testing.assert_allclose(stats["std"], [np.sqrt(8 / 3), STD_FLOOR, np.sqrt(8 / 3)])
-    z = standardize(x, {"standardize": stats})
+    z = standardize(x, EncoderDesc(kind="truth", standardize=stats))
     assert z.dtype == np.float32
     np.testing.assert_allclose(z[:, 0], [-np.sqrt(1.5), 0.0, np.sqrt(1.5)], rtol=1e-6)
     np.testing.assert_array_equal(z[:, 1], [0.0, 0.0, 0.0])
-    np.testing.assert_array_equal(standardize(x, {"kind": "truth"}), x.astype(np.float32))
+    np.testing.assert_array_equal(standardize(x, EncoderDesc(kind="truth")), x.astype(np.float32))
     with pytest.raises(ConfigError, match="N >= 2"):
         truth_statistics(x[:1])
 

@@ -350,10 +350,11 @@ class LearnerLoop:
         return self.result()
 
     def _take_turns(self, pool: Pool) -> None:
-        """Inline: each robot's turn (its episode's messages), then the updates it allows."""
+        """Inline: each robot's turn (its episode's messages); after each episode, the
+        updates it allows (so every robot plays before the learner's first update)."""
         for message in pool.messages():
             self._dispatch(pool, message)
-            while self.can_update():
+            while message["event"] == "episode" and self.can_update():
                 self.update()
             if self.finished:
                 break

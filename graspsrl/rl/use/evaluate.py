@@ -51,7 +51,8 @@ from graspsrl.rl.run import CHECKPOINT_DIR, read_run
 
 BASELINE_POLICIES = ("scripted", "scripted-clean", "random")
 """The policies :func:`baseline_acting` builds: no learning, the same bins as the actor."""
-POLICIES = ("actor", *BASELINE_POLICIES)
+POLICIES = ("actor", "scripted", "scripted-clean")
+"""What ``rl eval`` plays: the run's actor and the two scripts (as collected, noise-free)."""
 
 
 def check_bin_trials(
