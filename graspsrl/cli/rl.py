@@ -1,12 +1,13 @@
-"""``graspsrl rl train``, ``graspsrl rl eval`` and ``graspsrl rl plot``."""
+"""``graspsrl rl train|eval|plot|diagnose|behaviour`` and ``graspsrl compare``."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import console, print_json, progress
+from graspsrl.cli.common import console, episode_task, print_json, progress
 
 rl_app = typer.Typer(
     help="Online RL on SRL encoders: D4PG/DDPG with parallel robots (frozen, interleaved, pure).",
@@ -70,7 +71,11 @@ def train_cmd(
         help="YAML/JSON file overriding the preset's world (its fields, or a `world:` section "
         "as `collect --config` takes): the world a --prefill dataset was collected in.",
     ),
-    backend: str = typer.Option("process", "--backend", help="process, serial or ray."),
+    backend: str = typer.Option(
+        "process",
+        "--backend",
+        help="process, inline (robots in turn in this process: repeatable) or ray.",
+    ),
     address: str = typer.Option(
         None, "--address", help="With --backend ray: auto or ray://HOST:PORT (default: local)."
     ),
@@ -89,8 +94,7 @@ def train_cmd(
     from graspsrl.collect import world_config
     from graspsrl.collect.config import world_from_file
     from graspsrl.config import resolve
-    from graspsrl.rl import rl_config
-    from graspsrl.rl.train import TrainProgress, train
+    from graspsrl.rl import Backend, TrainProgress, new_run, rl_config, train
 
     cfg = resolve(
         rl_config,
@@ -114,6 +118,15 @@ def train_cmd(
         from graspsrl.srl import srl_config
 
         network = srl_config(preset).network
+    run = new_run(
+        cfg,
+        encoder,
+        world=world_config(preset) if world is None else world_from_file(preset, world),
+        prefill=prefill,
+        network=network,
+        coord_conv=coord_conv,
+        backend=Backend(backend, address, max_restarts),
+    )
     with progress() as bar:
         variant = "" if cfg.variant == "frozen" else f" {cfg.variant}"
         label = f"rl {cfg.algo} {cfg.level}{variant}"
@@ -124,20 +137,7 @@ def train_cmd(
             info = f"{p.transitions} transitions, {p.episodes} episodes, eval {ev}"
             bar.update(task, completed=p.step, total=p.total, info=info)
 
-        result = train(
-            cfg,
-            encoder,
-            out,
-            world=world_config(preset) if world is None else world_from_file(preset, world),
-            resume=resume,
-            backend=backend,
-            address=address,
-            max_restarts=max_restarts,
-            callback=on_progress,
-            prefill=prefill,
-            network=network,
-            coord_conv=coord_conv,
-        )
+        result = train(run, out, resume=resume, callback=on_progress)
     ev = "none yet" if result.mean_success_rate is None else f"{result.mean_success_rate:.1%}"
     console.print(
         f"[green]step {result.steps}[/]: {result.episodes} episodes, {result.transitions} "
@@ -174,19 +174,13 @@ def eval_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
 ) -> None:
     """Success rate (Wilson 95 % interval) of the run's actor on test objects."""
-    from graspsrl.rl.evaluate import check_bin_trials, evaluate
-    from graspsrl.rl.train import read_run_config
+    from graspsrl.rl import read_run
+    from graspsrl.rl.use.evaluate import check_bin_trials, evaluate
 
-    read_run_config(run)  # a wrong path or value fails before the progress bar shows
+    read_run(run)  # a wrong path or value fails before the progress bar shows
     check_bin_trials(bin_trials, paired, episodes, cli=True)
     with progress(transient=as_json) as bar:
-        task = bar.add_task(f"eval {policy}", total=episodes, info="")
-        wins = {"n": 0}
-
-        def on_episode(index: int, success: bool) -> None:
-            wins["n"] += int(success)
-            bar.update(task, advance=1, info=f"success {wins['n']}/{index + 1}")
-
+        on_episode = episode_task(bar, f"eval {policy}", episodes)
         result = evaluate(
             run,
             episodes=episodes,
@@ -228,7 +222,7 @@ def plot_cmd(
 ) -> None:
     """Raw and smoothed success curves of several runs, overlaid (like the paper's figure)."""
     from graspsrl.errors import ConfigError
-    from graspsrl.rl.plot import plot_runs
+    from graspsrl.rl.use.plot import plot_runs
 
     lines = {}
     for item in line or []:
@@ -259,7 +253,7 @@ def diagnose_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout."),
 ) -> None:
     """The critic's Q on successful, failed and other replay transitions, and the actor's."""
-    from graspsrl.rl.diagnose import critic_diagnostics
+    from graspsrl.rl.use.diagnose import critic_diagnostics
 
     result = critic_diagnostics(run, max_rows=max_rows)
     if as_json:
@@ -270,5 +264,67 @@ def diagnose_cmd(
         console.print(f"{name:16s} {g['count']:7d} transitions, Q {q}", highlight=False)
 
 
+@rl_app.command("behaviour")
+def behaviour_cmd(
+    datasets: list[str] = typer.Argument(
+        ..., help="Recordings of `rl eval` (RUN/episodes[-POLICY][-binsK]) or any dataset."
+    ),
+) -> None:
+    """How a policy grasps: closes, close height, placement error, holds (one JSON line each)."""
+    from graspsrl.rl.use.behaviour import behaviour
+
+    for url in datasets:
+        print(json.dumps(behaviour(url)))
+
+
+COMPARE_HELP = (
+    "Paired comparison of two sides on the bins both played (JSON on stdout).\n\n"
+    "graspsrl compare --a REC... --b REC... [--by-run] [--resamples N] [--seed S]\n\n"
+    "Each REC is an `rl eval` recording (RUN/episodes for an actor, RUN/episodes-POLICY for "
+    "a script); bins are matched by their reset seed and the interval is a paired bootstrap "
+    "over bins. --by-run: each recording is one training run, and the interval includes the "
+    "spread between runs (with Welch's test over the runs)."
+)
+
+
+def compare_cmd(ctx: typer.Context) -> None:
+    from graspsrl.errors import ConfigError
+    from graspsrl.rl.use.compare import compare
+
+    sides: dict[str, list[str]] = {"--a": [], "--b": []}
+    options = {"--resamples": "10000", "--seed": "0"}
+    by_run, current = False, None
+    args = list(ctx.args)
+    while args:
+        arg = args.pop(0)
+        if arg in sides:
+            current = sides[arg]
+        elif arg in options:
+            if not args:
+                raise ConfigError(f"{arg} needs a value")
+            options[arg] = args.pop(0)
+        elif arg == "--by-run":
+            by_run = True
+        elif arg.startswith("-"):
+            raise ConfigError(
+                f"unknown option {arg!r}; known: --a, --b, --by-run, --resamples, --seed"
+            )
+        elif current is None:
+            raise ConfigError(f"{arg!r}: name the side first (--a REC... --b REC...)")
+        else:
+            current.append(arg)
+    try:
+        resamples, seed = int(options["--resamples"]), int(options["--seed"])
+    except ValueError:
+        raise ConfigError("--resamples and --seed take whole numbers") from None
+    out = compare(sides["--a"], sides["--b"], resamples=resamples, seed=seed, runs=by_run)
+    print(json.dumps(out))
+
+
 def register(app: typer.Typer) -> None:
     app.add_typer(rl_app, name="rl")
+    app.command(
+        "compare",
+        help=COMPARE_HELP,
+        context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
+    )(compare_cmd)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import print_json, progress
+from graspsrl.cli.common import episode_task, print_json, progress
 
 
 def rollout_cmd(
@@ -47,34 +47,34 @@ def rollout_cmd(
     from graspsrl.collect.config import world_config
     from graspsrl.config import resolve
     from graspsrl.errors import ConfigError
-    from graspsrl.rl.evaluate import check_bin_trials, play_policy, scripted_acting
+    from graspsrl.rl.use.evaluate import (
+        BASELINE_POLICIES,
+        baseline_acting,
+        check_bin_trials,
+        play_policy,
+    )
 
     if bin_trials > 1:
         paired = True
     check_bin_trials(bin_trials, paired, episodes, cli=True)
-    builtin = ("scripted", "scripted-clean", "expert", "random")
+    builtin = BASELINE_POLICIES
     if noise is not None and policy not in builtin:
         raise ConfigError("--noise applies to a world policy (scripted, scripted-clean, expert)")
     if policy in builtin:
         cfg = resolve(world_config, preset, config, {"split": split})
-        act, observe = scripted_acting(policy, seed, noise)
+        act, observe = baseline_acting(policy, seed, noise)
         label = policy
     else:
         import dataclasses
 
-        from graspsrl.collect import WorldConfig
-        from graspsrl.config import from_dict
-        from graspsrl.rl.policy import load_policy
-        from graspsrl.rl.train import read_run_config
+        from graspsrl.rl.use.policy import load_policy
 
         if not Path(policy).exists():
             raise ConfigError(
                 f"unknown policy {policy!r}: not {', '.join(builtin)} nor an RL run directory"
             )
-        meta = read_run_config(policy)
-        cfg = from_dict(WorldConfig, meta["world"])
-        cfg = dataclasses.replace(cfg, split=split or "test")
         loaded = load_policy(policy)
+        cfg = dataclasses.replace(loaded.spec.world, split=split or "test")
 
         def act(o, i, latent, state):  # type: ignore[no-untyped-def]
             return loaded.actor.act(latent, state, noise=False)
@@ -82,13 +82,7 @@ def rollout_cmd(
         observe = loaded.observe
         label = f"{Path(policy).name} (step {loaded.learner_step})"
     with progress(transient=as_json) as bar:
-        task = bar.add_task(f"rollout {label}", total=episodes, info="")
-        wins = {"n": 0}
-
-        def on_episode(index: int, success: bool) -> None:
-            wins["n"] += int(success)
-            bar.update(task, advance=1, info=f"success {wins['n']}/{index + 1}")
-
+        on_episode = episode_task(bar, f"rollout {label}", episodes)
         out = play_policy(
             cfg,
             act,

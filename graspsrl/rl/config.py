@@ -16,7 +16,7 @@ Choices where the paper is silent (each also in the field's docstring):
   without re-tuning, and nothing a real return can fall outside of.
 - **Network sizes.** ``paper``: 400-300 for actor and critic, the DDPG paper's sizes
   (Lillicrap et al. 2016), which this paper cites for its actor/critic figure. ``cpu``:
-  256-256 (the common SAC/TD3 size; FACTS measures ~70–85 D4PG updates/s at batch 256
+  256-256 (the common SAC/TD3 size; ``bench/rl.py`` measures ~70–85 D4PG updates/s at batch 256
   on 2 cores). ``tiny``: 64-64.
 - **Schedule unit.** The scripted-policy probability decays over ``scripted_horizon``
   *learner updates* (the step number robots receive with each weight refresh): the
@@ -33,7 +33,7 @@ Choices where the paper is silent (each also in the field's docstring):
 - **Schedule horizon.** ``paper``: the scripted probability reaches 0.05 after 100k of
   the 300k updates (a third of the run); ``cpu``: 10k of 20k.
 
-The two variants that train the encoder (:mod:`graspsrl.rl.pixel_variants`, paper Eq. 10 and
+The two variants that train the encoder (:mod:`graspsrl.rl.agent.pixel`, paper Eq. 10 and
 Fig. 5(f)) replay level images instead of latents. Their fields:
 
 - ``srl_weight_actor`` / ``srl_weight_critic``: the paper's w_a = w_c = 1.
@@ -62,6 +62,13 @@ ALGOS = ("d4pg", "ddpg")
 VARIANTS = ("frozen", "interleaved", "pure")
 BC_SOURCES = ("all", "scripted")
 """``bc_source`` values: which replay rows the behaviour-cloning term clones."""
+
+LATENT_DIM = 256
+"""Size of the SRL encoder's latent mean (the paper: 256)."""
+STATE_DIM = 2
+"""Gripper state: (open flag 0/1, height above the bin floor in m)."""
+ACTION_DIM = 6
+"""Action: (x, y, z, yaw, gripper, terminate), each in [-1, 1]."""
 
 #: The task's reward and horizon (the paper's MDP paragraph).
 STEP_REWARD = -0.05
@@ -185,7 +192,7 @@ class RLConfig:
     few-cm offsets are small inputs next to its other dimensions. Not in the paper (its
     encoders' latents are already standardised by the SRL losses): off in every preset."""
     n_step: int = 1
-    """Steps per TD target (:mod:`graspsrl.rl.adder`); Acme's D4PG uses 5, the paper does
+    """Steps per TD target (:mod:`graspsrl.rl.agent.adder`); Acme's D4PG uses 5, the paper does
     not say, so every preset keeps 1."""
     any_object_success: bool | None = None
     """Success rule of training: holding *any* object (the paper's L0: "the robot gets

@@ -79,7 +79,7 @@ def test_a_version_key_in_overrides_selects_that_world(tmp_path):
 
 
 def test_prefill_from_another_world_version_is_refused():
-    from graspsrl.rl.prefill import check_world
+    from graspsrl.rl.agent.prefill import check_world
 
     old = to_dict(world_config("tiny", version="v1"))
     old.pop("world_version")
