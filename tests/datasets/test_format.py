@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import logging
 import shutil
@@ -35,8 +37,8 @@ def _set_root_attrs(path: Path, **changes: object) -> None:
 
 def test_collected_datasets_are_format_1_1_with_held_id(tiny_dataset: str) -> None:
     ds = open_dataset(tiny_dataset)
-    assert ds.meta["format"] == schema.FORMAT == "graspsrl.dataset/1.2"
-    assert ds.format_version == (1, 2)
+    assert ds.meta["format"] == schema.FORMAT == "graspsrl.dataset/1.3"
+    assert ds.format_version == (1, 3)
     assert "truth/held_id" in ds.frame_arrays
     ep = ds.episodes[0]
     held = ds.episode_arrays(ep.index, ["truth/held_id"])["truth/held_id"]
@@ -49,13 +51,49 @@ def test_collected_datasets_are_format_1_1_with_held_id(tiny_dataset: str) -> No
 def test_a_future_major_version_is_refused_in_one_line(tiny_dataset: str, tmp_path: Path, capsys):
     path = _copy(tiny_dataset, tmp_path / "future")
     _set_root_attrs(path, format="graspsrl.dataset/2.0")
-    with pytest.raises(DatasetError, match=r"format 2\.0; this graspsrl reads format 1\.2"):
+    with pytest.raises(DatasetError, match=r"format 2\.0; this graspsrl reads format 1\.3"):
         open_dataset(path)
     with pytest.raises(SystemExit) as exit_info:
         main(["inspect", str(path)])
     assert exit_info.value.code != 0
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "2.0" in err and "1.2" in err
+    assert len(err.splitlines()) == 1 and "2.0" in err and "1.3" in err
+
+
+def test_each_episode_records_its_policy_and_the_world_version(tmp_path: Path) -> None:
+    """Format 1.3: a mixed-quality dataset says who played each episode; a dataset from before
+    (no policy column, no world version) reads as the script's episodes in world v1."""
+    from graspsrl.collect.collector import CollectConfig, collect
+    from graspsrl.collect.config import world_config
+
+    out = tmp_path / "mixed"
+    world = dataclasses.replace(world_config("tiny"), num_objects=6, max_steps=8)
+    cfg = CollectConfig(world=world, episodes=4, workers=1, backend="inline",
+                        policy="expert,scripted-clean", seed=3)  # fmt: skip
+    collect(cfg, out)
+    ds = open_dataset(out)
+    assert ds.world_version == "v2" and ds.meta["world_version"] == "v2"
+    assert ds.policies == [{"name": "expert", "noise": 0.0}, {"name": "scripted-clean",
+                                                              "noise": 0.0}]  # fmt: skip
+    labels = [e.policy for e in ds.episodes]
+    assert set(labels) <= {"expert", "scripted-clean"} and len(labels) == 4
+    # Each episode's policy is drawn from its seed: the same on a second collection.
+    collect(cfg, tmp_path / "again")
+    assert [e.policy for e in open_dataset(tmp_path / "again").episodes] == labels
+    # An older dataset: no policy column, no policies list, no world version anywhere.
+    old = tmp_path / "old"
+    shutil.copytree(out, old)
+    for shard in (old / "shards").iterdir():
+        if shard.is_dir():
+            shutil.rmtree(shard / "episodes" / "policy")
+    meta_file = old / "zarr.json"
+    meta = json.loads(meta_file.read_text())
+    attrs = meta["attributes"][schema.META_KEY]
+    attrs.pop("policies"), attrs.pop("world_version"), attrs["config"]["world"].pop("world_version")
+    meta_file.write_text(json.dumps(meta))
+    ds_old = open_dataset(old)
+    assert [e.policy for e in ds_old.episodes] == ["scripted"] * 4
+    assert ds_old.world_version == "v1"
 
 
 def test_a_newer_minor_opens_with_a_warning(tiny_dataset: str, tmp_path: Path, caplog) -> None:
