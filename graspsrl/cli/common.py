@@ -17,11 +17,26 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-console = Console(stderr=True)
+
+def _console() -> Console:
+    """Rich's console on stderr. Piped (not a terminal), it neither wraps nor cuts: tables
+    keep their natural width (rich would squeeze them into 80 columns: "418.…")."""
+    probe = Console(stderr=True)
+    return probe if probe.is_terminal else Console(stderr=True, width=10_000, soft_wrap=True)
+
+
+console = _console()
+
+SET_HELP = (
+    "KEY=VALUE override of one config field, after --config and before the flags; dotted "
+    "keys reach sections (world.gripper_force=12). Repeatable."
+)
+"""Help of ``--set``, taken wherever ``--config`` is."""
 
 
 def progress(transient: bool = False) -> Progress:
-    """A rich progress bar (on stderr) with count, rate text, elapsed and ETA."""
+    """A rich progress bar (on stderr) with count, rate text, elapsed and ETA; shown only on
+    a terminal (piped or redirected, it prints nothing)."""
     return Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -31,6 +46,7 @@ def progress(transient: bool = False) -> Progress:
         TimeRemainingColumn(),
         console=console,
         transient=transient,
+        disable=not console.is_terminal,
     )
 
 

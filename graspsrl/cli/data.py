@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import console, print_json, progress, write_png
+from graspsrl.cli.common import SET_HELP, console, print_json, progress, write_png
 
 
 def collect_cmd(
@@ -20,6 +20,7 @@ def collect_cmd(
     seed: int = typer.Option(None, "--seed", help="Root seed."),
     preset: str = typer.Option("tiny", "--preset", help="tiny, cpu or paper."),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
+    sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
     resume: bool = typer.Option(False, "--resume", help="Continue an existing dataset."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing dataset."),
     backend: str = typer.Option(None, "--backend", help="process (default), inline or ray."),
@@ -42,6 +43,7 @@ def collect_cmd(
         preset,
         config,
         {"episodes": episodes, "workers": workers, "seed": seed, "backend": backend},
+        sets,
     )
     if split is not None:
         cfg = dataclasses.replace(cfg, world=replace(cfg.world, {"split": split}))

@@ -2,8 +2,10 @@
 
 A command parses flags, builds a config, calls one library function and renders the
 result. Errors a user can act on (:class:`graspsrl.errors.GraspSRLError`) become one line
-on stderr and a non-zero exit; anything unexpected too (set ``GRASPSRL_DEBUG=1`` for the
-traceback).
+on stderr and exit 2; a usage error (a missing argument, an unknown option, a bad value)
+prints typer's usage line, then one ``error:`` line, and exits 2; anything unexpected is one
+line and exit 1 (set ``GRASPSRL_DEBUG=1`` for the traceback). ``graspsrl --version`` prints
+the package's version.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import sys
 
 import typer
 
+from graspsrl import __version__
 from graspsrl.errors import GraspSRLError
 
 # Stage modules, in the order of the data flow. Each defines ``register(app)``.
@@ -42,6 +45,7 @@ def build_app() -> typer.Typer:
         pretty_exceptions_enable=False,
         add_completion=False,
     )
+    app.callback(invoke_without_command=True)(_root)
     for name in STAGES:
         try:
             module = importlib.import_module(name)
@@ -51,6 +55,23 @@ def build_app() -> typer.Typer:
             raise
         module.register(app)
     return app
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"graspsrl {__version__}")
+        raise typer.Exit()
+
+
+def _root(
+    ctx: typer.Context,
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """Visual grasping in clutter: collect → preprocess → SRL → RL → export."""
+    if ctx.invoked_subcommand is None:
+        typer.echo(ctx.get_help())
 
 
 STORAGE_FLAG = "--storage-options"
@@ -101,19 +122,52 @@ def main(argv: list[str] | None = None) -> None:
     except SystemExit:
         raise
     except Exception as exc:  # noqa: BLE001 - the last line of defence: no traceback
-        import click
-
-        if isinstance(exc, click.exceptions.ClickException):
-            exc.show()
-            raise SystemExit(exc.exit_code) from None
-        if isinstance(exc, click.exceptions.Abort):
-            print("error: aborted", file=sys.stderr)
-            raise SystemExit(1) from None
+        code = _show_typer_error(exc)
+        if code is not None:
+            raise SystemExit(code) from None
         if os.environ.get("GRASPSRL_DEBUG"):
             raise
         first = str(exc).splitlines()[0] if str(exc) else ""
         print(f"error: {type(exc).__name__}: {first}", file=sys.stderr)
         raise SystemExit(1) from None
+
+
+def _click_classes() -> tuple[type, ...]:
+    """The exception bases typer raises: its bundled click copy's (typer >= 0.29 derives
+    them from ``typer.TyperException``) and, for older typers, click's own."""
+    bases: list[type] = [typer.TyperException] if hasattr(typer, "TyperException") else []
+    try:
+        import click
+
+        bases += [click.exceptions.ClickException, click.exceptions.Abort]
+    except ImportError:  # pragma: no cover - typer >= 0.29 needs no click
+        pass
+    return tuple(bases)
+
+
+def _show_typer_error(exc: Exception) -> int | None:
+    """Print a typer/click exception the graspsrl way; its exit code, or None if it is none.
+
+    A usage error: typer's usage line, then ``error: MESSAGE (see 'CMD --help')`` (exit 2);
+    ``graspsrl`` or a group with no arguments: the help (exit 2, as click does); an abort
+    (Ctrl-C at a prompt): ``error: aborted`` (exit 1).
+    """
+    if not isinstance(exc, _click_classes()):
+        return None
+    ctx = getattr(exc, "ctx", None)
+    if type(exc).__name__ == "NoArgsIsHelpError":
+        exc.show()  # type: ignore[attr-defined]  # the help (typer's rich help prints itself)
+        return 2
+    if ctx is not None:  # a UsageError: where the user went wrong
+        print(ctx.get_usage(), file=sys.stderr)
+        message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+        print(f"error: {message} (see '{ctx.command_path} --help')", file=sys.stderr)
+        return int(getattr(exc, "exit_code", 2))
+    if hasattr(exc, "format_message"):
+        print(f"error: {exc.format_message()}", file=sys.stderr)
+        return int(getattr(exc, "exit_code", 1))
+    print("error: aborted", file=sys.stderr)
+    return 1
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import console, print_json, progress
+from graspsrl.cli.common import SET_HELP, console, print_json, progress
 
 rl_app = typer.Typer(
     help="Online RL on SRL encoders: D4PG/DDPG with parallel robots (frozen, interleaved, pure).",
@@ -70,6 +70,9 @@ def train_cmd(
         help="YAML/JSON file overriding the preset's world (its fields, or a `world:` section "
         "as `collect --config` takes): the world a --prefill dataset was collected in.",
     ),
+    sets: list[str] = typer.Option(
+        None, "--set", help=SET_HELP + " world.FIELD goes to the world (after --world)."
+    ),
     backend: str = typer.Option("process", "--backend", help="process, serial or ray."),
     address: str = typer.Option(
         None, "--address", help="With --backend ray: auto or ray://HOST:PORT (default: local)."
@@ -88,10 +91,14 @@ def train_cmd(
     """
     from graspsrl.collect import world_config
     from graspsrl.collect.config import world_from_file
-    from graspsrl.config import resolve
+    from graspsrl.config import parse_sets, replace, resolve, take_section
     from graspsrl.rl import rl_config
     from graspsrl.rl.train import TrainProgress, train
 
+    world_sets, rl_sets = take_section(parse_sets(sets), "world")
+    the_world = world_config(preset) if world is None else world_from_file(preset, world)
+    if world_sets:
+        the_world = replace(the_world, world_sets, prefix="world.")
     cfg = resolve(
         rl_config,
         preset,
@@ -109,6 +116,7 @@ def train_cmd(
             "learner_threads": learner_threads,
             "log": log,
         },
+        rl_sets,
     )
     if network is None:
         from graspsrl.srl import srl_config
@@ -128,7 +136,7 @@ def train_cmd(
             cfg,
             encoder,
             out,
-            world=world_config(preset) if world is None else world_from_file(preset, world),
+            world=the_world,
             resume=resume,
             backend=backend,
             address=address,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import print_json, progress
+from graspsrl.cli.common import SET_HELP, print_json, progress
 
 
 def rollout_cmd(
@@ -17,8 +17,9 @@ def rollout_cmd(
     ),
     episodes: int = typer.Option(100, "--episodes", "-n", help="Episodes to play."),
     split: str = typer.Option(None, "--split", help="Object set: train or test."),
-    preset: str = typer.Option("paper", "--preset", help="World preset: tiny, cpu or paper."),
+    preset: str = typer.Option("tiny", "--preset", help="World preset: tiny, cpu or paper."),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
+    sets: list[str] = typer.Option(None, "--set", help=SET_HELP + " Keys: world.FIELD."),
     seed: int = typer.Option(0, "--seed", help="Seed of the world and of the policy."),
     paired: bool = typer.Option(
         False,
@@ -35,13 +36,17 @@ def rollout_cmd(
     (--preset/--config then only choose nothing but --split).
     """
     from graspsrl.collect.config import world_config
-    from graspsrl.config import resolve
+    from graspsrl.config import parse_sets, replace, resolve, take_section
     from graspsrl.errors import ConfigError
     from graspsrl.rl.evaluate import play_policy, scripted_acting
 
     builtin = ("scripted", "scripted-clean", "random")
+    world_sets, rest = take_section(parse_sets(sets), "world")
+    if rest:
+        raise ConfigError(f"rollout takes --set world.FIELD=VALUE only, got {', '.join(rest)}")
     if policy in builtin:
-        cfg = resolve(world_config, preset, config, {"split": split})
+        cfg = replace(resolve(world_config, preset, config), world_sets, prefix="world.")
+        cfg = replace(cfg, {"split": split} if split is not None else {})
         act, observe = scripted_acting(policy, seed)
         label = policy
     else:
@@ -58,6 +63,7 @@ def rollout_cmd(
             )
         meta = read_run_config(policy)
         cfg = from_dict(WorldConfig, meta["world"])
+        cfg = replace(cfg, world_sets, prefix="world.")
         cfg = dataclasses.replace(cfg, split=split or "test")
         loaded = load_policy(policy)
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import typer
 
-from graspsrl.cli.common import console, print_json, progress
+from graspsrl.cli.common import SET_HELP, console, print_json, progress
 
 srl_app = typer.Typer(
     help="State representation learning: train and evaluate SRL models on a dataset level.",
@@ -44,6 +44,7 @@ def train_cmd(
         None, "--log", help="Mirror metrics.jsonl into RUN/tensorboard (tensorboard) or not (none)."
     ),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
+    sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out."),
 ) -> None:
     """Train an SRL model on one level of a dataset; writes a resumable run directory."""
@@ -69,6 +70,7 @@ def train_cmd(
             "device": device,
             "seed": seed,
         },
+        sets,
     )
     with progress() as bar:
         task = bar.add_task(f"srl {cfg.model} {cfg.level}", total=cfg.steps, info="")
