@@ -31,6 +31,7 @@ UNITS: dict[str, str] = {
     "action": "(x, y, z, yaw, gripper, terminate) in [-1, 1]; zero on an episode's last frame",
     "reward": "r_t of the step taken from frame t (0 on the last frame)",
     "done": "the step taken from frame t ended the episode (True on the last frame)",
+    "terminated": "... in a terminal state: stop, success or collision (else a timeout)",
     "target": "target body id",
     "truth/gripper_pose": "(x, y, z [m], yaw [rad]); evaluation only, never a model input",
     "truth/target_pose": "(x, y, z [m], qx, qy, qz, qw); evaluation only",

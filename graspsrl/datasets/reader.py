@@ -302,6 +302,29 @@ class GraspDataset:
         lo = self._row(ep, 0)
         return {n: self._read(ep.shard, n, slice(lo, lo + ep.length + 1)) for n in names}
 
+    def terminated(self, k: int) -> tuple[np.ndarray, str]:
+        """``(terminated (L,) bool, source)`` of episode ``k``'s steps; a ``done`` step that is
+        not terminated is a truncation (the episode ran out of time).
+
+        ``source``: ``"recorded"`` (format 1.4+ stores it), ``"derived"`` (an older dataset:
+        the stop action, the success or an early end tell it, see
+        :func:`schema.derive_terminated`), or ``"unknown"`` (an older episode of
+        ``max_steps`` steps that neither stopped nor succeeded: a timeout or a collision on
+        its last step; read as a truncation).
+        """
+        ep = self.episodes[k]
+        if "terminated" in self.frame_arrays:
+            arr = self.episode_arrays(k, ("terminated",))["terminated"]
+            return np.asarray(arr[: ep.length], bool), "recorded"
+        action = self.episode_arrays(k, ("action",))["action"]
+        end, known = schema.derive_terminated(
+            action, ep.success, ep.length, self.slot_frames - 1
+        )
+        steps = np.zeros(ep.length, bool)
+        if ep.length:
+            steps[-1] = end
+        return steps, "derived" if known else "unknown"
+
     def level(self, name: str, i: int) -> np.ndarray:
         """Level tensor (C,128,128) uint8 of global frame ``i``."""
         self._require_level(name)

@@ -24,12 +24,14 @@ class EpisodeRecorder(gymnasium.Wrapper):
         self._actions: list[np.ndarray] = []
         self._rewards: list[float] = []
         self._dones: list[bool] = []
+        self._terminated: list[bool] = []
         self._seed = 0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> Any:
         obs, info = self.env.reset(seed=seed, options=options)
         self._obs, self._infos = [obs], [info]
         self._actions, self._rewards, self._dones = [], [], []
+        self._terminated = []
         self._seed = 0 if seed is None else int(seed)
         return obs, info
 
@@ -38,6 +40,9 @@ class EpisodeRecorder(gymnasium.Wrapper):
         self._actions.append(np.asarray(action, np.float32))
         self._rewards.append(float(reward))
         self._dones.append(bool(terminated or truncated))
+        # the dataset's terminated: the env's (a stop or a collision) or a success, which
+        # ends the task even on the step where time runs out (see graspsrl.datasets.schema)
+        self._terminated.append(bool(terminated or info.get("success", False)))
         self._obs.append(obs)
         self._infos.append(info)
         return obs, reward, terminated, truncated, info
@@ -54,6 +59,7 @@ class EpisodeRecorder(gymnasium.Wrapper):
             action=np.stack(self._actions),
             reward=np.asarray(self._rewards, np.float32),
             done=np.asarray(self._dones, bool),
+            terminated=np.asarray(self._terminated, bool),
             target=int(first["target_id"]),
             gripper_pose=np.stack([i["gripper_pose"] for i in self._infos]).astype(np.float32),
             target_pose=np.stack([i["target_pose"] for i in self._infos]).astype(np.float32),

@@ -1,4 +1,4 @@
-"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.2``.
+"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.4``.
 
 ```
 DATA/                                   root group; attrs["graspsrl"] = DatasetMeta (JSON)
@@ -14,6 +14,7 @@ DATA/                                   root group; attrs["graspsrl"] = DatasetM
         ├── action     (N,6)  float32   (x, y, z, yaw, gripper, terminate) in [-1, 1]
         ├── reward     (N,)   float32   r_t of the step taken from frame t
         ├── done       (N,)   bool      the step taken from frame t ended the episode
+        ├── terminated (N,)   bool      ... and ended it in a terminal state      since 1.4
         ├── target     (N,)   int32     target body id
         ├── truth/gripper_pose (N,4) float32  (x, y, z [m], yaw [rad])   evaluation only
         ├── truth/target_pose  (N,7) float32  (x, y, z, qx, qy, qz, qw)   evaluation only
@@ -51,6 +52,13 @@ only and are format 1.0.
   level arrays are found by name (``levels/L0..L3``). A ``README.md`` dataset card and its
   ``sheet.png`` sit at the root, generated from the store (:mod:`graspsrl.datasets.card`).
   Older datasets are read by listing their shard groups (local paths only).
+- 1.3: reserved (the per-episode policy record and the world version).
+- 1.4: ``terminated``, so that terminations and truncations are told apart (Gymnasium's
+  ``terminated`` / ``truncated``, Minari's ``terminations`` / ``truncations``): the step
+  ended the episode by the policy's stop (``e > 0.5``), a success, or a collision; a
+  ``done`` step that is not ``terminated`` ran out of time (step ``max_steps``). The
+  terminal frame ``x_T`` (``done`` True) repeats the last step's value. Older datasets
+  derive it where their data allow (:func:`derive_terminated`).
 """
 
 from __future__ import annotations
@@ -60,7 +68,7 @@ from typing import Any
 SCHEMA_VERSION = 1
 """The format's major version (the root attrs' ``schema_version``, kept for 1.0 readers)."""
 FORMAT_NAME = "graspsrl.dataset"
-FORMAT_VERSION = (1, 2)
+FORMAT_VERSION = (1, 4)
 FORMAT = f"{FORMAT_NAME}/{FORMAT_VERSION[0]}.{FORMAT_VERSION[1]}"
 META_KEY = "graspsrl"
 SHARD_KEY = "graspsrl_shard"
@@ -72,11 +80,16 @@ CARD = "README.md"
 SHEET = "sheet.png"
 
 # Frame arrays: name -> (dtype, trailing shape builder, dimension names)
-FRAME_ARRAYS = ("rgb", "mask", "state", "action", "reward", "done", "target")
+FRAME_ARRAYS = ("rgb", "mask", "state", "action", "reward", "done", "terminated", "target")
 TRUTH_ARRAYS = ("truth/gripper_pose", "truth/target_pose", "truth/grasped", "truth/held_id")
 EPISODE_FIELDS = ("length", "success", "target", "seed", "checksum")
 ALL_FRAME_ARRAYS = FRAME_ARRAYS + TRUTH_ARRAYS
-ADDED_IN: dict[str, tuple[int, int]] = {"truth/held_id": (1, 1)}
+HELD_ID_SINCE = (1, 1)
+TERMINATED_SINCE = (1, 4)
+ADDED_IN: dict[str, tuple[int, int]] = {
+    "truth/held_id": HELD_ID_SINCE,
+    "terminated": TERMINATED_SINCE,
+}
 """Frame arrays that a minor version added, with that version (absent from older ones)."""
 
 
@@ -125,12 +138,33 @@ def frame_layout(
         "action": ("float32", (6,), ("frame", "action")),
         "reward": ("float32", (), ("frame",)),
         "done": ("bool", (), ("frame",)),
+        "terminated": ("bool", (), ("frame",)),
         "target": ("int32", (), ("frame",)),
         "truth/gripper_pose": ("float32", (4,), ("frame", "pose")),
         "truth/target_pose": ("float32", (7,), ("frame", "pose")),
         "truth/grasped": ("bool", (), ("frame",)),
         "truth/held_id": ("int32", (), ("frame",)),
     }
+
+
+def derive_terminated(
+    action: Any, success: bool, length: int, max_steps: int
+) -> tuple[bool, bool]:
+    """``(terminated, known)`` of an episode stored before 1.4, from what it recorded.
+
+    ``action`` (L, 6) are its actions, ``length`` = L. The last step terminated when the
+    policy stopped (``action[L-1, 5] > 0.5``), when it succeeded, or when it ended before
+    ``max_steps`` (only a termination ends an episode early: a collision). An episode of
+    ``max_steps`` steps that neither stopped nor succeeded ran out of time *or* collided on
+    its last step, which no stored array tells apart: ``(False, False)``, read as a
+    truncation and reported as unknown.
+    """
+    if length < 1:
+        return True, True
+    stop = float(action[length - 1][5]) > 0.5
+    if stop or success or length < max_steps:
+        return True, True
+    return False, False
 
 
 def shard_name(worker: int) -> str:

@@ -66,10 +66,28 @@ class EpisodeData:
     objects: tuple[int, ...]
     seed: int
     held_id: np.ndarray | None = None  # (L+1,) int32 body the pads hold, -1 none (None: all -1)
+    terminated: np.ndarray | None = None
+    """(L,) bool: the step ended the episode in a terminal state (stop, success, collision);
+    None: derived from the actions and the success (:func:`schema.derive_terminated`)."""
 
     @property
     def length(self) -> int:
         return int(self.action.shape[0])
+
+    def terminated_steps(self, max_steps: int) -> np.ndarray:
+        """(L,) bool: ``terminated`` as given, or (None) True on the last step exactly when
+        :func:`schema.derive_terminated` finds a terminal end in an episode of a world of
+        ``max_steps`` steps."""
+        if self.terminated is not None:
+            term = np.asarray(self.terminated, bool).reshape(-1)
+            if term.shape != (self.length,) or bool(np.any(term & ~np.asarray(self.done))):
+                raise DatasetError("terminated must be (L,) bool and True only where done is")
+            return term
+        term = np.zeros(self.length, bool)
+        if self.length and bool(self.done[-1]):
+            end, _ = schema.derive_terminated(self.action, self.success, self.length, max_steps)
+            term[-1] = end
+        return term
 
     def frames(self, slot_frames: int) -> dict[str, np.ndarray]:
         """Per-array buffers of exactly ``slot_frames`` rows (zero padded past frame L)."""
@@ -77,6 +95,7 @@ class EpisodeData:
         if n > slot_frames:
             raise DatasetError(f"episode of {self.length} steps exceeds the slot of {slot_frames}")
         step_pad = np.zeros((1, 6), np.float32)
+        term = self.terminated_steps(slot_frames - 1)  # a slot holds max_steps + 1 frames
         rows = {
             "rgb": self.rgb,
             "mask": self.mask,
@@ -84,6 +103,7 @@ class EpisodeData:
             "action": np.concatenate([self.action, step_pad]),
             "reward": np.concatenate([self.reward, np.zeros(1, np.float32)]),
             "done": np.concatenate([self.done, np.ones(1, bool)]),
+            "terminated": np.concatenate([term, term[-1:] if self.length else np.ones(1, bool)]),
             "target": np.full(n, self.target, np.int32),
             "truth/gripper_pose": self.gripper_pose,
             "truth/target_pose": self.target_pose,

@@ -1,4 +1,4 @@
-"""Dataset format version: 1.1 written, 1.0 read, newer minor warned, other major refused."""
+"""Dataset format version: 1.4 written, 1.0 read, newer minor warned, other major refused."""
 
 from __future__ import annotations
 
@@ -33,10 +33,10 @@ def _set_root_attrs(path: Path, **changes: object) -> None:
     meta_file.write_text(json.dumps(meta))
 
 
-def test_collected_datasets_are_format_1_1_with_held_id(tiny_dataset: str) -> None:
+def test_collected_datasets_are_the_current_format_with_held_id(tiny_dataset: str) -> None:
     ds = open_dataset(tiny_dataset)
-    assert ds.meta["format"] == schema.FORMAT == "graspsrl.dataset/1.2"
-    assert ds.format_version == (1, 2)
+    assert ds.meta["format"] == schema.FORMAT == "graspsrl.dataset/1.4"
+    assert ds.format_version == schema.FORMAT_VERSION == (1, 4)
     assert "truth/held_id" in ds.frame_arrays
     ep = ds.episodes[0]
     held = ds.episode_arrays(ep.index, ["truth/held_id"])["truth/held_id"]
@@ -49,13 +49,13 @@ def test_collected_datasets_are_format_1_1_with_held_id(tiny_dataset: str) -> No
 def test_a_future_major_version_is_refused_in_one_line(tiny_dataset: str, tmp_path: Path, capsys):
     path = _copy(tiny_dataset, tmp_path / "future")
     _set_root_attrs(path, format="graspsrl.dataset/2.0")
-    with pytest.raises(DatasetError, match=r"format 2\.0; this graspsrl reads format 1\.2"):
+    with pytest.raises(DatasetError, match=r"format 2\.0; this graspsrl reads format 1\.4"):
         open_dataset(path)
     with pytest.raises(SystemExit) as exit_info:
         main(["inspect", str(path)])
     assert exit_info.value.code != 0
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "2.0" in err and "1.2" in err
+    assert len(err.splitlines()) == 1 and "2.0" in err and "1.4" in err
 
 
 def test_a_newer_minor_opens_with_a_warning(tiny_dataset: str, tmp_path: Path, caplog) -> None:
@@ -89,3 +89,59 @@ def test_a_malformed_format_string_is_refused(tiny_dataset: str, tmp_path: Path)
     _set_root_attrs(path, format="someone.else/1.0")
     with pytest.raises(DatasetError, match="unknown format"):
         open_dataset(path)
+
+
+def test_terminated_is_recorded_and_tells_truncations_apart(tiny_dataset: str) -> None:
+    """1.4: ``terminated`` marks a stop, a success or a collision; a done step without it is
+    a timeout. The env's own flags agree with what was stored."""
+    ds = open_dataset(tiny_dataset)
+    assert "terminated" in ds.frame_arrays
+    max_steps = ds.slot_frames - 1
+    for ep in ds.episodes:
+        steps, source = ds.terminated(ep.index)
+        arrs = ds.episode_arrays(ep.index, ["done", "terminated", "action"])
+        assert source == "recorded" and steps.shape == (ep.length,)
+        assert not (steps & ~arrs["done"][: ep.length]).any()  # only where done
+        assert not steps[:-1].any() and arrs["terminated"][ep.length] == steps[-1]
+        stop = arrs["action"][ep.length - 1, 5] > 0.5
+        if stop or ep.success or ep.length < max_steps:
+            assert steps[-1]
+        # what an older reader derives agrees wherever it can tell
+        end, known = schema.derive_terminated(arrs["action"], ep.success, ep.length, max_steps)
+        if known:
+            assert end == steps[-1]
+    assert validate(tiny_dataset)["ok"]
+
+
+def test_a_1_2_dataset_derives_terminated_and_says_where_it_cannot(
+    tiny_dataset: str, tmp_path: Path
+) -> None:
+    path = _copy(tiny_dataset, tmp_path / "old12")
+    _set_root_attrs(path, format="graspsrl.dataset/1.2")
+    for shard in (path / "shards").iterdir():
+        if shard.is_dir():
+            shutil.rmtree(shard / "terminated")
+    from graspsrl.datasets.card import write_card
+
+    write_card(path)  # the card lists the arrays: a real 1.2 dataset's matches its store
+    ds = open_dataset(path)
+    assert "terminated" not in ds.frame_arrays and "terminated" not in ds.frame(0)
+    new = open_dataset(tiny_dataset)
+    for ep in ds.episodes:
+        steps, source = ds.terminated(ep.index)
+        assert source in ("derived", "unknown")
+        if source == "derived":
+            assert np.array_equal(steps, new.terminated(ep.index)[0])
+        else:  # a full-length episode without stop or success: read as a timeout
+            assert ep.length == ds.slot_frames - 1 and not ep.success and not steps.any()
+    assert validate(str(path))["ok"]
+
+
+def test_derive_terminated_cases() -> None:
+    stop = np.zeros((3, 6), np.float32)
+    stop[-1, 5] = 1.0
+    go = np.zeros((3, 6), np.float32)
+    assert schema.derive_terminated(stop, False, 3, 3) == (True, True)  # the policy's stop
+    assert schema.derive_terminated(go, True, 3, 3) == (True, True)  # a success
+    assert schema.derive_terminated(go, False, 3, 5) == (True, True)  # early end: a collision
+    assert schema.derive_terminated(go, False, 3, 3) == (False, False)  # timeout or collision
