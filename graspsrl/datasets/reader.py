@@ -317,9 +317,7 @@ class GraspDataset:
             arr = self.episode_arrays(k, ("terminated",))["terminated"]
             return np.asarray(arr[: ep.length], bool), "recorded"
         action = self.episode_arrays(k, ("action",))["action"]
-        end, known = schema.derive_terminated(
-            action, ep.success, ep.length, self.slot_frames - 1
-        )
+        end, known = schema.derive_terminated(action, ep.success, ep.length, self.slot_frames - 1)
         steps = np.zeros(ep.length, bool)
         if ep.length:
             steps[-1] = end

@@ -147,9 +147,7 @@ def frame_layout(
     }
 
 
-def derive_terminated(
-    action: Any, success: bool, length: int, max_steps: int
-) -> tuple[bool, bool]:
+def derive_terminated(action: Any, success: bool, length: int, max_steps: int) -> tuple[bool, bool]:
     """``(terminated, known)`` of an episode stored before 1.4, from what it recorded.
 
     ``action`` (L, 6) are its actions, ``length`` = L. The last step terminated when the

@@ -76,9 +76,9 @@ def _check_episode(
         problems.append(f"{name} episode {e}: frames do not match their checksum")
     if "done" in frames and not bool(frames["done"][length - 1]):
         problems.append(f"{name} episode {e}: last step is not marked done")
-    if "done" in frames and "terminated" in frames:
-        if bool(np.any(frames["terminated"][:length] & ~frames["done"][:length])):
-            problems.append(f"{name} episode {e}: a step is terminated but not done")
+    both = "done" in frames and "terminated" in frames
+    if both and bool(np.any(frames["terminated"][:length] & ~frames["done"][:length])):
+        problems.append(f"{name} episode {e}: a step is terminated but not done")
 
 
 def _check_shard(ds: Any, name: str, problems: list[str]) -> int:
