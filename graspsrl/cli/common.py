@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +50,19 @@ def progress(transient: bool = False) -> Progress:
         transient=transient,
         disable=not console.is_terminal,
     )
+
+
+@contextlib.contextmanager
+def counting(label: str, info: str = "") -> Iterator[Callable[[int, int], None]]:
+    """A transient progress bar for whole-dataset work; yields ``on_progress(done, total)``
+    for the library call's callback (nothing is drawn off a terminal)."""
+    with progress(transient=True) as bar:
+        task = bar.add_task(label, total=None, info=info)
+
+        def on_progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=max(total, 1))
+
+        yield on_progress
 
 
 def print_json(data: Any) -> None:

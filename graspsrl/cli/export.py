@@ -1,4 +1,4 @@
-"""``graspsrl export lerobot|hdf5`` and ``graspsrl view``: share and look at episodes."""
+"""``graspsrl export lerobot|hdf5|minari`` and ``graspsrl view``: share and look at episodes."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import console, progress
+from graspsrl.cli.common import console, counting
 
 export_app = typer.Typer(
-    help="Write episodes in formats other tools read: LeRobot, robomimic HDF5.",
+    help="Write episodes in formats other tools read: LeRobot, robomimic HDF5, Minari.",
     no_args_is_help=True,
 )
 
@@ -74,14 +74,8 @@ def lerobot_cmd(
         vcodec=vcodec,
         terminal_frame=terminal_frame,
     )
-    with progress(transient=True) as bar:
-        task = bar.add_task("export lerobot", total=None, info="images" if not video else "video")
-
-        def on_episode(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        with _subset(src, episodes, success_only) as chosen:
-            r = export_lerobot(cfg, chosen, out, on_episode=on_episode)
+    with counting("export lerobot", "images" if not video else "video") as on_episode, _subset(src, episodes, success_only) as chosen:
+        r = export_lerobot(cfg, chosen, out, on_episode=on_episode)
     rate = r.frames / r.seconds if r.seconds > 0 else 0.0
     console.print(
         f"[green]exported[/] {r.episodes} episodes, {r.frames} frames ({rate:.1f} frames/s) "
@@ -108,20 +102,57 @@ def hdf5_cmd(
         compression=compression,
         valid_fraction=valid_fraction,
     )
-    with progress(transient=True) as bar:
-        task = bar.add_task("export hdf5", total=None, info=cfg.compression)
-
-        def on_episode(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        with _subset(data, episodes, success_only) as chosen:
-            r = export_hdf5(cfg, chosen, out, on_episode=on_episode)
+    with counting("export hdf5", cfg.compression) as on_episode, _subset(data, episodes, success_only) as chosen:
+        r = export_hdf5(cfg, chosen, out, on_episode=on_episode)
     rate = r.samples / r.seconds if r.seconds > 0 else 0.0
     console.print(
         f"[green]exported[/] {r.demos} demos, {r.samples} samples ({rate:.1f} samples/s), "
         f"{r.bytes / 2**20:.1f} MiB → {r.out}"
     )
     console.print(f"obs keys: {', '.join(r.keys)}; train {len(r.train)}, valid {len(r.valid)}")
+
+
+@export_app.command("minari")
+def minari_cmd(
+    data: str = typer.Argument(..., help="Dataset path/URL, or an RL run directory."),
+    out: str = typer.Option(
+        ..., "--out", "-o", help="Minari dataset id to create, (namespace/)name-vN."
+    ),
+    root: Path = typer.Option(
+        None, "--root", help="Minari datasets directory (default: $MINARI_DATASETS_PATH)."
+    ),
+    data_format: str = typer.Option("hdf5", "--data-format", help="hdf5 or arrow."),
+    author: str = typer.Option(None, "--author", help="Author recorded in the dataset."),
+    author_email: str = typer.Option(None, "--author-email", help="Author's contact."),
+    code_permalink: str = typer.Option(None, "--code-permalink", help="Link to the code."),
+    episodes: str = typer.Option(None, "--episodes", help=_EPISODES_HELP),
+    success_only: bool = typer.Option(False, "--success-only", help=_SUCCESS_HELP),
+) -> None:
+    """Export as a Minari dataset (offline RL: torchrl, tianshou, d3rlpy read it)."""
+    from graspsrl.datasets.export_minari import MinariExportConfig, export_minari
+
+    cfg = MinariExportConfig(
+        dataset_id=out,
+        root=None if root is None else str(root),
+        data_format=data_format,
+        author=author,
+        author_email=author_email,
+        code_permalink=code_permalink,
+    )
+    with counting("export minari", cfg.data_format) as on_episode, _subset(data, episodes, success_only) as chosen:
+        r = export_minari(cfg, chosen, on_episode=on_episode)
+    console.print(
+        f"[green]exported[/] {r.episodes} episodes, {r.steps} steps in {r.seconds:.1f} s "
+        f"→ {r.path}",
+        highlight=False,
+    )
+    if r.unknown_terminations:
+        console.print(
+            f"note: {r.unknown_terminations} episodes (format < 1.4) ran max_steps without a "
+            "stop or a success: exported as truncations (a last-step collision is not stored)"
+        )
+    env = "" if root is None else f"MINARI_DATASETS_PATH={root.resolve()} "
+    console.print(f'open: {env}python -c "import minari; minari.load_dataset({r.dataset_id!r})"')
 
 
 def view_cmd(

@@ -69,10 +69,14 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
 
     def __init__(
         self,
-        config: WorldConfig | None = None,
+        config: WorldConfig | dict[str, Any] | None = None,
         preset: str = "paper",
         render_mode: str | None = None,
     ) -> None:
+        if isinstance(config, dict):  # a JSON world (an EnvSpec's kwargs: Minari, gym.make)
+            from graspsrl.config import replace
+
+            config = replace(world_config(preset), config)
         self.config = config if config is not None else world_config(preset)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             from graspsrl.errors import ConfigError
