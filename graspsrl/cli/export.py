@@ -74,7 +74,10 @@ def lerobot_cmd(
         vcodec=vcodec,
         terminal_frame=terminal_frame,
     )
-    with counting("export lerobot", "images" if not video else "video") as on_episode, _subset(src, episodes, success_only) as chosen:
+    with (
+        counting("export lerobot", "images" if not video else "video") as on_episode,
+        _subset(src, episodes, success_only) as chosen,
+    ):
         r = export_lerobot(cfg, chosen, out, on_episode=on_episode)
     rate = r.frames / r.seconds if r.seconds > 0 else 0.0
     console.print(
@@ -102,7 +105,10 @@ def hdf5_cmd(
         compression=compression,
         valid_fraction=valid_fraction,
     )
-    with counting("export hdf5", cfg.compression) as on_episode, _subset(data, episodes, success_only) as chosen:
+    with (
+        counting("export hdf5", cfg.compression) as on_episode,
+        _subset(data, episodes, success_only) as chosen,
+    ):
         r = export_hdf5(cfg, chosen, out, on_episode=on_episode)
     rate = r.samples / r.seconds if r.seconds > 0 else 0.0
     console.print(
@@ -139,7 +145,10 @@ def minari_cmd(
         author_email=author_email,
         code_permalink=code_permalink,
     )
-    with counting("export minari", cfg.data_format) as on_episode, _subset(data, episodes, success_only) as chosen:
+    with (
+        counting("export minari", cfg.data_format) as on_episode,
+        _subset(data, episodes, success_only) as chosen,
+    ):
         r = export_minari(cfg, chosen, on_episode=on_episode)
     console.print(
         f"[green]exported[/] {r.episodes} episodes, {r.steps} steps in {r.seconds:.1f} s "
