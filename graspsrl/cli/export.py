@@ -167,16 +167,51 @@ def minari_cmd(
 def view_cmd(
     data: str = typer.Argument(..., help="Dataset path/URL, or an RL run directory."),
     episode: int = typer.Option(0, "--episode", "-e", help="Episode index."),
-    out: Path = typer.Option(..., "--out", "-o", help="Output .mp4, .gif or .png (contact sheet)."),
-    levels: str = typer.Option(None, "--levels", help="Levels drawn beside the scene, e.g. L3."),
+    out: Path = typer.Option(
+        None, "--out", "-o", help="Output .mp4, .gif or .png (contact sheet); not with --rerun."
+    ),
+    levels: str = typer.Option(
+        None, "--levels", help="Levels drawn beside the scene, e.g. L3 (--rerun: all made)."
+    ),
     fps: int = typer.Option(2, "--fps", help="Video frames per second."),
+    rerun: bool = typer.Option(
+        False, "--rerun", help="Log the episode to the rerun viewer (lossless, every array)."
+    ),
+    save: Path = typer.Option(None, "--save", help="With --rerun: write this .rrd file."),
 ) -> None:
-    """Draw one episode: mask overlaid, target outlined, action and reward per step."""
+    """Draw one episode: mask overlaid, target outlined, action and reward per step; or,
+    with --rerun, log it to rerun (viewer on a display, else an .rrd file)."""
+    from graspsrl.errors import ConfigError
+
+    if rerun:
+        if out is not None:
+            raise ConfigError("--out draws a video or sheet; with --rerun use --save FILE.rrd")
+        from graspsrl.datasets.view_rerun import RerunViewConfig, view_rerun
+
+        cfg = RerunViewConfig(
+            episode=episode,
+            levels=_levels(levels) or None,
+            save=None if save is None else str(save),
+        )
+        r = view_rerun(cfg, data)
+        where = "the rerun viewer" if r.out is None else str(r.out)
+        console.print(
+            f"[green]episode {r.episode}[/]: {r.frames} frames, {len(r.entities)} entities "
+            f"→ {where}",
+            highlight=False,
+        )
+        if r.open_command is not None:
+            console.print(f"open: {r.open_command}", highlight=False)
+        return
+    if save is not None:
+        raise ConfigError("--save writes an .rrd file: it needs --rerun")
+    if out is None:
+        raise ConfigError("view needs --out FILE (.mp4, .gif or .png) or --rerun")
     from graspsrl.datasets.view import ViewConfig, write_view
 
-    r = write_view(ViewConfig(episode=episode, levels=_levels(levels), fps=fps), data, out)
+    r2 = write_view(ViewConfig(episode=episode, levels=_levels(levels), fps=fps), data, out)
     console.print(
-        f"[green]episode {r.episode}[/]: {r.panels} frames, {r.width}×{r.height} → {r.out}"
+        f"[green]episode {r2.episode}[/]: {r2.panels} frames, {r2.width}×{r2.height} → {r2.out}"
     )
 
 
