@@ -31,9 +31,22 @@ Features (``H × W`` the source's render size; images channel-last uint8)::
                                         L0_raw, L1_attention, L2_robot, L2_world,
                                         L3_robot_position, L3_robot_appearance,
                                         L3_world_position, L3_world_appearance
+    observation.images.mask             image (H, W, 3) uint8, always PNG (never video):
+                                        the body-id mask, lossless (see encode_mask)
     observation.state                   float32 (2,)  gripper_open [0/1], gripper_height [m]
+    observation.target_id               int32 (1,)    the target's body id (in the mask)
     action                              float32 (6,)  x, y, z, yaw, gripper, terminate in [-1, 1]
     next.reward, next.done, next.success  float32 / bool / bool (1,)
+    next.terminated                     bool (1,)     done by a stop, success or collision
+                                        (a done step without it timed out)
+    truth.gripper_pose                  float32 (4,)  x, y, z [m], yaw [rad]  (evaluation only)
+    truth.target_pose                   float32 (7,)  x, y, z [m], quaternion xyzw
+    truth.grasped                       bool (1,)     target held above the lift height
+    truth.held_id                       int32 (1,)    body the pads hold, -1 none (format 1.1+)
+
+The truth features are named outside ``observation.``: LeRobot policies read observations,
+and the truth is never a model input. So the export loses nothing the source stores: rgb,
+mask, state, action, reward, the flags, the target and the truth arrays.
 
 Images (``video=False``) are PNG inside the parquet files: lossless, pixel-equal on reload.
 Videos (``video=True``) are encoded by lerobot (``vcodec``, yuv420p, crf 30, GOP 2): lossy.
@@ -85,6 +98,16 @@ ACTION_KEY = "action"
 REWARD_KEY = "next.reward"
 DONE_KEY = "next.done"
 SUCCESS_KEY = "next.success"
+TERMINATED_KEY = "next.terminated"
+MASK_KEY = "observation.images.mask"
+TARGET_KEY = "observation.target_id"
+TRUTH_KEYS = {
+    "truth/gripper_pose": "truth.gripper_pose",
+    "truth/target_pose": "truth.target_pose",
+    "truth/grasped": "truth.grasped",
+    "truth/held_id": "truth.held_id",
+}
+"""Source truth array -> LeRobot feature."""
 
 STATE_NAMES = ("gripper_open", "gripper_height")
 ACTION_NAMES = ("x", "y", "z", "yaw", "gripper", "terminate")
@@ -92,7 +115,8 @@ VCODECS = ("libsvtav1", "h264")
 """Video codecs whose exports decode frame-exactly (hevc's B-frames break lerobot's timestamps)."""
 EXPORT_META = "meta/graspsrl_export.json"
 DEFAULT_FPS = 5
-"""Frame rate when the source records no control rate (tiny's is 5 steps/s)."""
+"""Frame rate when the source records no control rate (every preset records one: 3 steps/s,
+240 / (48 + 24) substeps)."""
 
 _REPO_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*/[A-Za-z0-9][A-Za-z0-9._-]*$")
 
@@ -150,6 +174,24 @@ class ExportResult:
     fps: int
     seconds: float
     features: tuple[str, ...]
+
+
+def encode_mask(mask: np.ndarray) -> np.ndarray:
+    """Body-id mask ``(H,W) int16`` (-1 background) -> ``(H,W,3) uint8``, losslessly.
+
+    ``v = mask + 1`` (0 the background): red = ``v & 255``, green = ``v >> 8``; blue =
+    ``(37·v) & 255`` only tints the bodies apart for a viewer (:func:`decode_mask` ignores it).
+    """
+    v = np.asarray(mask).astype(np.int32) + 1
+    if v.size and (v.min() < 0 or v.max() > 0xFFFF):
+        raise DatasetError("mask ids must lie in -1..65534")
+    return np.stack([v & 0xFF, v >> 8, (37 * v) & 0xFF], axis=-1).astype(np.uint8)
+
+
+def decode_mask(image: np.ndarray) -> np.ndarray:
+    """:func:`encode_mask`'s ``(H,W,3) uint8`` image -> the ``(H,W) int16`` body-id mask."""
+    rgb = np.asarray(image).astype(np.int32)
+    return (rgb[..., 0] + 256 * rgb[..., 1] - 1).astype(np.int16)
 
 
 def level_key(level: str, view: str) -> str:
@@ -223,11 +265,23 @@ def lerobot_features(ds: GraspDataset, cfg: LeRobotExportConfig) -> dict[str, di
         size = int(ds.level(lv, ds.episodes[0].start).shape[-1])
         for view in LEVEL_VIEW_NAMES[lv]:
             features[level_key(lv, view)] = {"dtype": kind, "shape": (size, size, 3), "names": hwc}
+    features[MASK_KEY] = {"dtype": "image", "shape": (height, width, 3), "names": hwc}
     features[STATE_KEY] = {"dtype": "float32", "shape": (2,), "names": list(STATE_NAMES)}
+    features[TARGET_KEY] = {"dtype": "int32", "shape": (1,), "names": None}
     features[ACTION_KEY] = {"dtype": "float32", "shape": (6,), "names": list(ACTION_NAMES)}
     features[REWARD_KEY] = {"dtype": "float32", "shape": (1,), "names": None}
     features[DONE_KEY] = {"dtype": "bool", "shape": (1,), "names": None}
     features[SUCCESS_KEY] = {"dtype": "bool", "shape": (1,), "names": None}
+    features[TERMINATED_KEY] = {"dtype": "bool", "shape": (1,), "names": None}
+    truth_shapes = {
+        "truth/gripper_pose": ("float32", (4,), ["x", "y", "z", "yaw"]),
+        "truth/target_pose": ("float32", (7,), ["x", "y", "z", "qx", "qy", "qz", "qw"]),
+        "truth/grasped": ("bool", (1,), None),
+        "truth/held_id": ("int32", (1,), None),
+    }
+    for name, (dtype, shape, names) in truth_shapes.items():
+        if name in ds.frame_arrays:
+            features[TRUTH_KEYS[name]] = {"dtype": dtype, "shape": shape, "names": names}
     return features
 
 
@@ -240,21 +294,32 @@ def episode_frames(ds: GraspDataset, k: int, cfg: LeRobotExportConfig) -> Iterat
     ep = ds.episodes[k]
     if ep.length < 1 and not cfg.terminal_frame:
         raise DatasetError(f"episode {k} of {ds.url} has no steps")
-    names = ("rgb", "state", "action", "reward", "done") + tuple(
+    truth = tuple(n for n in TRUTH_KEYS if n in ds.frame_arrays)
+    names = ("rgb", "mask", "state", "action", "reward", "done", *truth) + tuple(
         f"levels/{lv}" for lv in cfg.levels
     )
     arrs = ds.episode_arrays(k, names)
+    steps, _ = ds.terminated(k)
+    terminated = np.concatenate([steps, steps[-1:] if ep.length else np.ones(1, bool)])
     for t in range(ep.length + 1 if cfg.terminal_frame else ep.length):
         done = bool(arrs["done"][t])
         frame: dict[str, Any] = {
             SCENE_KEY: arrs["rgb"][t],
+            MASK_KEY: encode_mask(arrs["mask"][t]),
             STATE_KEY: np.asarray(arrs["state"][t], np.float32),
+            TARGET_KEY: np.array([ep.target], np.int32),
             ACTION_KEY: np.asarray(arrs["action"][t], np.float32),
             REWARD_KEY: np.array([arrs["reward"][t]], np.float32),
             DONE_KEY: np.array([done]),
             SUCCESS_KEY: np.array([ep.success and done]),
+            TERMINATED_KEY: np.array([bool(terminated[t]) and done]),
             "task": cfg.task,
         }
+        for name in truth:
+            value = np.asarray(arrs[name][t])
+            frame[TRUTH_KEYS[name]] = value.reshape(-1).astype(
+                np.float32 if value.dtype.kind == "f" else value.dtype
+            )
         for lv in cfg.levels:
             for view, image in level_views(arrs[f"levels/{lv}"][t], lv):
                 frame[level_key(lv, view)] = image

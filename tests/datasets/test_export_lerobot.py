@@ -21,13 +21,19 @@ from graspsrl.datasets.disentangle import level_views
 from graspsrl.datasets.export_lerobot import (
     ACTION_KEY,
     DONE_KEY,
+    MASK_KEY,
     REWARD_KEY,
     SCENE_KEY,
     STATE_KEY,
     SUCCESS_KEY,
+    TARGET_KEY,
     TASK,
+    TERMINATED_KEY,
+    TRUTH_KEYS,
     LeRobotExportConfig,
     control_fps,
+    decode_mask,
+    encode_mask,
     episode_frames,
     export_lerobot,
     lerobot_features,
@@ -108,6 +114,20 @@ def _assert_steps_equal(lr, ds: GraspDataset, levels: tuple[str, ...], terminal:
         np.testing.assert_array_equal(np.stack(got[REWARD_KEY]), src["reward"][:n])
         np.testing.assert_array_equal(np.stack(got[DONE_KEY]), src["done"][:n])
         np.testing.assert_array_equal(np.stack(got[SUCCESS_KEY]), src["done"][:n] & ep.success)
+        # nothing lost: the mask (PNG, lossless), the target, the flags and the truth
+        full = ds.episode_arrays(
+            ep.index, ["mask", *(k for k in TRUTH_KEYS if k in ds.frame_arrays)]
+        )
+        for t in range(n):
+            np.testing.assert_array_equal(decode_mask(_u8(got[MASK_KEY][t])), full["mask"][t])
+        assert [int(np.asarray(v).item()) for v in got[TARGET_KEY]] == [ep.target] * n
+        steps, _ = ds.terminated(ep.index)
+        term = np.concatenate([steps, steps[-1:]])[:n] & src["done"][:n]
+        np.testing.assert_array_equal(np.stack(got[TERMINATED_KEY]).reshape(-1), term)
+        for name, key in TRUTH_KEYS.items():
+            if name in full:
+                want = full[name][:n].reshape(n, -1)
+                np.testing.assert_array_equal(np.stack(got[key]).reshape(n, -1), want)
         i += n
     assert len(lr) == i
 
@@ -132,7 +152,17 @@ def test_features_name_every_image_and_number(synthetic):
     assert f[STATE_KEY]["shape"] == (2,)
     assert {f[k]["dtype"] for k in (DONE_KEY, SUCCESS_KEY)} == {"bool"}
     video = lerobot_features(ds, LeRobotExportConfig(video=True))
-    assert video[SCENE_KEY]["dtype"] == "video" and len(video) == 6
+    assert video[SCENE_KEY]["dtype"] == "video" and video[MASK_KEY]["dtype"] == "image"
+    assert f[MASK_KEY]["shape"] == (32, 32, 3) and f[TARGET_KEY]["dtype"] == "int32"
+    assert {TRUTH_KEYS[n] for n in ("truth/gripper_pose", "truth/target_pose")} <= set(f)
+    assert not any(k.startswith("observation.truth") for k in f)  # truth is no observation
+
+
+def test_mask_encoding_is_lossless():
+    mask = np.array([[-1, 0, 1], [255, 256, 32000]], np.int16)
+    image = encode_mask(mask)
+    assert image.dtype == np.uint8 and image.shape == (2, 3, 3)
+    np.testing.assert_array_equal(decode_mask(image), mask)
 
 
 @pytest.mark.parametrize("terminal", [False, True])
@@ -186,7 +216,7 @@ def test_images_round_trip_is_lossless(synthetic, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lr"]  # no staging left behind
     lr = _reopen(out, "me/grasp")
     assert lr.fps == 7 and lr.meta.info["robot_type"] == "ur5_parallel_gripper"
-    assert lr.meta.video_keys == [] and len(lr.meta.camera_keys) == 7
+    assert lr.meta.video_keys == [] and len(lr.meta.camera_keys) == 8  # scene, mask, 6 views
     _assert_steps_equal(lr, ds, ("L2", "L3"), terminal=False)
     meta = json.loads((out / "meta" / "graspsrl_export.json").read_text())
     assert meta["source"] == synthetic and meta["export"]["levels"] == ["L2", "L3"]
