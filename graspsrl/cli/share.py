@@ -1,4 +1,4 @@
-"""``graspsrl card``, ``pack``, ``unpack``, ``merge``, ``push``: sharing a dataset."""
+"""``graspsrl card``, ``pack``, ``unpack``, ``merge``, ``push``, ``pull``: sharing a dataset."""
 
 from __future__ import annotations
 
@@ -76,12 +76,18 @@ def push_cmd(
     pack: bool = typer.Option(False, "--pack", help="Upload one .zip (+ .sha256, card)."),
     dry_run: bool = typer.Option(False, "--dry-run", help="List what would be uploaded."),
     private: bool = typer.Option(False, "--private", help="Create the repo private."),
+    fmt: str = typer.Option(
+        "zarr",
+        "--format",
+        help="zarr (the store; opens in place with hf://) or lerobot (a lossless LeRobot "
+        "export, pushed the LeRobot way: the Hub's viewer shows it).",
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
 ) -> None:
     """Upload to the Hugging Face Hub (upload_folder / upload_file), card included."""
     from graspsrl.datasets.hub import push
 
-    plan = push(data, repo_id, pack=pack, dry_run=dry_run, private=private)
+    plan = push(data, repo_id, pack=pack, dry_run=dry_run, private=private, fmt=fmt)
     if json_out:
         print_json({"repo_id": plan.repo_id, "mode": plan.mode, "uploaded": plan.uploaded,
                     "bytes": plan.bytes, "files": [list(f) for f in plan.files]})  # fmt: skip
@@ -97,9 +103,26 @@ def push_cmd(
     )
 
 
+def pull_cmd(
+    repo_id: str = typer.Argument(..., help="Hugging Face dataset repo, user/name."),
+    out: Path = typer.Option(None, "--out", "-o", help="Directory to create (default: ./name)."),
+    revision: str = typer.Option(None, "--revision", help="Branch, tag or commit."),
+) -> None:
+    """Download a pushed dataset (store or pack) into a local dataset directory."""
+    from graspsrl.datasets.hub import pull
+
+    r = pull(repo_id, out if out is not None else Path(repo_id.split("/")[-1]), revision=revision)
+    console.print(
+        f"[green]pulled[/] {r.repo_id} ({r.mode}): {r.episodes} episodes, {r.frames} frames "
+        f"→ {r.out}",
+        highlight=False,
+    )
+
+
 def register(app: typer.Typer) -> None:
     app.command("card")(card_cmd)
     app.command("pack")(pack_cmd)
     app.command("unpack")(unpack_cmd)
     app.command("merge")(merge_cmd)
     app.command("push")(push_cmd)
+    app.command("pull")(pull_cmd)
