@@ -135,6 +135,42 @@ def encode_cmd(
     )
 
 
+@srl_app.command("pack")
+def pack_cmd(
+    run: Path = typer.Argument(..., help="Run directory written by `graspsrl srl train`."),
+    out: Path = typer.Argument(..., help="The packed run to write (.zip)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing pack."),
+) -> None:
+    """Pack a run for sharing: config, weights only, model card (load_encoder reads it)."""
+    from graspsrl.srl.share import pack_run
+
+    path = pack_run(run, out, overwrite=overwrite)
+    console.print(f"[green]packed[/] {run} → {path} ({path.stat().st_size / 2**20:.2f} MiB)")
+
+
+@srl_app.command("push")
+def push_cmd(
+    run: Path = typer.Argument(..., help="Run directory written by `graspsrl srl train`."),
+    repo_id: str = typer.Option(..., "--repo-id", help="Hugging Face model repo, user/name."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="List what would be uploaded."),
+    private: bool = typer.Option(False, "--private", help="Create the repo private."),
+    as_json: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
+) -> None:
+    """Upload the encoder to the Hub; load_encoder("hf://USER/NAME") loads it back."""
+    from graspsrl.srl.share import push_run
+
+    plan = push_run(run, repo_id, dry_run=dry_run, private=private)
+    if as_json:
+        print_json({"repo_id": plan.repo_id, "uploaded": plan.uploaded,
+                    "files": [list(f) for f in plan.files]})  # fmt: skip
+        return
+    for name, size in plan.files:
+        print(f"{size:>12}  {name}")
+    verb = "uploaded" if plan.uploaded else "would upload"
+    console.print(f"{verb} {len(plan.files)} files to {plan.repo_id}; "
+                  f"load: load_encoder('hf://{plan.repo_id}')", highlight=False)  # fmt: skip
+
+
 def _fmt(value: Any) -> str:
     if value is None:
         return "—"

@@ -189,8 +189,15 @@ class LatentEncoder(nn.Module):
 
 
 def load_encoder(run: str | Path, *, device: str | torch.device = "cpu") -> LatentEncoder:
-    """The run's encoder, frozen: (B,C,128,128) uint8/float -> latent mean (B,256)."""
-    model, info, _ = load_model(run, device=device)
+    """The run's encoder, frozen: (B,C,128,128) uint8/float -> latent mean (B,256).
+
+    ``run``: a run directory, a packed run (``RUN.zip``, ``graspsrl srl pack``) or a pushed
+    one, ``hf://USER/NAME[@REVISION]`` (see :mod:`graspsrl.srl.share`).
+    """
+    from graspsrl.srl.share import run_directory
+
+    with run_directory(run) as folder:
+        model, info, _ = load_model(folder, device=device)
     encoder = model.encoder
     if not isinstance(encoder, nn.Module):
         raise ArtifactError(f"run {run} has no encoder")
