@@ -19,3 +19,10 @@ class DatasetError(GraspSRLError):
 
 class ArtifactError(GraspSRLError):
     """A missing or unreadable run directory or checkpoint."""
+
+
+def one_line(exc: BaseException) -> str:
+    """``TypeName: first line of the message``: a foreign exception (a hub client's, a
+    library's) as the tail of a one-line error."""
+    first = (str(exc).splitlines() or [""])[0]
+    return f"{type(exc).__name__}: {first}"

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from graspsrl.datasets import schema
-from graspsrl.errors import DatasetError, GraspSRLError
+from graspsrl.errors import DatasetError, GraspSRLError, one_line
 
 _REPO_ID = re.compile(r"^[A-Za-z0-9][\w.-]*/[\w.-]+$")
 FORMATS = ("zarr", "lerobot")
@@ -146,10 +146,7 @@ def _upload(
     except GraspSRLError:
         raise
     except Exception as exc:  # noqa: BLE001 - offline, auth, quota: one line
-        first = (str(exc).splitlines() or [""])[0]
-        raise DatasetError(
-            f"push to {plan.repo_id} failed: {type(exc).__name__}: {first}"
-        ) from None
+        raise DatasetError(f"push to {plan.repo_id} failed: {one_line(exc)}") from None
     plan.uploaded = True
     plan.url = str(info)
     return plan
@@ -183,8 +180,7 @@ def _push_lerobot(
             lr = LeRobotDataset(repo_id, root=out)
             lr.push_to_hub(tags=["graspsrl", "LeRobot"], license="cc-by-4.0", private=private)
         except Exception as exc:  # noqa: BLE001 - offline, auth, quota: one line
-            first = (str(exc).splitlines() or [""])[0]
-            raise DatasetError(f"push to {repo_id} failed: {type(exc).__name__}: {first}") from None
+            raise DatasetError(f"push to {repo_id} failed: {one_line(exc)}") from None
         plan.uploaded = True
         plan.url = f"https://huggingface.co/datasets/{repo_id}"
         return plan
@@ -222,8 +218,7 @@ def pull(
         snap = Path(snapshot_download(repo_id, repo_type="dataset", revision=revision,
                                       token=token))  # fmt: skip
     except Exception as exc:  # noqa: BLE001 - offline and not cached, 404, auth: one line
-        first = (str(exc).splitlines() or [""])[0]
-        raise DatasetError(f"pull {repo_id} failed: {type(exc).__name__}: {first}") from None
+        raise DatasetError(f"pull {repo_id} failed: {one_line(exc)}") from None
     packs = sorted(snap.glob("*.zip"))
     if (snap / "zarr.json").is_file():
         mode = "folder"

@@ -25,7 +25,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from graspsrl.errors import ArtifactError, GraspSRLError
+from graspsrl.errors import ArtifactError, GraspSRLError, one_line
 
 HF_PREFIX = "hf://"
 CARD = "README.md"
@@ -145,8 +145,7 @@ def _download(ref: str) -> Path:
             allow_patterns=list(MEMBERS[:2]),
         )  # fmt: skip
     except Exception as exc:  # noqa: BLE001 - offline and not cached, 404, auth: one line
-        first = (str(exc).splitlines() or [""])[0]
-        raise ArtifactError(f"cannot fetch {ref}: {type(exc).__name__}: {first}") from None
+        raise ArtifactError(f"cannot fetch {ref}: {one_line(exc)}") from None
     return Path(path)
 
 
@@ -194,9 +193,6 @@ def push_run(
         except GraspSRLError:
             raise
         except Exception as exc:  # noqa: BLE001 - offline, auth, quota: one line
-            first = (str(exc).splitlines() or [""])[0]
-            raise ArtifactError(
-                f"push to {repo_id} failed: {type(exc).__name__}: {first}"
-            ) from None
+            raise ArtifactError(f"push to {repo_id} failed: {one_line(exc)}") from None
     plan.uploaded, plan.url = True, str(info)
     return plan
