@@ -40,6 +40,22 @@ if TYPE_CHECKING:
     from graspsrl.datasets.reader import EpisodeRecord, GraspDataset
 
 ENGINES = ("auto", "tensorstore", "zarrs", "zarr")
+FORK_NOTE = "zarr-python (fallback: TensorStore cannot run in a process forked after it ran)"
+
+_tensorstore_pid: int | None = None
+"""The process that started TensorStore's threads (set by the first reader that uses it).
+TensorStore aborts a process forked after that ("fork() use detected"), so a reader made in
+such a child (a DataLoader worker under the ``fork`` start method) reads with zarr-python,
+which resets its own event loop after a fork."""
+
+
+def forked_after_tensorstore() -> bool:
+    """Whether this process is a fork of one that ran TensorStore (which cannot run here)."""
+    import os
+
+    return _tensorstore_pid is not None and _tensorstore_pid != os.getpid()
+
+
 SMALL = ("state", "action", "reward", "done", "truth/gripper_pose", "truth/target_pose")
 """The per-frame vectors a torch item carries, read once per shard."""
 
@@ -73,6 +89,8 @@ def pick_engine(url: str, engine: str = "auto") -> tuple[str, str]:
     if engine not in ENGINES:
         raise ConfigError(f"unknown read engine {engine!r}; known: {', '.join(ENGINES)}")
     readable = tensorstore_kvstore(url, "") is not None
+    if engine in ("auto", "tensorstore") and forked_after_tensorstore():
+        return "zarr", FORK_NOTE
     if engine == "auto":
         if readable and _has("tensorstore"):
             return "tensorstore", "tensorstore"
@@ -138,8 +156,13 @@ class SlabReader:
     def _context(self) -> Any:
         """One TensorStore context per reader: its thread pools and cache are shared by
         every array it opens."""
+        import os
+
         import tensorstore as ts
 
+        global _tensorstore_pid
+        if _tensorstore_pid is None:
+            _tensorstore_pid = os.getpid()
         if self._ctx is None:
             spec = (
                 {} if self.threads is None else {"data_copy_concurrency": {"limit": self.threads}}

@@ -61,8 +61,52 @@ def _spawning() -> bool:
     return multiprocessing.context.get_spawning_popen() is not None
 
 
-def collate(items: list[dict[str, torch.Tensor]] | dict[str, torch.Tensor]) -> dict[str, Any]:
-    """Items -> a batch dict (images stay uint8); an already batched dict passes through."""
+class ItemBatch(Sequence[dict[str, torch.Tensor]]):
+    """What ``__getitems__`` returns: a batch read in one go, seen two ways.
+
+    As a sequence it is the batch's items (dicts of per-item tensor views), which is what
+    torch's ``default_collate`` stacks: a plain ``DataLoader(ds.torch_dataset(...),
+    batch_size=B)`` works. Indexed by a key (``batch["x"]``) or through ``keys`` /
+    ``items`` / ``values`` it is the stacked batch itself, which :func:`collate` passes on
+    without a copy.
+    """
+
+    def __init__(self, stacked: dict[str, torch.Tensor]) -> None:
+        self.stacked = stacked
+        self._n = len(next(iter(stacked.values()))) if stacked else 0
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, key: Any) -> Any:  # type: ignore[override]
+        if isinstance(key, str):
+            return self.stacked[key]
+        if isinstance(key, slice):
+            return [self[i] for i in range(*key.indices(self._n))]
+        i = int(key)
+        if not -self._n <= i < self._n:
+            raise IndexError(f"item {i} out of a batch of {self._n}")
+        return {k: v[i] for k, v in self.stacked.items()}
+
+    def __contains__(self, key: object) -> bool:
+        return key in self.stacked
+
+    def keys(self) -> Any:
+        return self.stacked.keys()
+
+    def values(self) -> Any:
+        return self.stacked.values()
+
+    def items(self) -> Any:
+        return self.stacked.items()
+
+
+def collate(
+    items: list[dict[str, torch.Tensor]] | dict[str, torch.Tensor] | ItemBatch,
+) -> dict[str, Any]:
+    """Items -> a batch dict (images stay uint8); an already batched one passes through."""
+    if isinstance(items, ItemBatch):
+        return items.stacked
     if isinstance(items, dict):
         return items
     return {k: torch.stack([it[k] for it in items]) for k in items[0]}
@@ -138,6 +182,7 @@ class _Source:
         self.engine = engine
         self._ds: GraspDataset | None = ds
         self._reader: SlabReader | None = None
+        self._reader_pid = os.getpid()
         self.episodes = list(ds.episodes)
         """The episodes as opened here: a worker that reopens a dataset grown meanwhile (a
         collection still running) sees more of them, and their positions shift."""
@@ -158,8 +203,15 @@ class _Source:
 
     @property
     def reader(self) -> SlabReader:
+        """This process's reader. A forked DataLoader worker inherits its parent's, which
+        it must not use (TensorStore's threads did not survive the fork): it makes its own,
+        with zarr-python where the parent ran TensorStore (:mod:`fastread`)."""
+        pid = os.getpid()
+        if self._reader is not None and self._reader_pid != pid:
+            self._reader = None  # the parent's; never touched here
         if self._reader is None:
             self._reader = SlabReader(self.ds, self.engine, threads=_worker_threads())
+            self._reader_pid = pid
         return self._reader
 
     @property
@@ -225,10 +277,11 @@ class LevelDataset(_Source, Dataset):
         return int(self.index.shape[0])
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        return {k: v[0] for k, v in self.__getitems__([i]).items()}
+        return self.__getitems__([i])[0]
 
-    def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor]:
-        """A batch of items, one read per (shard, array): a dict of stacked tensors."""
+    def __getitems__(self, indices: Sequence[int]) -> ItemBatch:
+        """A batch of items, one read per (shard, array): stacked tensors, that are also
+        the items a default collate stacks (:class:`ItemBatch`)."""
         idx = self.index[np.asarray(indices, dtype=np.int64)]
         ds = self.ds
         eps = self.episodes
@@ -240,7 +293,7 @@ class LevelDataset(_Source, Dataset):
             parts.append(self._batch(shard, rows[sel], idx[sel, 0]))
             where.append(sel)
         order = np.argsort(np.concatenate(where), kind="stable")
-        return _tensors(parts, order)
+        return ItemBatch(_tensors(parts, order))
 
 
 class LevelStream(_Source, IterableDataset):

@@ -24,6 +24,7 @@ import torch
 from torch import Tensor
 from torch.utils.data import DataLoader, Dataset, Sampler
 
+from graspsrl.datasets.torchdata import ItemBatch
 from graspsrl.errors import DatasetError
 
 FRAME_KEYS = ("x", "state", "gripper_pos", "target_pos", "episode")
@@ -73,6 +74,8 @@ def scale_images(u: Tensor) -> Tensor:
 
 def collate(items: Any) -> dict[str, Tensor]:
     """Items (dicts of tensors) or an already batched dict -> one batch dict, images uint8."""
+    if isinstance(items, ItemBatch):
+        return items.stacked
     if isinstance(items, dict):
         return items
     return {k: torch.stack([torch.as_tensor(it[k]) for it in items]) for k in items[0]}
@@ -232,9 +235,9 @@ class InMemoryDataset(Dataset[dict[str, Tensor]]):
     def __getitem__(self, i: int) -> dict[str, Tensor]:
         return {k: v[i] for k, v in self.tensors.items()}
 
-    def __getitems__(self, indices: Sequence[int]) -> dict[str, Tensor]:
+    def __getitems__(self, indices: Sequence[int]) -> ItemBatch:
         idx = torch.as_tensor(list(indices), dtype=torch.int64)
-        return {k: v[idx] for k, v in self.tensors.items()}
+        return ItemBatch({k: v[idx] for k, v in self.tensors.items()})
 
 
 def make_loader(

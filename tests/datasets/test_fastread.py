@@ -129,7 +129,7 @@ def test_readers_never_read_past_committed_frames(
         td = ds.torch_dataset("L3", kind=kind, engine=engine)
         got = td.__getitems__(list(range(len(td))))
         want = clean.torch_dataset("L3", kind=kind).__getitems__(list(range(len(td))))
-        for key in want:
+        for key in want.stacked:
             assert torch.equal(got[key], want[key]), key
         stream = ds.torch_stream("L3", kind=kind, batch_size=8, buffer=16, engine=engine)
         x = torch.cat([b["x"] for b in loader(stream)])

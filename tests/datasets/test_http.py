@@ -122,7 +122,7 @@ def test_slab_reads_over_http_match_local_through_tensorstore(served, monkeypatc
     got = a.__getitems__(order)
     assert 403 not in srv.statuses and any(s == 206 for s in srv.statuses)
     want = b.__getitems__(order)
-    assert all(torch.equal(got[k], want[k]) for k in want)
+    assert all(torch.equal(got[k], want[k]) for k in want.stacked)
     monkeypatch.setenv("GRASPSRL_STORAGE_OPTIONS", '{"headers": {"X-Token": "t"}}')
     fallback = open_dataset(url).torch_dataset("L3")
     assert fallback.reader.engine == "zarr" and "fallback" in fallback.reader.note
