@@ -30,14 +30,26 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
+from graspsrl.datasets.schema import EpisodeRecord
 from graspsrl.errors import ConfigError, DatasetError
 
-if TYPE_CHECKING:
-    from graspsrl.datasets.reader import EpisodeRecord, GraspDataset
+
+class Readable(Protocol):
+    """What a :class:`SlabReader` reads: a :class:`graspsrl.datasets.reader.GraspDataset`,
+    named by its shape so that this module never imports the reader (which imports it)."""
+
+    url: str
+    episodes: list[EpisodeRecord]
+    root: Any
+    _shards: dict[str, Any]
+
+    @property
+    def slot_frames(self) -> int: ...
+
 
 ENGINES = ("auto", "tensorstore", "zarrs", "zarr")
 FORK_NOTE = "zarr-python (fallback: TensorStore cannot run in a process forked after it ran)"
@@ -126,7 +138,7 @@ def _has(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
 
-def committed_rows(ds: GraspDataset, episodes: Iterable[EpisodeRecord]) -> np.ndarray:
+def committed_rows(ds: Readable, episodes: Iterable[EpisodeRecord]) -> np.ndarray:
     """Shard rows (int64) of the episodes' committed frames, in the given order."""
     s = ds.slot_frames
     parts = [ep.slot * s + np.arange(ep.length + 1, dtype=np.int64) for ep in episodes]
@@ -136,7 +148,7 @@ def committed_rows(ds: GraspDataset, episodes: Iterable[EpisodeRecord]) -> np.nd
 class SlabReader:
     """Reads row sets of one dataset's arrays; one instance per process (not picklable)."""
 
-    def __init__(self, ds: GraspDataset, engine: str = "auto", threads: int | None = None) -> None:
+    def __init__(self, ds: Readable, engine: str = "auto", threads: int | None = None) -> None:
         """``threads``: TensorStore's decode threads (its ``data_copy_concurrency``; default
         one per core). Several reader processes on one machine should split the cores."""
         self.ds = ds

@@ -23,24 +23,10 @@ import numpy as np
 import zarr
 
 from graspsrl.datasets import schema
+from graspsrl.datasets.schema import EpisodeRecord
 from graspsrl.errors import DatasetError
 
 _log = logging.getLogger("graspsrl")
-
-
-class EpisodeRecord(NamedTuple):
-    """One committed episode. ``start`` is the global index of its first frame."""
-
-    index: int  # type: ignore[assignment]  # a field named like tuple.index, as in the schema
-    shard: str
-    start: int
-    length: int
-    success: bool
-    target: int
-    objects: tuple[int, ...]
-    seed: int
-    slot: int  # episode index within its shard (its frames live in slot·S ..)
-    checksum: int
 
 
 class Transition(NamedTuple):

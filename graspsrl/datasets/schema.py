@@ -63,7 +63,7 @@ only and are format 1.0.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 SCHEMA_VERSION = 1
 """The format's major version (the root attrs' ``schema_version``, kept for 1.0 readers)."""
@@ -91,6 +91,22 @@ ADDED_IN: dict[str, tuple[int, int]] = {
     "terminated": TERMINATED_SINCE,
 }
 """Frame arrays that a minor version added, with that version (absent from older ones)."""
+
+
+class EpisodeRecord(NamedTuple):
+    """One committed episode: a row of a shard's episode table, as a reader lists it.
+    ``start`` is the global index of its first frame."""
+
+    index: int  # type: ignore[assignment]  # a field named like tuple.index, as in the schema
+    shard: str
+    start: int
+    length: int
+    success: bool
+    target: int
+    objects: tuple[int, ...]
+    seed: int
+    slot: int  # episode index within its shard (its frames live in slot·S ..)
+    checksum: int
 
 
 def parse_format(meta: dict[str, Any], url: str) -> tuple[int, int]:

@@ -27,18 +27,27 @@ from __future__ import annotations
 import multiprocessing
 import multiprocessing.context
 import os
-from collections.abc import Iterator, Sequence, Sized
-from typing import TYPE_CHECKING, Any, cast
+from collections.abc import Callable, Iterator, Sequence, Sized
+from typing import Any, Protocol, cast
 
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, IterableDataset, get_worker_info
 
-from graspsrl.datasets.fastread import SlabReader, committed_rows
+from graspsrl.datasets.fastread import Readable, SlabReader, committed_rows
 from graspsrl.errors import ConfigError
 
-if TYPE_CHECKING:
-    from graspsrl.datasets.reader import GraspDataset
+
+class GraspDataset(Readable, Protocol):
+    """The :class:`graspsrl.datasets.reader.GraspDataset` these views read, named by its
+    shape (this module never imports the reader, which imports it); a worker reopens one
+    with its class, ``type(ds)(url)``."""
+
+    @property
+    def shards(self) -> tuple[str, ...]: ...
+
+    def _require_level(self, name: str) -> None: ...
+
 
 KINDS = ("frames", "transitions")
 
@@ -181,6 +190,8 @@ class _Source:
         self.kind = kind
         self.engine = engine
         self._ds: GraspDataset | None = ds
+        self._open: Callable[[str], GraspDataset] = type(ds)  # pickled by reference: a
+        # worker reopens the url with it
         self._reader: SlabReader | None = None
         self._reader_pid = os.getpid()
         self.episodes = list(ds.episodes)
@@ -196,9 +207,7 @@ class _Source:
     @property
     def ds(self) -> GraspDataset:
         if self._ds is None:
-            from graspsrl.datasets.reader import open_dataset
-
-            self._ds = open_dataset(self.url)
+            self._ds = self._open(self.url)
         return self._ds
 
     @property

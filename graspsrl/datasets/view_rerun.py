@@ -93,6 +93,7 @@ def mask_classes(ds: GraspDataset, target: int, bodies: np.ndarray) -> list[Any]
     robots = set(ds.robot_ids)
     first_robot = min(robots) if robots else 0
     infos = [rr.AnnotationInfo(id=0, label="background", color=(0, 0, 0))]
+    colour: tuple[int, ...]
     for body in sorted(int(b) for b in bodies if b >= 0):
         if body in robots:
             label, colour = "robot", ROBOT_COLOUR

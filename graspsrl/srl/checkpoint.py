@@ -194,7 +194,7 @@ def load_encoder(run: str | Path, *, device: str | torch.device = "cpu") -> Late
     ``run``: a run directory, a packed run (``RUN.zip``, ``graspsrl srl pack``) or a pushed
     one, ``hf://USER/NAME[@REVISION]`` (see :mod:`graspsrl.srl.share`).
     """
-    from graspsrl.srl.share import run_directory
+    from graspsrl.srl.sources import run_directory
 
     with run_directory(run) as folder:
         model, info, _ = load_model(folder, device=device)

@@ -16,22 +16,15 @@ only it with ``HF_HUB_OFFLINE=1``). Loading reads safetensors and JSON only, nev
 from __future__ import annotations
 
 import json
-import re
 import shutil
 import tempfile
 import zipfile
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 from graspsrl.errors import ArtifactError, GraspSRLError, one_line
+from graspsrl.srl.sources import CARD, REPO_ID
 
-HF_PREFIX = "hf://"
-CARD = "README.md"
-MEMBERS = ("config.json", "checkpoint.safetensors", CARD)
-"""The files of a packed or pushed run, in this order."""
-_REPO_ID = re.compile(r"^[A-Za-z0-9][\w.-]*/[\w.-]+$")
 _EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
@@ -115,56 +108,6 @@ def pack_run(run: str | Path, out: str | Path, *, overwrite: bool = False) -> Pa
     return target
 
 
-def _unpack(pack: Path, into: Path) -> Path:
-    """Extract a packed run's members (nothing else, no paths) into ``into``."""
-    try:
-        with zipfile.ZipFile(pack) as z:
-            names = set(z.namelist())
-            missing = [m for m in MEMBERS[:2] if m not in names]
-            if missing or names - set(MEMBERS):
-                raise ArtifactError(
-                    f"{pack} is not a packed SRL run (expected {', '.join(MEMBERS)})"
-                )
-            for name in names:
-                (into / name).write_bytes(z.read(name))
-    except zipfile.BadZipFile:
-        raise ArtifactError(f"{pack} is not a packed SRL run (not a zip)") from None
-    return into
-
-
-def _download(ref: str) -> Path:
-    """The local snapshot folder of ``hf://USER/NAME[@REVISION]``."""
-    repo_id, _, revision = ref[len(HF_PREFIX) :].partition("@")
-    if not _REPO_ID.match(repo_id):
-        raise ArtifactError(f"expected hf://user/name[@revision], got {ref!r}")
-    try:
-        from huggingface_hub import snapshot_download
-
-        path = snapshot_download(
-            repo_id, repo_type="model", revision=revision or None,
-            allow_patterns=list(MEMBERS[:2]),
-        )  # fmt: skip
-    except Exception as exc:  # noqa: BLE001 - offline and not cached, 404, auth: one line
-        raise ArtifactError(f"cannot fetch {ref}: {one_line(exc)}") from None
-    return Path(path)
-
-
-@contextmanager
-def run_directory(ref: str | Path) -> Iterator[Path]:
-    """A run directory for ``ref``: the run itself, a packed run's members in a temporary
-    folder, or the downloaded snapshot of ``hf://USER/NAME[@REVISION]``."""
-    text = str(ref)
-    if text.startswith(HF_PREFIX):
-        yield _download(text)
-        return
-    path = Path(text)
-    if path.is_file() and path.suffix == ".zip":
-        with tempfile.TemporaryDirectory(prefix="graspsrl-run-") as tmp:
-            yield _unpack(path, Path(tmp))
-        return
-    yield path
-
-
 def push_run(
     run: str | Path,
     repo_id: str,
@@ -174,7 +117,7 @@ def push_run(
     token: str | None = None,
 ) -> EncoderPushPlan:
     """Upload SRL run ``run`` (weights only, config, card) to model repo ``repo_id``."""
-    if not _REPO_ID.match(repo_id):
+    if not REPO_ID.match(repo_id):
         raise ArtifactError(f"--repo-id must look like user/name, got {repo_id!r}")
     with tempfile.TemporaryDirectory(prefix="graspsrl-push-run-") as tmp:
         files = _stage(run, Path(tmp))

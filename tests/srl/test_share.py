@@ -13,7 +13,8 @@ import torch
 from graspsrl.cli.main import main
 from graspsrl.datasets.reader import open_dataset
 from graspsrl.srl import load_encoder
-from graspsrl.srl.share import MEMBERS, pack_run
+from graspsrl.srl.share import pack_run
+from graspsrl.srl.sources import MEMBERS
 
 COMMIT = "fedcba9876543210fedcba9876543210fedcba98"
 
