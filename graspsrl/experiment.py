@@ -672,6 +672,7 @@ def report(
     window: int | None = None,
 ) -> dict[str, Any]:
     """Draw the panel (PNG ``out``) and write its table as markdown beside it (``.md``)."""
+    from graspsrl.core.aggregate import markdown_section, seed_aggregate, success_rates
     from graspsrl.core.stats import wilson_interval
     from graspsrl.rl.plot import plot_groups
 
@@ -719,8 +720,10 @@ def report(
             "ci95": [lo, hi], "paper": exp.paper.get(key), "rule": rule,
             "target_success_rate": target / n if n else None,
             "any_success_rate": anyobj / n if n else None,
+            **seed_aggregate(success_rates(evals)),
         })  # fmt: skip
     md = _markdown(exp, scale, rows, baselines, Path(png), root, unfinished, baseline_ci)
+    md += markdown_section(rows)
     md_path = Path(out).with_suffix(".md")
     md_path.write_text(md)
     return {"png": str(png), "markdown": str(md_path), "rows": rows, "baselines": baselines,

@@ -14,10 +14,10 @@ Prints one JSON object:
 
 - ``a_rate`` / ``b_rate``: target success of each side over the common bins;
 - ``difference``: ``a_rate - b_rate`` (percentage points / 100), with a 95 % interval from
-  a paired bootstrap over bins (10,000 resamples of the bin indices, seeded); the bins are
-  the unit, so two seeds on the same bins are not counted as independent trials;
+  a paired bootstrap over bins (``scipy.stats.bootstrap``, 10,000 resamples, seeded); the
+  bins are the unit, so two seeds on the same bins are not counted as independent trials;
 - ``discordant``: where each side played each bin once, the bins only ``a`` wins and only
-  ``b`` wins, with McNemar's exact two-sided p-value (a binomial test on those bins).
+  ``b`` wins, with McNemar's exact two-sided p-value (statsmodels).
 
 ``--by-run`` treats each recording as one training run and adds the spread between runs,
 which the bins' interval leaves out (two training seeds of one configuration can differ by
@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 import numpy as np
 
@@ -105,13 +104,9 @@ def by_run(ma: np.ndarray, mb: np.ndarray, resamples: int, rng: np.random.Genera
     """The two-level bootstrap and Welch's test over runs; ``ma``/``mb``: (runs, bins)."""
     from scipy import stats
 
-    n = ma.shape[1]
-    diffs = np.empty(resamples)
-    for r in range(resamples):
-        ra = rng.integers(0, len(ma), len(ma))
-        rb = rng.integers(0, len(mb), len(mb))
-        bins = rng.integers(0, n, n)
-        diffs[r] = ma[ra][:, bins].mean() - mb[rb][:, bins].mean()
+    from graspsrl.core.stats import two_level_bootstrap
+
+    diffs = two_level_bootstrap(ma, mb, resamples=resamples, rng=rng)
     lo, hi = np.quantile(diffs, [0.025, 0.975])
     out: dict[str, object] = {
         "run_rates": {"a": ma.mean(1).round(4).tolist(), "b": mb.mean(1).round(4).tolist()},
@@ -131,13 +126,10 @@ def by_run(ma: np.ndarray, mb: np.ndarray, resamples: int, rng: np.random.Genera
 
 
 def mcnemar_p(b: int, c: int) -> float:
-    """Exact two-sided McNemar p-value for ``b`` and ``c`` discordant pairs."""
-    n = b + c
-    if n == 0:
-        return 1.0
-    k = min(b, c)
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n
-    return min(1.0, 2.0 * tail)
+    """Exact two-sided McNemar p-value for ``b`` and ``c`` discordant pairs (statsmodels)."""
+    from graspsrl.core.stats import mcnemar_exact
+
+    return mcnemar_exact(b, c)
 
 
 def main() -> None:
@@ -162,10 +154,10 @@ def main() -> None:
     a = np.array([side_a[k] for k in common])
     b = np.array([side_b[k] for k in common])
     n = len(common)
+    from graspsrl.core.stats import paired_difference_ci
+
     rng = np.random.default_rng(args.seed)
-    idx = rng.integers(0, n, size=(args.resamples, n))
-    diffs = a[idx].mean(axis=1) - b[idx].mean(axis=1)
-    lo, hi = np.quantile(diffs, [0.025, 0.975])
+    lo, hi, diffs = paired_difference_ci(a, b, resamples=args.resamples, seed=args.seed)
     out: dict[str, object] = {
         "bins": int(n),
         "a": args.a,
