@@ -49,3 +49,24 @@ def s3_server():
 
     with serve("graspsrl-test", "graspsrl-test-key", "graspsrl-test-SECRET-value") as server:
         yield server
+
+
+@pytest.fixture()
+def bad_input(capsys):
+    """``bad_input(argv)`` runs ``graspsrl argv`` in this process, asserts exit 2 and one
+    ``error:`` line on stderr (after typer's usage line, for a usage error), and returns
+    that line."""
+    from graspsrl.cli.main import main
+
+    def run(argv: list[str], *, usage: bool = False) -> str:
+        with pytest.raises(SystemExit) as info:
+            main(argv)
+        assert info.value.code == 2, argv
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == (2 if usage else 1), lines
+        if usage:
+            assert lines[0].startswith("Usage: "), lines
+        assert lines[-1].startswith("error: "), lines
+        return lines[-1]
+
+    return run

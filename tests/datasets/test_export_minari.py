@@ -101,7 +101,7 @@ def test_an_older_dataset_derives_terminations_and_counts_the_unknown(
 
 
 def test_bad_inputs_are_one_line_and_exit_2(
-    tiny_dataset: str, tmp_path: Path, minari_root: Path, capsys: pytest.CaptureFixture[str]
+    tiny_dataset: str, tmp_path: Path, minari_root: Path, bad_input
 ) -> None:
     not_a_dataset = tmp_path / "plain"
     not_a_dataset.mkdir()
@@ -112,9 +112,5 @@ def test_bad_inputs_are_one_line_and_exit_2(
         ["export", "minari", tiny_dataset, "--out", "graspsrl/x-v0", "--data-format", "csv"],
     ]
     for args in cases:
-        with pytest.raises(SystemExit) as info:
-            main(args)
-        assert info.value.code == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and err[0].startswith("error: "), err
+        bad_input(args)
     assert not (minari_root / "graspsrl" / "x-v0").exists()

@@ -81,9 +81,7 @@ def test_without_display_or_save_it_writes_episode_k_and_says_how_to_open_it(
     assert not any(c.startswith("/levels/L2/") for c in cols)
 
 
-def test_bad_inputs_are_one_line_and_exit_2(
-    tiny_dataset: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_bad_inputs_are_one_line_and_exit_2(tiny_dataset: str, tmp_path: Path, bad_input) -> None:
     cases = [
         ["view", tiny_dataset, "--episode", "99", "--rerun", "--save", str(tmp_path / "a.rrd")],
         ["view", tiny_dataset, "--rerun", "--save", str(tmp_path / "a.mp4")],
@@ -91,9 +89,5 @@ def test_bad_inputs_are_one_line_and_exit_2(
         ["view", tiny_dataset],
     ]
     for args in cases:
-        with pytest.raises(SystemExit) as info:
-            main(args)
-        assert info.value.code == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and err[0].startswith("error: "), err
+        bad_input(args)
     assert not (tmp_path / "a.rrd").exists()
