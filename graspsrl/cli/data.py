@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import SET_HELP, console, print_json, progress, write_png
+from graspsrl.cli.common import SET_HELP, console, counting, print_json, progress, write_png
 
 
 def collect_cmd(
@@ -139,7 +139,8 @@ def validate_cmd(
     """Read every committed chunk; exit 1 listing each problem."""
     from graspsrl.datasets.validate import validate
 
-    report = validate(data)
+    with counting("validate") as on_episode:
+        report = validate(data, on_episode=on_episode)
     if json_out:
         print_json(report)
     elif report["ok"]:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import console, print_json
+from graspsrl.cli.common import console, print_json, progress
 
 experiment_app = typer.Typer(
     help="The paper's result panels as experiments: run their cells, draw their figures.",
@@ -57,10 +57,17 @@ def run_cmd(
             return
         _print_plan(plan)
         return
-    result = run_experiment(
-        name, scale=scale, root=root, cells=selected, backend=backend, workers=workers,
-        address=address, say=lambda line: console.print(f"[dim]{line}[/]"),
-    )  # fmt: skip
+    with progress(transient=True) as bar:  # a live line of the stage running (a terminal)
+        task = bar.add_task(name, total=None, info="")
+
+        def say(line: str) -> None:
+            bar.console.print(f"[dim]{line}[/]")
+            bar.update(task, info=line[:60])
+
+        result = run_experiment(
+            name, scale=scale, root=root, cells=selected, backend=backend, workers=workers,
+            address=address, say=say,
+        )  # fmt: skip
     if json_out:
         print_json(result)
         return

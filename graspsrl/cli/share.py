@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import console, print_json
+from graspsrl.cli.common import console, counting, print_json
 
 
 def card_cmd(
@@ -28,7 +28,8 @@ def pack_cmd(
     """Write the dataset as one zip (read in place by open_dataset) plus OUT.zip.sha256."""
     from graspsrl.datasets.pack import pack
 
-    r = pack(data, out, overwrite=overwrite)
+    with counting("pack") as on_file:
+        r = pack(data, out, overwrite=overwrite, on_file=on_file)
     console.print(
         f"[green]packed[/] {r.files} files, {r.bytes / 2**20:.2f} MiB "
         f"({r.bytes / max(r.source_bytes, 1):.3f}× the directory) in {r.seconds:.1f} s → {r.out}"
@@ -43,7 +44,9 @@ def unpack_cmd(
     """Extract a pack into a dataset directory (checked against PACK.sha256 if present)."""
     from graspsrl.datasets.pack import unpack
 
-    console.print(f"[green]unpacked[/] → {unpack(pack, out)}")
+    with counting("unpack") as on_file:
+        path = unpack(pack, out, on_file=on_file)
+    console.print(f"[green]unpacked[/] → {path}")
 
 
 def merge_cmd(
@@ -56,7 +59,9 @@ def merge_cmd(
     """Combine datasets of one world config, schema and level params (shards copied whole)."""
     from graspsrl.datasets.merge import merge, parse_range
 
-    r = merge(sources, out, episodes=parse_range(episodes), success_only=success_only)
+    with counting("merge") as on_shard:
+        r = merge(sources, out, episodes=parse_range(episodes), success_only=success_only,
+                  on_shard=on_shard)  # fmt: skip
     if json_out:
         print_json({**r.__dict__, "out": str(r.out), "levels": list(r.levels),
                     "dropped_levels": list(r.dropped_levels)})  # fmt: skip

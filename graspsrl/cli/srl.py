@@ -7,7 +7,7 @@ from typing import Any
 
 import typer
 
-from graspsrl.cli.common import SET_HELP, console, print_json, progress
+from graspsrl.cli.common import SET_HELP, console, counting, print_json, progress
 
 srl_app = typer.Typer(
     help="State representation learning: train and evaluate SRL models on a dataset level.",
@@ -105,7 +105,9 @@ def eval_cmd(
     """Reconstruction PSNR, linear-probe R², KNN-MSE and forward-model error of a run."""
     from graspsrl.srl import evaluate
 
-    metrics = evaluate(run, data, max_frames=max_frames, device=device, fit_data=fit_data)
+    with counting("srl eval", "frames") as on_frames:
+        metrics = evaluate(run, data, max_frames=max_frames, device=device, fit_data=fit_data,
+                           on_frames=on_frames)  # fmt: skip
     if as_json:
         print_json(metrics)
         return
@@ -129,7 +131,8 @@ def encode_cmd(
     """Cache the frozen encoder's latents of every frame as latents/<run id>."""
     from graspsrl.srl.encode import encode
 
-    result = encode(run, data, batch_size=batch_size, device=device)
+    with counting("srl encode", "episodes") as on_episode:
+        result = encode(run, data, batch_size=batch_size, device=device, on_episode=on_episode)
     console.print(
         f"[green]latents/{result.run_id}[/]: {result.frames} frames encoded → {result.store}"
     )

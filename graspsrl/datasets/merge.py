@@ -25,6 +25,7 @@ import json
 import os
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -103,10 +104,10 @@ def check_compatible(datasets: list[GraspDataset]) -> tuple[tuple[str, ...], tup
                 raise DatasetError(
                     f"cannot merge {other.url} into {first.url}: {what} differs ({d})"
                 )
-    if tuple(first.frame_arrays) != schema.ALL_FRAME_ARRAYS:
+    if "truth/held_id" not in first.frame_arrays:
         raise DatasetError(
-            f"cannot merge {first.url}: its format predates {schema.FORMAT} "
-            "(arrays missing); merge format 1.1+ datasets"
+            f"cannot merge {first.url}: its format predates 1.1 (no truth/held_id); "
+            "merge format 1.1+ datasets"
         )
     common = set(first.levels)
     for other in datasets[1:]:
@@ -154,7 +155,7 @@ class _ShardCopy:
         n, slot = len(self.slots), self.ds.slot_frames
         for group in ("", "truth", "episodes", *(("levels",) if levels else ())):
             self._copy_node(group, None)
-        arrays = [*schema.ALL_FRAME_ARRAYS, *(f"levels/{lv}" for lv in levels)]
+        arrays = [*self.ds.frame_arrays, *(f"levels/{lv}" for lv in levels)]
         for name in arrays:
             self._copy_node(name, n * slot)
         table = (*schema.EPISODE_FIELDS, "objects")
@@ -178,7 +179,7 @@ class _ShardCopy:
             "seed": record.get("seed"),
             "committed": n,
             "slot_frames": slot,
-            "bytes": {k: sizes[k] for k in schema.ALL_FRAME_ARRAYS},
+            "bytes": {k: sizes[k] for k in self.ds.frame_arrays},
             "source": {"id": self.ds.id, "shard": self.shard},
         }
         return sum(sizes.values())
@@ -221,8 +222,10 @@ def merge(
     *,
     episodes: tuple[int, int | None] | None = None,
     success_only: bool = False,
+    on_shard: Callable[[int, int], None] | None = None,
 ) -> MergeResult:
-    """Merge ``sources`` (each subset by ``episodes`` and ``success_only``) into new ``out``."""
+    """Merge ``sources`` (each subset by ``episodes`` and ``success_only``) into new ``out``;
+    ``on_shard(done, total)`` after each shard copied."""
     from graspsrl.datasets.card import write_card
     from graspsrl.datasets.writer import create_dataset
 
@@ -251,8 +254,12 @@ def merge(
         raise DatasetError("nothing to merge: no episode matches the selection")
     names = [schema.shard_name(j) for j in range(len(plan))]
     meta = {k: v for k, v in datasets[0].meta.items() if k not in ("id", "license")}
+    # the sources' format (their frame arrays are one set, checked), 1.2 at least: the
+    # output names its shards and carries a card
+    version = max((1, 2), *(d.format_version for d in datasets))
+    version = min(version, schema.FORMAT_VERSION)
     meta.update(
-        format=schema.FORMAT,
+        format=f"{schema.FORMAT_NAME}/{version[0]}.{version[1]}",
         seed=datasets[0].meta.get("seed") if len(datasets) == 1 else None,
         created=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         merged_from=provenance,
@@ -264,10 +271,11 @@ def merge(
     shutil.rmtree(tmp, ignore_errors=True)
     try:
         create_dataset(tmp, meta)
-        copied = sum(
-            _ShardCopy(ds, shard, slots, tmp, name).run(levels)
-            for (ds, shard, slots), name in zip(plan, names, strict=True)
-        )
+        copied = 0
+        for j, ((ds, shard, slots), name) in enumerate(zip(plan, names, strict=True)):
+            copied += _ShardCopy(ds, shard, slots, tmp, name).run(levels)
+            if on_shard is not None:
+                on_shard(j + 1, len(plan))
         write_card(tmp)
         os.replace(tmp, target)
     finally:

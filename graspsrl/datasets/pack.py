@@ -15,6 +15,7 @@ import os
 import shutil
 import time
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,8 +54,15 @@ def _members(src: Path) -> list[Path]:
     return sorted(out, key=lambda p: p.relative_to(src).as_posix())
 
 
-def pack(src: str | Path, out: str | Path, *, overwrite: bool = False) -> PackResult:
-    """Write local dataset ``src`` as the zip ``out`` (and ``out.sha256``)."""
+def pack(
+    src: str | Path,
+    out: str | Path,
+    *,
+    overwrite: bool = False,
+    on_file: Callable[[int, int], None] | None = None,
+) -> PackResult:
+    """Write local dataset ``src`` as the zip ``out`` (and ``out.sha256``); ``on_file(done,
+    total)`` after each member written."""
     from graspsrl.datasets.reader import open_dataset
 
     source, target = Path(src), Path(out)
@@ -72,14 +80,17 @@ def pack(src: str | Path, out: str | Path, *, overwrite: bool = False) -> PackRe
     t0 = time.perf_counter()
     tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
     files = source_bytes = 0
+    members = _members(source)
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as z:
-        for f in _members(source):
+        for f in members:
             info = zipfile.ZipInfo(f.relative_to(source).as_posix(), date_time=_EPOCH)
             info.external_attr = 0o644 << 16
             with open(f, "rb") as fh, z.open(info, "w", force_zip64=True) as dst:
                 shutil.copyfileobj(fh, dst, 1 << 20)
             files += 1
             source_bytes += f.stat().st_size
+            if on_file is not None:
+                on_file(files, len(members))
     digest = sha256_file(tmp)
     os.replace(tmp, target)
     sidecar = target.with_name(target.name + ".sha256")
@@ -115,9 +126,12 @@ def verify(pack_path: str | Path) -> str:
     return got
 
 
-def unpack(pack_path: str | Path, out: str | Path) -> Path:
+def unpack(
+    pack_path: str | Path, out: str | Path, *, on_file: Callable[[int, int], None] | None = None
+) -> Path:
     """Extract ``PACK`` into the new directory ``out`` (checked against ``PACK.sha256`` when
-    that file is beside it); the result opens like any dataset."""
+    that file is beside it); the result opens like any dataset. ``on_file(done, total)``
+    after each member extracted."""
     from graspsrl.datasets.reader import open_dataset
 
     p, target = Path(pack_path), Path(out)
@@ -140,7 +154,10 @@ def unpack(pack_path: str | Path, out: str | Path) -> Path:
             parts = Path(name).parts
             if Path(name).is_absolute() or ".." in parts:
                 raise DatasetError(f"{p} holds an unsafe member name {name!r}")
-        z.extractall(tmp)
+        for i, name in enumerate(names):
+            z.extract(name, tmp)
+            if on_file is not None:
+                on_file(i + 1, len(names))
     os.replace(tmp, target)
     open_dataset(target)
     return target

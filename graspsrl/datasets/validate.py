@@ -8,6 +8,7 @@ checksum) are all reported; nothing raises.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -81,7 +82,9 @@ def _check_episode(
         problems.append(f"{name} episode {e}: a step is terminated but not done")
 
 
-def _check_shard(ds: Any, name: str, problems: list[str]) -> int:
+def _check_shard(
+    ds: Any, name: str, problems: list[str], tick: Callable[[], None] | None = None
+) -> int:
     g: zarr.Group = ds._shards[name]
     try:
         info = schema.attrs(g, schema.SHARD_KEY)
@@ -95,13 +98,16 @@ def _check_shard(ds: Any, name: str, problems: list[str]) -> int:
     if "length" in table:
         for e in range(committed):
             _check_episode(name, e, slot, arrays, table, problems)
+            if tick is not None:
+                tick()
     return committed
 
 
-def validate(url: str) -> dict[str, Any]:
+def validate(url: str, *, on_episode: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """Check a dataset; returns ``{"ok", "episodes", "frames", "problems"}``.
 
-    Opening failures (not a dataset, wrong schema) raise :class:`DatasetError`.
+    ``on_episode(done, total)`` after each episode read. Opening failures (not a dataset,
+    wrong schema) raise :class:`DatasetError`.
     """
     from graspsrl.datasets.reader import GraspDataset
 
@@ -116,8 +122,15 @@ def validate(url: str) -> dict[str, Any]:
     for key in ("config", "camera", "split", "versions", "slot_frames"):
         if key not in ds.meta:
             problems.append(f"root attrs: missing {key!r}")
+    count = [0]
+
+    def tick() -> None:
+        count[0] += 1
+        if on_episode is not None:
+            on_episode(count[0], len(ds.episodes))
+
     for name in ds.shards:
-        _check_shard(ds, name, problems)
+        _check_shard(ds, name, problems, tick)
     from graspsrl.datasets.card import check_card
 
     card_problems, warnings = check_card(ds)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -86,8 +87,10 @@ def encode(
     batch_size: int = 256,
     device: str = "cpu",
     engine: str = "auto",
+    on_episode: Callable[[int, int], None] | None = None,
 ) -> EncodeResult:
-    """Write ``latents/<run id>`` for every committed frame of ``data`` (idempotent)."""
+    """Write ``latents/<run id>`` for every committed frame of ``data`` (idempotent);
+    ``on_episode(done, total)`` after each episode (those already encoded count as done)."""
     from graspsrl.datasets.fastread import SlabReader
     from graspsrl.datasets.reader import GraspDataset
     from graspsrl.srl.checkpoint import load_encoder, read_run_info
@@ -117,11 +120,12 @@ def encode(
     if target == side_store(ds) and "graspsrl_side_store" not in root.attrs:
         root.attrs["graspsrl_side_store"] = {"dataset_id": ds.id, "url": str(ds.url)}
     s = ds.slot_frames
-    frames = 0
+    frames = seen = 0
     for shard in ds.shards:
         eps = [e for e in ds.episodes if e.shard == shard]
         arr = _require_array(root, shard, rid, record, rows=len(eps) * s, slot=s)
         done = int(dict(arr.attrs[LATENT_KEY]).get("episodes", 0))  # type: ignore[arg-type]
+        seen += min(done, len(eps))
         for ep in eps[done:]:
             x = reader.episode(ep, f"levels/{level}")  # (L+1, C, 128, 128) uint8
             z = _encode(encoder, x, batch_size, device)
@@ -132,6 +136,9 @@ def encode(
             meta["episodes"] = ep.slot + 1
             arr.attrs[LATENT_KEY] = meta
             frames += len(z)
+            seen += 1
+            if on_episode is not None:
+                on_episode(seen, len(ds.episodes))
     return EncodeResult(rid, str(target), frames)
 
 

@@ -37,6 +37,7 @@ test-object split of ~100 episodes the halves leave the ridge probe a few hundre
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -241,9 +242,11 @@ def evaluate(
     batch_size: int = 32,
     device: str = "auto",
     fit_data: str | Path | DatasetLike | None = None,
+    on_frames: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Metrics of ``run``'s latest checkpoint on ``data`` (see the module docstring);
-    ``fit_data``: the dataset whose frames fit the probes (default: ``data``'s own)."""
+    ``fit_data``: the dataset whose frames fit the probes (default: ``data``'s own).
+    ``on_frames(done, total)`` as the test, fit (and transition) frames are encoded."""
     dev = resolve_device(device)
     model, info, step = load_model(run, device=dev)
     ds = open_source(data)
@@ -260,8 +263,16 @@ def evaluate(
     frames_fit = level_dataset(fit_ds, cfg.level, "frames", fit_eps)
     idx_test = evenly_spaced(len(frames_test), max_frames)  # type: ignore[arg-type]
     idx_fit = evenly_spaced(len(frames_fit), max_frames)  # type: ignore[arg-type]
+    total = len(idx_test) + len(idx_fit) + (len(idx_test) if model.uses_transitions else 0)
+
+    def tick(done: int) -> None:
+        if on_frames is not None:
+            on_frames(done, total)
+
     test = _encode_frames(model, frames_test, idx_test, batch_size, dev, recon=True)
+    tick(len(idx_test))
     fit = _encode_frames(model, frames_fit, idx_fit, batch_size, dev, recon=False)
+    tick(len(idx_test) + len(idx_fit))
 
     mse = test["mse"]
     result: dict[str, Any] = {
@@ -289,6 +300,7 @@ def evaluate(
         fm, rel = _forward_error(model, trans, idx, batch_size, dev)
         result["fm_mse"], result["fm_rel_mse"] = fm, _finite(rel)
         n_trans = len(idx)
+        tick(total)
     result.update(
         {
             "model": cfg.model,

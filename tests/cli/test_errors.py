@@ -122,3 +122,31 @@ def test_the_readme_states_the_fps_an_export_writes() -> None:
 def test_help_is_not_an_error(argv: list[str]) -> None:
     res = _graspsrl(*argv)
     assert res.returncode == 0 and "Usage:" in res.stdout
+
+
+def test_whole_dataset_work_reports_progress_and_draws_only_on_a_terminal(
+    tiny_dataset: str, tmp_path: Path
+) -> None:
+    from graspsrl.datasets.merge import merge
+    from graspsrl.datasets.pack import pack, unpack
+    from graspsrl.datasets.reader import open_dataset
+    from graspsrl.datasets.validate import validate
+
+    n = len(open_dataset(tiny_dataset).episodes)
+    calls: dict[str, list[tuple[int, int]]] = {}
+
+    def record(name: str):  # type: ignore[no-untyped-def]
+        return lambda done, total: calls.setdefault(name, []).append((done, total))
+
+    validate(tiny_dataset, on_episode=record("validate"))
+    packed = pack(tiny_dataset, tmp_path / "p.zip", on_file=record("pack")).out
+    unpack(packed, tmp_path / "u", on_file=record("unpack"))
+    merge([tiny_dataset], tmp_path / "m", on_shard=record("merge"))
+    assert calls["validate"][-1] == (n, n) and len(calls["validate"]) == n
+    for name in ("pack", "unpack", "merge"):
+        done, total = calls[name][-1]
+        assert done == total >= 1 and [d for d, _ in calls[name]] == list(range(1, total + 1))
+    res = _graspsrl("validate", tiny_dataset)  # piped: the result line, no bar
+    assert res.returncode == 0 and res.stderr.strip().splitlines() == [
+        f"ok: {n} episodes, {open_dataset(tiny_dataset).num_frames} frames"
+    ]

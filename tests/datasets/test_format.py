@@ -145,3 +145,22 @@ def test_derive_terminated_cases() -> None:
     assert schema.derive_terminated(go, True, 3, 3) == (True, True)  # a success
     assert schema.derive_terminated(go, False, 3, 5) == (True, True)  # early end: a collision
     assert schema.derive_terminated(go, False, 3, 3) == (False, False)  # timeout or collision
+
+
+def test_datasets_of_an_older_format_merge_into_that_format(
+    tiny_dataset: str, tmp_path: Path
+) -> None:
+    from graspsrl.datasets.card import write_card
+    from graspsrl.datasets.merge import merge
+
+    path = _copy(tiny_dataset, tmp_path / "old12")
+    _set_root_attrs(path, format="graspsrl.dataset/1.2")
+    for shard in (path / "shards").iterdir():
+        if shard.is_dir():
+            shutil.rmtree(shard / "terminated")
+    write_card(path)
+    merge([str(path), str(path)], tmp_path / "merged")
+    ds = open_dataset(tmp_path / "merged")
+    assert ds.format_version == (1, 2) and "terminated" not in ds.frame_arrays
+    assert len(ds.episodes) == 2 * len(open_dataset(path).episodes)
+    assert validate(str(tmp_path / "merged"))["ok"]
