@@ -33,6 +33,20 @@ def _set_root_attrs(path: Path, **changes: object) -> None:
     meta_file.write_text(json.dumps(meta))
 
 
+def _as_1_2(src: str, dst: Path) -> Path:
+    """A copy of ``src`` as a format 1.2 dataset (no ``terminated``), its card rewritten as
+    a real 1.2 dataset's would match its store."""
+    from graspsrl.datasets.card import write_card
+
+    path = _copy(src, dst)
+    _set_root_attrs(path, format="graspsrl.dataset/1.2")
+    for shard in (path / "shards").iterdir():
+        if shard.is_dir():
+            shutil.rmtree(shard / "terminated")
+    write_card(path)
+    return path
+
+
 def test_collected_datasets_are_the_current_format_with_held_id(tiny_dataset: str) -> None:
     ds = open_dataset(tiny_dataset)
     assert ds.meta["format"] == schema.FORMAT == "graspsrl.dataset/1.4"
@@ -116,14 +130,7 @@ def test_terminated_is_recorded_and_tells_truncations_apart(tiny_dataset: str) -
 def test_a_1_2_dataset_derives_terminated_and_says_where_it_cannot(
     tiny_dataset: str, tmp_path: Path
 ) -> None:
-    path = _copy(tiny_dataset, tmp_path / "old12")
-    _set_root_attrs(path, format="graspsrl.dataset/1.2")
-    for shard in (path / "shards").iterdir():
-        if shard.is_dir():
-            shutil.rmtree(shard / "terminated")
-    from graspsrl.datasets.card import write_card
-
-    write_card(path)  # the card lists the arrays: a real 1.2 dataset's matches its store
+    path = _as_1_2(tiny_dataset, tmp_path / "old12")
     ds = open_dataset(path)
     assert "terminated" not in ds.frame_arrays and "terminated" not in ds.frame(0)
     new = open_dataset(tiny_dataset)
@@ -150,15 +157,9 @@ def test_derive_terminated_cases() -> None:
 def test_datasets_of_an_older_format_merge_into_that_format(
     tiny_dataset: str, tmp_path: Path
 ) -> None:
-    from graspsrl.datasets.card import write_card
     from graspsrl.datasets.merge import merge
 
-    path = _copy(tiny_dataset, tmp_path / "old12")
-    _set_root_attrs(path, format="graspsrl.dataset/1.2")
-    for shard in (path / "shards").iterdir():
-        if shard.is_dir():
-            shutil.rmtree(shard / "terminated")
-    write_card(path)
+    path = _as_1_2(tiny_dataset, tmp_path / "old12")
     merge([str(path), str(path)], tmp_path / "merged")
     ds = open_dataset(tmp_path / "merged")
     assert ds.format_version == (1, 2) and "terminated" not in ds.frame_arrays
