@@ -78,7 +78,7 @@ def parse_error(exc: Exception) -> str:
 
 def did_you_mean(key: str, known: Sequence[str]) -> str:
     """`` (did you mean 'x'?)`` for the closest of ``known`` to ``key``, or ``""``."""
-    close = difflib.get_close_matches(key, list(known), n=2, cutoff=0.6)
+    close = difflib.get_close_matches(key, list(known), n=1, cutoff=0.6)
     if not close:
         return ""
     return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"
