@@ -7,7 +7,7 @@ from typing import Any
 
 import typer
 
-from graspsrl.cli.common import console, print_json, progress
+from graspsrl.cli.common import SET_HELP, console, counting, print_json, progress
 
 srl_app = typer.Typer(
     help="State representation learning: train and evaluate SRL models on a dataset level.",
@@ -44,6 +44,7 @@ def train_cmd(
         None, "--log", help="Mirror metrics.jsonl into RUN/tensorboard (tensorboard) or not (none)."
     ),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
+    sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out."),
 ) -> None:
     """Train an SRL model on one level of a dataset; writes a resumable run directory."""
@@ -69,6 +70,7 @@ def train_cmd(
             "device": device,
             "seed": seed,
         },
+        sets,
     )
     with progress() as bar:
         task = bar.add_task(f"srl {cfg.model} {cfg.level}", total=cfg.steps, info="")
@@ -103,7 +105,9 @@ def eval_cmd(
     """Reconstruction PSNR, linear-probe R², KNN-MSE and forward-model error of a run."""
     from graspsrl.srl import evaluate
 
-    metrics = evaluate(run, data, max_frames=max_frames, device=device, fit_data=fit_data)
+    with counting("srl eval", "frames") as on_frames:
+        metrics = evaluate(run, data, max_frames=max_frames, device=device, fit_data=fit_data,
+                           on_frames=on_frames)  # fmt: skip
     if as_json:
         print_json(metrics)
         return
@@ -127,10 +131,47 @@ def encode_cmd(
     """Cache the frozen encoder's latents of every frame as latents/<run id>."""
     from graspsrl.srl.encode import encode
 
-    result = encode(run, data, batch_size=batch_size, device=device)
+    with counting("srl encode", "episodes") as on_episode:
+        result = encode(run, data, batch_size=batch_size, device=device, on_episode=on_episode)
     console.print(
         f"[green]latents/{result.run_id}[/]: {result.frames} frames encoded → {result.store}"
     )
+
+
+@srl_app.command("pack")
+def pack_cmd(
+    run: Path = typer.Argument(..., help="Run directory written by `graspsrl srl train`."),
+    out: Path = typer.Argument(..., help="The packed run to write (.zip)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing pack."),
+) -> None:
+    """Pack a run for sharing: config, weights only, model card (load_encoder reads it)."""
+    from graspsrl.srl.share import pack_run
+
+    path = pack_run(run, out, overwrite=overwrite)
+    console.print(f"[green]packed[/] {run} → {path} ({path.stat().st_size / 2**20:.2f} MiB)")
+
+
+@srl_app.command("push")
+def push_cmd(
+    run: Path = typer.Argument(..., help="Run directory written by `graspsrl srl train`."),
+    repo_id: str = typer.Option(..., "--repo-id", help="Hugging Face model repo, user/name."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="List what would be uploaded."),
+    private: bool = typer.Option(False, "--private", help="Create the repo private."),
+    as_json: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
+) -> None:
+    """Upload the encoder to the Hub; load_encoder("hf://USER/NAME") loads it back."""
+    from graspsrl.srl.share import push_run
+
+    plan = push_run(run, repo_id, dry_run=dry_run, private=private)
+    if as_json:
+        print_json({"repo_id": plan.repo_id, "uploaded": plan.uploaded,
+                    "files": [list(f) for f in plan.files]})  # fmt: skip
+        return
+    for name, size in plan.files:
+        print(f"{size:>12}  {name}")
+    verb = "uploaded" if plan.uploaded else "would upload"
+    console.print(f"{verb} {len(plan.files)} files to {plan.repo_id}; "
+                  f"load: load_encoder('hf://{plan.repo_id}')", highlight=False)  # fmt: skip
 
 
 def _fmt(value: Any) -> str:
