@@ -19,3 +19,7 @@ class DatasetError(GraspSRLError):
 
 class ArtifactError(GraspSRLError):
     """A missing or unreadable run directory or checkpoint."""
+
+
+class LockError(GraspSRLError):
+    """Another process holds the writer lock of an artifact (or took it over from us)."""

@@ -25,10 +25,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from graspsrl.core.storage import ENV_OPTIONS, storage_options  # noqa: F401 - re-exported
 from graspsrl.errors import DatasetError
-
-ENV_OPTIONS = "GRASPSRL_STORAGE_OPTIONS"
-"""Environment variable holding the ``--storage-options`` JSON for this process tree."""
 
 
 def is_url(location: str | Path) -> bool:
@@ -58,22 +56,6 @@ def set_storage_options(text: str | None) -> None:
     if not isinstance(value, dict):
         raise DatasetError("--storage-options must be a JSON object, e.g. '{\"anon\": true}'")
     os.environ[ENV_OPTIONS] = json.dumps(value)
-
-
-def storage_options(url: str) -> dict[str, Any]:
-    """fsspec options for ``url``: ``--storage-options``, else the AWS endpoint variables."""
-    options: dict[str, Any] = {}
-    raw = os.environ.get(ENV_OPTIONS)
-    if raw:
-        try:
-            options.update(json.loads(raw))
-        except ValueError:
-            raise DatasetError(f"{ENV_OPTIONS} is not a JSON object") from None
-    if url.startswith(("s3://", "s3a://")):
-        endpoint = os.environ.get("AWS_ENDPOINT_URL_S3") or os.environ.get("AWS_ENDPOINT_URL")
-        if endpoint and "endpoint_url" not in options and "client_kwargs" not in options:
-            options["endpoint_url"] = endpoint
-    return options
 
 
 def filesystem(url: str) -> tuple[Any, str]:
