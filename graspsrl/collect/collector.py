@@ -23,6 +23,7 @@ import numpy as np
 
 from graspsrl.collect.config import WorldConfig, world_config
 from graspsrl.config import from_dict, require, to_dict
+from graspsrl.core.lock import writer_lock
 from graspsrl.core.pool import BACKENDS, Pool
 from graspsrl.datasets import schema, store
 from graspsrl.datasets.recorder import EpisodeRecorder
@@ -98,6 +99,7 @@ def _worker(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> Non
         max_objects=world.num_objects,
         clevel=cfg.clevel,
         seed=cfg.seed,
+        fence=payload.get("fence"),
     )
     goal = writer.committed + int(payload["quota"])
     env = EpisodeRecorder(ClutterGraspEnv(config=world))
@@ -200,8 +202,22 @@ def collect(
     """Collect ``cfg.episodes`` committed episodes into ``out`` (created, or resumed).
 
     ``address`` is the Ray cluster of ``backend="ray"`` (None: a local Ray); every worker
-    must reach ``out``.
+    must reach ``out``. Holds ``out``'s writer lock throughout (:mod:`graspsrl.core.lock`):
+    a second writer is refused, and the workers commit only while the lock is still ours.
     """
+    with writer_lock(str(out)) as lock:
+        return _collect(cfg, out, lock.fence, resume, overwrite, on_episode, address)
+
+
+def _collect(
+    cfg: CollectConfig,
+    out: str | Path,
+    fence: dict[str, Any],
+    resume: bool,
+    overwrite: bool,
+    on_episode: Callable[[dict[str, Any]], None] | None,
+    address: str | None,
+) -> CollectResult:
     if cfg.backend == "ray":  # no Ray, or no cluster at ``address``: fail before writing
         from graspsrl.core.ray_backend import connect
 
@@ -219,7 +235,7 @@ def collect(
     before = sum(committed.values())
     quotas = plan_quotas(cfg.episodes, cfg.workers, committed)
     payloads: list[dict[str, Any]] = [
-        {"config": to_dict(cfg), "path": path, "worker": k, "quota": q}
+        {"config": to_dict(cfg), "path": path, "worker": k, "quota": q, "fence": fence}
         for k, q in enumerate(quotas)
         if q > 0
     ]

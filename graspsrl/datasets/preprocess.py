@@ -30,9 +30,11 @@ import zarr
 from zarr.codecs import BloscCodec
 
 from graspsrl.config import require
+from graspsrl.core.lock import check_fence, writer_lock
 from graspsrl.core.pool import BACKENDS, Pool
 from graspsrl.datasets import schema
 from graspsrl.datasets.disentangle import LEVEL_CHANNELS, LEVELS, disentangle_many
+from graspsrl.datasets.writer import ALL_CHUNKS, checked
 from graspsrl.errors import DatasetError
 
 BLOCK_EPISODES = 8
@@ -120,7 +122,9 @@ def _prepare_arrays(
                     dtype="uint8",
                     chunks=(1, c, cfg.size, cfg.size),
                     shards=(slot, c, cfg.size, cfg.size),
-                    compressors=BloscCodec(cname="zstd", clevel=cfg.clevel, shuffle="noshuffle"),
+                    compressors=checked(
+                        BloscCodec(cname="zstd", clevel=cfg.clevel, shuffle="noshuffle")
+                    ),
                     fill_value=0,
                     dimension_names=("frame", "channel", "y", "x"),
                 )
@@ -144,8 +148,8 @@ def _open_level_writer(path: str, shard: str, level: str, engine: str) -> zarr.A
     zstore = open_store(path)
     if engine == "zarrs" and not is_url(path):
         with zarr.config.set({"codec_pipeline.path": "zarrs.ZarrsCodecPipeline"}):
-            return zarr.open_array(zstore, path=key, mode="r+")
-    return zarr.open_array(zstore, path=key, mode="r+")
+            return zarr.open_array(zstore, path=key, mode="r+").with_config(ALL_CHUNKS)
+    return zarr.open_array(zstore, path=key, mode="r+").with_config(ALL_CHUNKS)
 
 
 def write_engine() -> str:
@@ -232,15 +236,27 @@ def preprocess(
     ``on_block(episodes_done, episodes_total)`` is called as blocks finish. ``address`` is
     the Ray cluster of ``cfg.backend="ray"`` (None: a local Ray).
     """
-    from graspsrl.datasets import store
-    from graspsrl.datasets.reader import open_dataset
-
     text = str(data)
     if text.startswith(("http://", "https://")) or text.endswith(".zip"):
         raise DatasetError(
             f"preprocess writes into the dataset: {text} is read-only (unpack it, or give a "
             "directory or object-store URL)"
         )
+    with writer_lock(text) as lock:  # one writer of the dataset at a time
+        return _preprocess(cfg, text, lock.fence, on_block, address)
+
+
+def _preprocess(
+    cfg: PreprocessConfig,
+    text: str,
+    fence: dict[str, Any],
+    on_block: Callable[[int, int], None] | None,
+    address: str | None,
+) -> PreprocessResult:
+    from graspsrl.datasets import store
+    from graspsrl.datasets.reader import open_dataset
+
+    data = text
     ds = open_dataset(data)  # validates it is a dataset
     root = zarr.open_group(store.open_store(text), mode="r+")
     todo = _prepare_arrays(root, cfg)
@@ -280,6 +296,7 @@ def preprocess(
             for msg in pool.messages():
                 shard, lo, hi = msg["shard"], int(msg["lo"]), int(msg["hi"])
                 finished[shard].add((lo, hi))
+                check_fence(fence)  # a lease lost meanwhile: commit nothing more
                 _advance(root, shard, cfg, finished[shard], prefix, committed[shard])
                 done_eps += hi - lo
                 frames += sum(lengths[(shard, e)] + 1 for e in range(lo, hi))

@@ -57,7 +57,12 @@ class Transition(NamedTuple):
 
 
 def _open_root(url: str | Path) -> zarr.Group:
+    """The root group, through a :class:`~graspsrl.datasets.safety.CheckedStore` whose
+    metadata was checked against the format before any array is read."""
+    from graspsrl.datasets.safety import checked_store
+
     text = str(url)
+    local: Path | None = None
     if "://" not in text and text.endswith(".zip") and Path(text).is_file():
         try:  # a one-file pack (graspsrl pack): read in place through Zarr's zip store
             store: Any = zarr.storage.ZipStore(text, mode="r", read_only=True)
@@ -70,10 +75,12 @@ def _open_root(url: str | Path) -> zarr.Group:
         if not (p / "zarr.json").is_file():
             raise DatasetError(f"{p} is not a graspsrl dataset (no zarr.json)")
         store = zarr.storage.LocalStore(str(p), read_only=True)
+        local = p
     else:
         from graspsrl.datasets.store import open_store
 
         store = open_store(text, read_only=True)
+    store = checked_store(store, text, local)
     try:
         root = zarr.open_group(store, mode="r", zarr_format=3)
     except Exception:  # noqa: BLE001
@@ -84,8 +91,12 @@ def _open_root(url: str | Path) -> zarr.Group:
 class GraspDataset:
     """A read-only view of the committed part of a dataset."""
 
-    def __init__(self, url: str | Path):
+    def __init__(self, url: str | Path, *, tolerate_damage: bool = False):
+        """``tolerate_damage`` (for ``validate``): a shard whose episode table cannot be
+        read is left out and named in :attr:`damaged_tables` instead of refused."""
         self.url = str(url)
+        self.tolerate_damage = tolerate_damage
+        self.damaged_tables: list[str] = []
         self.root = _open_root(url)
         meta = self.root.attrs.get(schema.META_KEY)
         if not isinstance(meta, dict):
@@ -194,7 +205,16 @@ class GraspDataset:
                 }
                 objects = np.asarray(schema.array(g, "episodes/objects")[:n])
             except Exception as exc:  # noqa: BLE001 - damaged table: one line
-                raise DatasetError(f"episode table of shard {name} is unreadable: {exc}") from None
+                n_text = schema.attrs(g, schema.SHARD_KEY).get("committed", "?")
+                first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                msg = (
+                    f"episode table of shard {name} is unreadable (all its {n_text} "
+                    f"episodes): {first}"
+                )
+                if not self.tolerate_damage:
+                    raise DatasetError(msg) from None
+                self.damaged_tables.append(msg)
+                continue
             for e in range(n):
                 length = int(cols["length"][e])
                 records.append(
@@ -260,14 +280,34 @@ class GraspDataset:
         return ep.slot * self.slot_frames + t
 
     def _read(self, shard: str, name: str, sel: Any) -> np.ndarray:
+        """``shard/name[sel]`` (``sel`` a row or a slice of rows); a damaged chunk (a failed
+        checksum or decode, a missing object) is a one-line error naming the episode."""
         try:
             return np.asarray(self._shards[shard][name][sel])
         except KeyError:
             raise DatasetError(f"shard {shard} has no array {name!r}") from None
         except Exception as exc:  # noqa: BLE001 - decode failure of a damaged chunk
+            bad = self._damaged(shard, name, sel)
+            where = f"episode {bad}" if bad is not None else "a chunk"
             raise DatasetError(
-                f"corrupt data in {shard}/{name}: {type(exc).__name__}; run `graspsrl validate`"
+                f"corrupt data in {self.url}: {where} ({shard}/{name}): "
+                f"{type(exc).__name__}; run `graspsrl validate`"
             ) from None
+
+    def _damaged(self, shard: str, name: str, sel: Any) -> int | None:
+        """The global index of the first committed episode whose slot of ``shard/name``
+        in ``sel`` fails to read (each slot read alone), None if none is found."""
+        s = self.slot_frames
+        lo, hi = (sel, sel + 1) if isinstance(sel, int | np.integer) else (sel.start, sel.stop)
+        for ep in self.episodes:
+            a, b = ep.slot * s, ep.slot * s + ep.length + 1
+            if ep.shard != shard or b <= (lo or 0) or a >= hi:
+                continue
+            try:
+                np.asarray(self._shards[shard][name][max(a, lo or 0) : min(b, hi)])
+            except Exception:  # noqa: BLE001 - this one is damaged
+                return ep.index
+        return None
 
     _IMAGES = ("rgb", "mask")
 

@@ -1,4 +1,4 @@
-"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.2``.
+"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.5``.
 
 ```
 DATA/                                   root group; attrs["graspsrl"] = DatasetMeta (JSON)
@@ -51,6 +51,12 @@ only and are format 1.0.
   level arrays are found by name (``levels/L0..L3``). A ``README.md`` dataset card and its
   ``sheet.png`` sit at the root, generated from the store (:mod:`graspsrl.datasets.card`).
   Older datasets are read by listing their shard groups (local paths only).
+- 1.5: every array (frames, episode table, levels) ends its codec chain with zarr v3's
+  ``crc32c``, so each stored chunk carries a checksum and a flipped or torn chunk is an
+  error, never other numbers; every chunk of a written slot is stored, empty ones too
+  (``write_empty_chunks``), so a missing chunk object is damage. Older datasets are read
+  as before; ``validate`` says what it cannot check in them (:data:`CHUNK_CHECKSUMS`).
+  (1.3 and 1.4 are other changes' numbers.)
 """
 
 from __future__ import annotations
@@ -60,7 +66,7 @@ from typing import Any
 SCHEMA_VERSION = 1
 """The format's major version (the root attrs' ``schema_version``, kept for 1.0 readers)."""
 FORMAT_NAME = "graspsrl.dataset"
-FORMAT_VERSION = (1, 2)
+FORMAT_VERSION = (1, 5)
 FORMAT = f"{FORMAT_NAME}/{FORMAT_VERSION[0]}.{FORMAT_VERSION[1]}"
 META_KEY = "graspsrl"
 SHARD_KEY = "graspsrl_shard"
@@ -78,6 +84,8 @@ EPISODE_FIELDS = ("length", "success", "target", "seed", "checksum")
 ALL_FRAME_ARRAYS = FRAME_ARRAYS + TRUTH_ARRAYS
 ADDED_IN: dict[str, tuple[int, int]] = {"truth/held_id": (1, 1)}
 """Frame arrays that a minor version added, with that version (absent from older ones)."""
+CHUNK_CHECKSUMS = (1, 5)
+"""The format version since which every chunk carries a crc32c and every chunk is stored."""
 
 
 def parse_format(meta: dict[str, Any], url: str) -> tuple[int, int]:

@@ -3,7 +3,9 @@
 Returns a list of problems (empty = valid). Each problem is one line naming the shard,
 array and episode. Decoding failures (truncated or zeroed chunks), missing arrays, bad
 attrs, and silent corruption (a chunk that decodes to other bytes, caught by the episode
-checksum) are all reported; nothing raises.
+checksum) are all reported; nothing raises. Since format 1.5 every chunk (levels
+included) carries a crc32c and must exist, so any flipped, torn or deleted chunk object is
+named with its episode; for older datasets a warning says what cannot be checked.
 """
 
 from __future__ import annotations
@@ -15,7 +17,6 @@ import zarr
 
 from graspsrl.datasets import schema
 from graspsrl.datasets.writer import episode_checksum
-from graspsrl.errors import DatasetError
 
 
 def _shard_arrays(ds: Any, g: zarr.Group, name: str, rows: int, problems: list[str]) -> dict:
@@ -63,10 +64,13 @@ def _check_episode(
     lo = e * slot
     frames: dict[str, np.ndarray] = {}
     for key, arr in arrays.items():
+        if key == "_levels":
+            continue
         try:
             frames[key] = np.asarray(arr[lo : lo + length + 1])
         except Exception as exc:  # noqa: BLE001 - corrupt chunk
-            problems.append(f"{name}/{key} episode {e}: corrupt chunk ({type(exc).__name__})")
+            problems.append(f"{name}/{key} episode {e}: {_damage(exc)}")
+    _check_levels(name, e, lo, length, arrays, problems)
     checked = all(k in frames for k in ("rgb", "mask", "action", "reward"))
     if (
         checked
@@ -76,6 +80,44 @@ def _check_episode(
         problems.append(f"{name} episode {e}: frames do not match their checksum")
     if "done" in frames and not bool(frames["done"][length - 1]):
         problems.append(f"{name} episode {e}: last step is not marked done")
+
+
+def _damage(exc: BaseException) -> str:
+    """What a failed chunk read says: a missing object, a failed checksum, or undecodable."""
+    text = str(exc)
+    if "is missing" in text:
+        return "chunk object missing"
+    if "checksum" in text.lower():
+        return "chunk fails its crc32c checksum"
+    return f"corrupt chunk ({type(exc).__name__})"
+
+
+def _level_arrays(g: zarr.Group) -> dict[str, tuple[Any, int]]:
+    """``levels/Lk`` of a shard with the episodes recorded as done (looked up by name)."""
+    from graspsrl.datasets.disentangle import LEVELS
+
+    out = {}
+    for k in LEVELS:
+        try:
+            arr = schema.array(g, f"levels/{k}")
+        except KeyError:
+            continue
+        info = arr.attrs.get(schema.LEVEL_KEY, {})
+        done = int(info.get("episodes", 0)) if isinstance(info, dict) else 0
+        out[f"levels/{k}"] = (arr, done)
+    return out
+
+
+def _check_levels(
+    name: str, e: int, lo: int, length: int, arrays: dict, problems: list[str]
+) -> None:
+    for key, (arr, done) in arrays.get("_levels", {}).items():
+        if e >= done:
+            continue
+        try:
+            np.asarray(arr[lo : lo + length + 1])
+        except Exception as exc:  # noqa: BLE001 - corrupt chunk
+            problems.append(f"{name}/{key} episode {e}: {_damage(exc)}")
 
 
 def _check_shard(ds: Any, name: str, problems: list[str]) -> int:
@@ -88,6 +130,7 @@ def _check_shard(ds: Any, name: str, problems: list[str]) -> int:
         problems.append(f"{name}: missing or bad shard attrs")
         return 0
     arrays = _shard_arrays(ds, g, name, committed * slot, problems)
+    arrays["_levels"] = _level_arrays(g)
     table = _shard_table(g, name, committed, problems)
     if "length" in table:
         for e in range(committed):
@@ -103,13 +146,8 @@ def validate(url: str) -> dict[str, Any]:
     from graspsrl.datasets.reader import GraspDataset
 
     problems: list[str] = []
-    try:
-        ds = GraspDataset(url)
-    except DatasetError as exc:
-        if "episode table" not in str(exc):
-            raise
-        problems.append(str(exc))
-        return {"ok": False, "episodes": 0, "frames": 0, "problems": problems}
+    ds = GraspDataset(url, tolerate_damage=True)
+    problems += ds.damaged_tables
     for key in ("config", "camera", "split", "versions", "slot_frames"):
         if key not in ds.meta:
             problems.append(f"root attrs: missing {key!r}")
@@ -119,6 +157,13 @@ def validate(url: str) -> dict[str, Any]:
 
     card_problems, warnings = check_card(ds)
     problems += card_problems
+    if ds.format_version < schema.CHUNK_CHECKSUMS:
+        major, minor = ds.format_version
+        warnings.append(
+            f"format {major}.{minor} predates per-chunk checksums (1.5): rgb, mask, action and "
+            "reward are checked against each episode's checksum, but damage to state, done, "
+            "target, truth/* and the levels that still decodes cannot be seen"
+        )
     return {
         "ok": not problems,
         "episodes": len(ds.episodes),

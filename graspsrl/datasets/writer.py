@@ -37,8 +37,9 @@ from typing import Any
 
 import numpy as np
 import zarr
-from zarr.codecs import BloscCodec
+from zarr.codecs import BloscCodec, Crc32cCodec
 
+from graspsrl.core.lock import check_fence
 from graspsrl.datasets import schema, store
 from graspsrl.errors import DatasetError
 
@@ -108,6 +109,17 @@ def episode_checksum(frames: dict[str, np.ndarray], n: int) -> int:
     for name in ("rgb", "mask", "action", "reward"):
         crc = zlib.crc32(np.ascontiguousarray(frames[name][:n]).tobytes(), crc)
     return crc
+
+
+ALL_CHUNKS: dict[str, Any] = {"write_empty_chunks": True}
+"""Runtime array config (``Array.with_config``, not stored) of every writer since format
+1.5: every chunk of a written slot is stored, empty ones too, so a missing chunk object is
+damage, never "all fill value" (see :mod:`~graspsrl.datasets.safety`)."""
+
+
+def checked(codec: Any) -> tuple[Any, Any]:
+    """``codec`` then zarr v3's ``crc32c``: each stored chunk carries its checksum (1.5)."""
+    return (codec, Crc32cCodec())
 
 
 def compressor(name: str, clevel: int) -> BloscCodec:
@@ -207,6 +219,7 @@ class ShardWriter:
 
     ``ShardWriter(path, worker=k, ...)`` creates the group (first use) or reopens it and
     continues after its last committed episode; rows past it (a killed run) are overwritten.
+    ``fence`` (:attr:`graspsrl.core.lock.Lock.fence`) is checked before each commit write.
     """
 
     def __init__(
@@ -220,8 +233,10 @@ class ShardWriter:
         max_objects: int,
         clevel: int = 5,
         seed: int = 0,
+        fence: dict[str, Any] | None = None,
     ) -> None:
         self.slot_frames = slot_frames
+        self.fence = fence  # the writer lock's token, checked before each commit
         self.max_objects = max_objects
         self.path = str(path)
         root = zarr.open_group(store.open_store(path), mode="r+")
@@ -257,9 +272,11 @@ class ShardWriter:
                 f"shard {name} predates format {schema.FORMAT} (no {', '.join(missing)}); "
                 "collect into a new dataset to add episodes"
             )
-        self._arrays = {k: schema.array(self.group, k) for k in schema.ALL_FRAME_ARRAYS}
+        self._arrays = {
+            k: schema.array(self.group, k).with_config(ALL_CHUNKS) for k in schema.ALL_FRAME_ARRAYS
+        }
         self._table = {
-            k: schema.array(self.group, f"episodes/{k}")
+            k: schema.array(self.group, f"episodes/{k}").with_config(ALL_CHUNKS)
             for k in (*schema.EPISODE_FIELDS, "objects")
         }
         info = schema.attrs(self.group, schema.SHARD_KEY)
@@ -285,7 +302,9 @@ class ShardWriter:
                 dtype=dtype,
                 chunks=(1, *shape) if big else (s, *shape),
                 shards=(s, *shape) if big else None,
-                compressors=compressor(name, clevel) if big else BloscCodec(cname="zstd", clevel=3),
+                compressors=checked(
+                    compressor(name, clevel) if big else BloscCodec(cname="zstd", clevel=3)
+                ),
                 fill_value=0,
                 dimension_names=dims,
             )
@@ -302,6 +321,7 @@ class ShardWriter:
                 shape=(cap,),
                 dtype=dtype,
                 chunks=(256,),
+                compressors=checked(BloscCodec(cname="zstd", clevel=3)),
                 fill_value=0,
                 dimension_names=("episode",),
             )
@@ -310,6 +330,7 @@ class ShardWriter:
             shape=(cap, self.max_objects),
             dtype="int16",
             chunks=(256, self.max_objects),
+            compressors=checked(BloscCodec(cname="zstd", clevel=3)),
             fill_value=-1,
             dimension_names=("episode", "object"),
         )
@@ -366,5 +387,6 @@ class ShardWriter:
         info = schema.attrs(self.group, schema.SHARD_KEY)
         info["committed"] = self.committed
         info["bytes"] = self._bytes
+        check_fence(self.fence)  # a writer that lost its lock commits nothing
         self.group.attrs[schema.SHARD_KEY] = info  # the commit record: one atomic file write
         return e

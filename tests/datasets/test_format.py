@@ -35,8 +35,8 @@ def _set_root_attrs(path: Path, **changes: object) -> None:
 
 def test_collected_datasets_are_format_1_1_with_held_id(tiny_dataset: str) -> None:
     ds = open_dataset(tiny_dataset)
-    assert ds.meta["format"] == schema.FORMAT == "graspsrl.dataset/1.2"
-    assert ds.format_version == (1, 2)
+    assert ds.meta["format"] == schema.FORMAT
+    assert ds.format_version == schema.FORMAT_VERSION
     assert "truth/held_id" in ds.frame_arrays
     ep = ds.episodes[0]
     held = ds.episode_arrays(ep.index, ["truth/held_id"])["truth/held_id"]
@@ -49,13 +49,14 @@ def test_collected_datasets_are_format_1_1_with_held_id(tiny_dataset: str) -> No
 def test_a_future_major_version_is_refused_in_one_line(tiny_dataset: str, tmp_path: Path, capsys):
     path = _copy(tiny_dataset, tmp_path / "future")
     _set_root_attrs(path, format="graspsrl.dataset/2.0")
-    with pytest.raises(DatasetError, match=r"format 2\.0; this graspsrl reads format 1\.2"):
+    ours = "{}.{}".format(*schema.FORMAT_VERSION)
+    with pytest.raises(DatasetError, match=rf"format 2\.0; this graspsrl reads format {ours}"):
         open_dataset(path)
     with pytest.raises(SystemExit) as exit_info:
         main(["inspect", str(path)])
     assert exit_info.value.code != 0
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "2.0" in err and "1.2" in err
+    assert len(err.splitlines()) == 1 and "2.0" in err and ours in err
 
 
 def test_a_newer_minor_opens_with_a_warning(tiny_dataset: str, tmp_path: Path, caplog) -> None:
