@@ -39,6 +39,7 @@ from typing import Any
 
 from graspsrl.config import PRESETS, check_preset, replace, to_dict
 from graspsrl.core.files import write_json_atomic
+from graspsrl.core.lock import writer_locked
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.versions import package_versions
 
@@ -555,6 +556,7 @@ def pixel_update_s(variant: str, network: str, batch: int) -> tuple[float, str]:
     ] * batch / near * factor, f"{how}: {table[near] * batch / near * factor:.2f} s/update"
 
 
+@writer_locked("root")
 def run_experiment(
     name: str | Path,
     *,

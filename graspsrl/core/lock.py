@@ -38,6 +38,8 @@ object write, the best an object store without multi-object transactions allows.
 from __future__ import annotations
 
 import contextlib
+import functools
+import inspect
 import json
 import logging
 import os
@@ -45,10 +47,10 @@ import socket
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar, cast
 
 from graspsrl.errors import LockError
 
@@ -57,6 +59,7 @@ LEASE_TTL_S = 60.0
 _log = logging.getLogger("graspsrl")
 _HELD: dict[str, Lock] = {}  # lock location -> the lock this process holds (re-entrant)
 _HELD_GUARD = threading.Lock()
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 def lock_location(target: str | Path) -> str:
@@ -481,3 +484,29 @@ def check_fence(fence: dict[str, Any] | None) -> None:
             f"this writer's lock (token {fence['token']}) was taken over: now held by {who}, "
             f"token {_token(record)}; not committing"
         )
+
+
+def writer_locked(target: str | Callable[[dict[str, Any]], Any]) -> Callable[[F], F]:
+    """Decorate a library function that writes: it runs holding the writer lock of its
+    argument named ``target`` (or of ``target(arguments)`` for a callable), so a Python
+    caller is refused like the CLI. A dataset object stands for its ``url``.
+    """
+
+    def decorate(func: F) -> F:
+        signature = inspect.signature(func)
+
+        @functools.wraps(func)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            bound = signature.bind(*args, **kwargs)
+            bound.apply_defaults()
+            value = target(bound.arguments) if callable(target) else bound.arguments[target]
+            if not isinstance(value, str | Path):
+                value = getattr(value, "url", None) or getattr(value, "path", None)
+            if value is None:  # an in-memory source: nothing on disk to lock
+                return func(*args, **kwargs)
+            with writer_lock(str(value)):
+                return func(*args, **kwargs)
+
+        return cast(F, wrapper)
+
+    return decorate

@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from graspsrl.core.lock import writer_locked
 from graspsrl.datasets import schema
 from graspsrl.datasets.reader import GraspDataset, open_dataset
 from graspsrl.errors import DatasetError
@@ -251,6 +252,7 @@ def render_card(ds: GraspDataset) -> str:
     return "\n".join(lines)
 
 
+@writer_locked("data")
 def write_card(data: str | Path, *, license: str | None = None) -> Path:
     """Write ``README.md`` and ``sheet.png`` into local dataset ``data``; returns the card.
 

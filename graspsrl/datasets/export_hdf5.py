@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from graspsrl.config import require, to_dict
+from graspsrl.core.lock import writer_locked
 from graspsrl.datasets.disentangle import LEVELS
 from graspsrl.datasets.export_lerobot import (
     check_new_path,
@@ -175,6 +176,7 @@ def _write_demo(
     return n
 
 
+@writer_locked("out")
 def export_hdf5(
     cfg: HDF5ExportConfig,
     src: str | Path,

@@ -68,6 +68,7 @@ from typing import Any
 import numpy as np
 
 from graspsrl.config import require, to_dict
+from graspsrl.core.lock import writer_locked
 from graspsrl.datasets.disentangle import LEVEL_VIEW_NAMES, LEVELS, level_views
 from graspsrl.datasets.reader import GraspDataset, open_dataset
 from graspsrl.errors import ArtifactError, ConfigError, DatasetError
@@ -315,6 +316,7 @@ def _export_meta(
     }
 
 
+@writer_locked("out")
 def export_lerobot(
     cfg: LeRobotExportConfig,
     src: str | Path,

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import zarr
 
+from graspsrl.core.lock import writer_locked
 from graspsrl.datasets import schema
 from graspsrl.datasets.reader import GraspDataset, open_dataset
 from graspsrl.errors import ConfigError, DatasetError
@@ -215,6 +216,7 @@ def _provenance(ds: GraspDataset, episodes: Any, success_only: bool, kept: list[
     }
 
 
+@writer_locked("out")
 def merge(
     sources: list[str],
     out: str | Path,
@@ -268,7 +270,7 @@ def merge(
             _ShardCopy(ds, shard, slots, tmp, name).run(levels)
             for (ds, shard, slots), name in zip(plan, names, strict=True)
         )
-        write_card(tmp)
+        write_card.__wrapped__(tmp)  # type: ignore[attr-defined]  # inside merge's own lock
         os.replace(tmp, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

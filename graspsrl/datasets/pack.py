@@ -18,6 +18,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from graspsrl.core.lock import writer_locked
 from graspsrl.datasets.writer import is_dataset
 from graspsrl.errors import DatasetError
 
@@ -115,6 +116,7 @@ def verify(pack_path: str | Path) -> str:
     return got
 
 
+@writer_locked("out")
 def unpack(pack_path: str | Path, out: str | Path) -> Path:
     """Extract ``PACK`` into the new directory ``out`` (checked against ``PACK.sha256`` when
     that file is beside it); the result opens like any dataset."""

@@ -42,6 +42,7 @@ import torch
 from graspsrl.collect import WorldConfig
 from graspsrl.core.device import resolve_device
 from graspsrl.core.files import trim_jsonl, write_json_atomic
+from graspsrl.core.lock import writer_locked
 from graspsrl.core.pool import Pool, WorkerError
 from graspsrl.errors import ConfigError
 from graspsrl.rl import encoders
@@ -76,6 +77,7 @@ class TrainResult(NamedTuple):
     """Per robot: seconds in env (physics + render), disentangle, encode, act, and steps."""
 
 
+@writer_locked("out")
 def train(
     config: RLConfig,
     encoder: str | Path | None,

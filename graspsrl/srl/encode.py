@@ -31,6 +31,7 @@ import numpy as np
 import torch
 import zarr
 
+from graspsrl.core.lock import writer_locked
 from graspsrl.errors import ArtifactError, DatasetError
 
 LATENTS = "latents"
@@ -79,6 +80,7 @@ class EncodeResult:
     """Frames encoded by this call (0 when every committed frame was cached already)."""
 
 
+@writer_locked("data")
 def encode(
     run: str | Path,
     data: str | Path | Any,

@@ -27,6 +27,7 @@ from torch.utils.data import Dataset
 from graspsrl.config import to_dict
 from graspsrl.core.device import resolve_device as resolve_device  # re-export (older callers)
 from graspsrl.core.files import trim_jsonl, write_json_atomic
+from graspsrl.core.lock import writer_locked
 from graspsrl.core.tblog import MetricsLog
 from graspsrl.errors import ArtifactError, ConfigError, DatasetError
 from graspsrl.srl.checkpoint import (
@@ -239,6 +240,7 @@ class _Validator:
         return _row(step, "val", sums, count)
 
 
+@writer_locked("out")
 def train(
     config: SRLConfig,
     data: str | Path | DatasetLike,
