@@ -35,6 +35,7 @@ import zarr
 from graspsrl.core.lock import writer_locked
 from graspsrl.datasets import schema
 from graspsrl.datasets.reader import GraspDataset, open_dataset
+from graspsrl.datasets.writer import ALL_CHUNKS
 from graspsrl.errors import ConfigError, DatasetError
 
 
@@ -167,7 +168,8 @@ class _ShardCopy:
         committed = int(self.ds.shard_info(self.shard)["committed"])
         for name in table:
             values = np.asarray(schema.array(src, f"episodes/{name}")[:committed])
-            schema.array(dst, f"episodes/{name}")[:n] = values[self.slots]
+            table_array = schema.array(dst, f"episodes/{name}").with_config(ALL_CHUNKS)
+            table_array[:n] = values[self.slots]  # every chunk stored (format 1.5)
         sizes = {name: self._copy_slots(src, dst, name) for name in arrays}
         for lv in levels:
             info = schema.attrs(schema.array(src, f"levels/{lv}"), schema.LEVEL_KEY)

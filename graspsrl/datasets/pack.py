@@ -138,10 +138,9 @@ def unpack(pack_path: str | Path, out: str | Path) -> Path:
         names = z.namelist()
         if "zarr.json" not in names:
             raise DatasetError(f"{p} is not a graspsrl pack (no zarr.json at its root)")
-        for name in names:
-            parts = Path(name).parts
-            if Path(name).is_absolute() or ".." in parts:
-                raise DatasetError(f"{p} holds an unsafe member name {name!r}")
+        from graspsrl.datasets.safety import check_pack_members
+
+        check_pack_members(str(p), z.infolist())  # before anything is extracted
         z.extractall(tmp)
     os.replace(tmp, target)
     open_dataset(target)

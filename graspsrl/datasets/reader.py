@@ -66,8 +66,12 @@ def _open_root(url: str | Path) -> zarr.Group:
     if "://" not in text and text.endswith(".zip") and Path(text).is_file():
         try:  # a one-file pack (graspsrl pack): read in place through Zarr's zip store
             store: Any = zarr.storage.ZipStore(text, mode="r", read_only=True)
+            store._sync_open()
         except Exception as exc:  # noqa: BLE001 - not a zip: one line
             raise DatasetError(f"{text} is not a graspsrl pack ({type(exc).__name__})") from None
+        from graspsrl.datasets.safety import check_pack_members
+
+        check_pack_members(text, store._zf.infolist())
     elif "://" not in text:
         p = Path(text)
         if not p.exists():

@@ -326,6 +326,8 @@ class CheckedStore(WrapperStore[Any]):
             raise DatasetError(f"{self.url}: chunk object {key} is missing")
 
     async def _read_doc(self, key: str) -> bytes | None:
+        if not self._store._is_open:
+            await self._store._open()
         proto = default_buffer_prototype()
         got = await self._store.get(key, proto, RangeByteRequest(0, MAX_DOC_BYTES + 1))
         if got is None:
@@ -452,3 +454,20 @@ def _check_shard_arrays(
         need = committed if array.startswith("episodes/") else committed * int(slot or 1)
         if rows < need and not array.startswith("levels/"):
             raise _fail(url, key, f"{rows} rows, fewer than the {need} committed")
+
+
+def check_pack_members(url: str, infos: Iterable[Any]) -> None:
+    """Refuse a pack (zip) with a member that could land outside its directory: an
+    absolute name, a ``..`` or backslash segment, a drive letter, or a symbolic link."""
+    for info in infos:
+        name = info.filename
+        mode = (info.external_attr >> 16) & 0o170000
+        if stat.S_ISLNK(mode):
+            raise _fail(url, repr(name), "a pack member that is a symbolic link")
+        if (
+            name.startswith("/")
+            or "\\" in name
+            or re.match(r"^[A-Za-z]:", name)
+            or any(part == ".." for part in name.split("/"))
+        ):
+            raise _fail(url, repr(name), "a pack member whose name leaves the pack")

@@ -138,6 +138,16 @@ def _check_shard(ds: Any, name: str, problems: list[str]) -> int:
     return committed
 
 
+def _unchecksummed(ds: Any) -> list[str]:
+    """The shards with a frame array whose chunks carry no crc32c (written before 1.5)."""
+    have = getattr(ds.root.store, "checksummed", set())
+    return [
+        name
+        for name in ds.shards
+        if any(f"{schema.SHARDS}/{name}/{k}" not in have for k in ds.frame_arrays)
+    ]
+
+
 def validate(url: str) -> dict[str, Any]:
     """Check a dataset; returns ``{"ok", "episodes", "frames", "problems"}``.
 
@@ -157,12 +167,12 @@ def validate(url: str) -> dict[str, Any]:
 
     card_problems, warnings = check_card(ds)
     problems += card_problems
-    if ds.format_version < schema.CHUNK_CHECKSUMS:
-        major, minor = ds.format_version
+    unchecked = _unchecksummed(ds)
+    if unchecked:
         warnings.append(
-            f"format {major}.{minor} predates per-chunk checksums (1.5): rgb, mask, action and "
-            "reward are checked against each episode's checksum, but damage to state, done, "
-            "target, truth/* and the levels that still decodes cannot be seen"
+            f"{', '.join(unchecked)}: written before per-chunk checksums (format 1.5): rgb, "
+            "mask, action and reward are checked against each episode's checksum, but damage "
+            "to state, done, target, truth/* and the levels that still decodes cannot be seen"
         )
     return {
         "ok": not problems,
