@@ -116,6 +116,17 @@ def holder_gone(record: dict[str, Any]) -> bool:
     return not started or (bool(record.get("pid_start")) and started != record["pid_start"])
 
 
+def _ours(record: dict[str, Any]) -> bool:
+    """Whether ``record`` names this very process (a lease it failed to release: the caller
+    holds no lock of that location, or :func:`acquire` would not be asking)."""
+    pid = os.getpid()
+    return (
+        record.get("host") == socket.gethostname()
+        and record.get("pid") == pid
+        and record.get("pid_start") == _pid_start(pid)
+    )
+
+
 def describe(record: dict[str, Any]) -> str:
     """``host H, pid P, since T`` (+ the command) of a lock record, for one-line messages."""
     text = (
@@ -235,8 +246,10 @@ def _read_fd(fd: int) -> bytes:
 
 def _release_file(lock: Lock) -> None:
     assert lock._fd is not None
-    with contextlib.suppress(OSError):
+    try:
         _write_fd(lock._fd, {"token": lock.token, "released": _now_text()})
+    except OSError as exc:  # the flock still goes with the close; the record says "stale"
+        _log.warning("warning: could not clear the lock record of %s: %s", lock.target, exc)
     os.close(lock._fd)  # closing drops the flock
     lock._fd = None
 
@@ -349,7 +362,7 @@ def _take_over(fs: Any, bucket: str, key: str, target: str, location: str, ttl: 
         expired = float(previous.get("expires", 0)) < time.time()
     except (TypeError, ValueError):
         expired = True
-    if not (released or expired or holder_gone(previous)):
+    if not (released or expired or holder_gone(previous) or _ours(previous)):
         until = time.strftime("%H:%M:%SZ", time.gmtime(float(previous.get("expires", 0))))
         raise LockError(
             f"{target} is being written by {describe(previous)}; its lease runs to {until} "
@@ -391,8 +404,16 @@ def _release_lease(lock: Lock) -> None:
     if lock.lost or lock._etag is None:
         return
     fs, bucket, key = _object_store(lock.location)
-    with contextlib.suppress(Exception):
+    try:
         _put(fs, bucket, key, {"token": lock.token, "released": _now_text()}, IfMatch=lock._etag)
+    except Exception as exc:  # noqa: BLE001 - the work is done; the lease only lingers
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        _log.warning(
+            "warning: could not release the lock on %s (%s): the next writer takes it over "
+            "once it lapses (this host: at once)",
+            lock.target,
+            first,
+        )
 
 
 # -- the interface ---------------------------------------------------------------------------

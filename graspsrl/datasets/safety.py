@@ -348,6 +348,23 @@ class CheckedStore(WrapperStore[Any]):
         else:
             _check_group(self.url, key, doc)
 
+    def prefetch(self, keys: Iterable[str]) -> None:
+        """Read the metadata documents ``keys`` concurrently (one round trip on a remote
+        store instead of one per document)."""
+        import asyncio
+
+        from zarr.core.sync import sync
+
+        todo = [k for k in dict.fromkeys(keys) if k not in self.docs]
+        for key in todo:
+            check_key(self.url, key)
+
+        async def read_all() -> list[bytes | None]:
+            return await asyncio.gather(*(self._read_doc(k) for k in todo))
+
+        if todo:
+            self.docs.update(zip(todo, sync(read_all()), strict=True))
+
     def doc(self, key: str) -> dict[str, Any] | None:
         """The parsed metadata document ``key`` (read and kept), None when absent."""
         from zarr.core.sync import sync
@@ -389,6 +406,8 @@ def checked_store(store: Any, url: str, local: Path | None = None) -> CheckedSto
     names = meta.get(schema.MANIFEST)
     if not isinstance(names, list):  # before 1.2: the shard groups are listed
         names = _listed_shards(checked, url)
+    nodes = ["", "episodes/", "levels/", "truth/", *(f"{a}/" for a in array_expectations(meta))]
+    checked.prefetch(f"{schema.SHARDS}/{n}/{node}zarr.json" for n in names for node in nodes)
     for name in names:
         _check_shard(checked, url, str(name), meta)
     return checked

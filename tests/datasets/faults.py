@@ -1,0 +1,378 @@
+"""Fault injection at every write: the harness behind ``tests/datasets/test_faults.py``.
+
+Two real fault sources, no wrapper inside graspsrl:
+
+- **local**: a Python audit hook (``sys.addaudithook``) that, once armed, raises a real
+  ``OSError(ENOSPC)`` at the k-th write under a directory and at every write after it (a
+  disk that stays full). A write is an ``open`` for writing, a new directory, a removal.
+  Audit hooks cannot be removed, so the local cases run in their own interpreter
+  (``python -m tests.datasets.faults local ...``), which prints its counts as JSON.
+- **S3**: :class:`FaultyS3`, a loopback HTTP server in front of moto (its WSGI app,
+  wrapped, in its own process) that answers the k-th write request (PUT, POST, DELETE)
+  and every later one with an S3 error that clients do not retry (``403 AccessDenied``).
+
+Each case: a base dataset of ``BASE`` committed episodes is copied; ``graspsrl collect
+--resume --episodes BASE+1`` runs with the fault armed at write k (in process, through the
+CLI's ``main``) and must exit non-zero with one ``error:`` line on stderr (beside the
+progress bar's) and no traceback (one exception: when only the lock's release fails,
+after the work is committed, the run says so in a warning and exits 0); the committed episodes'
+objects must be byte-identical to the base's; a plain ``--resume`` then completes to
+exactly BASE+1 episodes and ``validate`` says ok.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import hashlib
+import io
+import json
+import os
+import shutil
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+SMALL_WORLD = {
+    "world": {
+        "num_objects": 3,
+        "max_steps": 3,
+        "width": 32,
+        "height": 32,
+        "move_substeps": 8,
+        "grip_substeps": 4,
+        "reset_substeps": 8,
+        "waypoints": 2,
+        "renderer": "tiny",
+    },
+    "workers": 1,
+    "backend": "inline",
+}
+"""A world small enough that one collected episode costs well under a second."""
+BASE = 2
+
+
+def write_config(path: Path) -> Path:
+    path.write_text(json.dumps(SMALL_WORLD))
+    return path
+
+
+def run_cli(argv: list[str]) -> tuple[int, list[str]]:
+    """``graspsrl ARGV`` in this process: (exit code, non-empty stderr lines)."""
+    from graspsrl.cli.main import main
+
+    err, out = io.StringIO(), io.StringIO()
+    code = 0
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        try:
+            main(argv)
+        except SystemExit as exc:
+            code = int(exc.code or 0)
+    return code, [line for line in err.getvalue().splitlines() if line.strip()]
+
+
+def committed_objects(url: str) -> dict[str, str]:
+    """sha256 of every stored object of the committed episodes: each frame array's slot
+    objects, and their decoded table rows."""
+    from graspsrl.datasets import schema
+    from graspsrl.datasets.reader import open_dataset
+
+    ds = open_dataset(url)
+    out: dict[str, str] = {}
+    for ep in ds.episodes:
+        g = ds._shards[ep.shard]
+        for name in ds.frame_arrays:
+            key = schema.slot_key(schema.array(g, name), ep.slot)
+            data = ds.read_file(key)
+            out[key] = hashlib.sha256(data or b"").hexdigest()
+        row = (ep.length, ep.success, ep.target, ep.objects, ep.seed, ep.checksum)
+        out[f"{ep.shard}/episodes/{ep.slot}"] = repr(row)
+    return out
+
+
+# -- local: the audit hook -------------------------------------------------------------------
+
+
+class DiskFull:
+    """The audit hook: counts writes under ``root`` and fails the k-th and later ones."""
+
+    def __init__(self) -> None:
+        self.root = ""
+        self.fail_at = 0  # 0: count only
+        self.count = 0
+        self.armed = False
+        sys.addaudithook(self.hook)
+
+    def arm(self, root: Path, fail_at: int) -> None:
+        self.root, self.fail_at, self.count, self.armed = str(root), fail_at, 0, True
+
+    def disarm(self) -> int:
+        self.armed = False
+        return self.count
+
+    def hook(self, event: str, args: tuple[Any, ...]) -> None:
+        if not self.armed:
+            return
+        if event == "open":
+            path, mode, flags = args
+            writing = (mode is not None and any(c in str(mode) for c in "wax+")) or (
+                mode is None and isinstance(flags, int) and flags & (os.O_WRONLY | os.O_RDWR)
+            )
+        elif event == "os.mkdir":
+            path, writing = args[0], not os.path.exists(args[0])
+        elif event in ("os.remove", "os.rmdir"):
+            path, writing = args[0], True
+        else:
+            return
+        if not writing or not isinstance(path, str | os.PathLike):
+            return
+        if not os.fspath(path).startswith(self.root):
+            return
+        self.count += 1
+        if self.fail_at and self.count >= self.fail_at:
+            raise OSError(errno.ENOSPC, "No space left on device (injected)", os.fspath(path))
+
+
+def local_cases(work: Path) -> dict[str, Any]:
+    """Every k over one episode's writes on a local dataset (run in its own interpreter)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    disk = DiskFull()
+    cfg = str(write_config(work / "small.json"))
+    base = work / "base"
+    code, err = run_cli(["collect", str(base), "--config", cfg, "--episodes", str(BASE)])
+    assert code == 0, err
+    want = committed_objects(str(base))
+    probe = work / "probe"
+    shutil.copytree(base, probe)
+    disk.arm(work, 0)
+    code, err = run_cli(_resume(probe, cfg))
+    writes = disk.disarm()
+    assert code == 0, err
+    return _cases(work, base, cfg, want, writes, disk)
+
+
+def _resume(path: Path | str, cfg: str) -> list[str]:
+    return ["collect", str(path), "--config", cfg, "--episodes", str(BASE + 1), "--resume"]
+
+
+def resume_and_validate(url: str) -> list[str]:
+    """``collect(..., resume=True)`` to exactly BASE+1, then ``validate``: what went wrong."""
+    import dataclasses
+
+    from graspsrl.collect.collector import collect, collect_config
+    from graspsrl.config import replace
+    from graspsrl.datasets.validate import validate
+    from graspsrl.errors import GraspSRLError
+
+    cfg = dataclasses.replace(replace(collect_config("tiny"), SMALL_WORLD), episodes=BASE + 1)
+    try:
+        result = collect(cfg, url, resume=True)
+    except GraspSRLError as exc:
+        return [f"resume failed: {exc}"]
+    checked = validate(url)
+    problems = [] if checked["ok"] else [f"validate: {checked['problems'][:3]}"]
+    if result.episodes != BASE + 1 or checked["episodes"] != BASE + 1:
+        problems.append(f"resume ended with {checked['episodes']} episodes, not {BASE + 1}")
+    return problems
+
+
+def _cases(
+    work: Path, base: Path, cfg: str, want: dict[str, str], writes: int, disk: DiskFull
+) -> dict[str, Any]:
+    report: dict[str, Any] = {"writes": writes, "tried": 0, "survived": 0, "failures": []}
+    for k in range(1, writes + 1):
+        case = work / f"k{k:03d}" / "data"
+        shutil.copytree(base, case)
+        disk.arm(case.parent, k)
+        code, err = run_cli(_resume(case, cfg))
+        disk.disarm()
+        problems = check_case(str(case), code, err, want) + resume_and_validate(str(case))
+        report["tried"] += 1
+        if problems:
+            report["failures"].append({"k": k, "problems": problems})
+        else:
+            report["survived"] += 1
+        shutil.rmtree(case.parent)
+    return report
+
+
+def check_case(url: str, code: int, err: list[str], want: dict[str, str]) -> list[str]:
+    """What a faulted run did wrong: exit 0, not one line, committed objects changed."""
+    problems = []
+    errors = [line for line in err if line.startswith("error:")]  # beside the progress bar
+    if any("Traceback" in line for line in err):
+        problems.append(f"a traceback: {err[-3:]}")
+    if code == 0:  # only the lock's release may fail after the work is done: said, not fatal
+        if not any("could not release the lock" in line for line in err):
+            problems.append(f"exit 0 under a fault: {err[-2:]}")
+    elif len(errors) != 1:
+        problems.append(f"{len(errors)} error lines: {err[-3:]}")
+    got = committed_objects(url)
+    changed = [k for k, v in want.items() if got.get(k) != v]
+    if changed:
+        problems.append(f"committed objects changed: {changed[:3]}")
+    return problems
+
+
+# -- S3: a faulty front for moto -------------------------------------------------------------
+
+
+class FaultyS3:
+    """moto's S3 app behind a loopback server that can fail the k-th write request.
+
+    Runs in its own process (:func:`serve`), so moto's work does not share the client's
+    GIL; the client arms and disarms it through ``/_fault/arm`` and ``/_fault/disarm``.
+    """
+
+    WRITES = ("PUT", "POST", "DELETE")
+
+    def __init__(self) -> None:
+        from moto.server import DomainDispatcherApplication, create_backend_app
+
+        self.app = DomainDispatcherApplication(create_backend_app)
+        self.fail_at = 0
+        self.count = 0
+        self.armed = False
+        self.prefix = ""
+
+    def wsgi(self, environ: dict[str, Any], start_response: Any) -> Any:
+        from urllib.parse import parse_qs
+
+        path = environ.get("PATH_INFO", "")
+        if path.startswith("/_fault/"):
+            query = parse_qs(environ.get("QUERY_STRING", ""))
+            if path == "/_fault/arm":
+                self.prefix, self.fail_at = query["prefix"][0], int(query["k"][0])
+                self.count, self.armed = 0, True
+            else:
+                self.armed = False
+            start_response("200 OK", [("Content-Type", "text/plain")])
+            return [str(self.count).encode()]
+        if self.armed and environ["REQUEST_METHOD"] in self.WRITES and path.startswith(self.prefix):
+            self.count += 1
+            if self.fail_at and self.count >= self.fail_at:
+                body = (
+                    b'<?xml version="1.0" encoding="UTF-8"?><Error><Code>AccessDenied</Code>'
+                    b"<Message>injected fault</Message></Error>"
+                )
+                start_response("403 Forbidden", [("Content-Type", "application/xml")])
+                return [body]
+        return self.app(environ, start_response)
+
+
+def serve(port_file: str) -> None:
+    """Run a :class:`FaultyS3` on a free loopback port; its port goes into ``port_file``."""
+    import logging
+
+    from werkzeug.serving import make_server
+
+    logging.getLogger("werkzeug").setLevel(logging.ERROR)
+    front = FaultyS3()
+    server = make_server("127.0.0.1", 0, front.wsgi, threaded=True)
+    Path(port_file).write_text(str(server.server_address[1]))
+    server.serve_forever()
+
+
+class FaultyFront:
+    """The client side of a :func:`serve` process."""
+
+    def __init__(self, endpoint: str) -> None:
+        self.endpoint = endpoint
+
+    def _call(self, path: str) -> int:
+        from urllib.request import urlopen
+
+        with urlopen(f"{self.endpoint}{path}", timeout=30) as reply:
+            return int(reply.read())
+
+    def arm(self, prefix: str, fail_at: int) -> None:
+        from urllib.parse import quote
+
+        self._call(f"/_fault/arm?prefix={quote(prefix)}&k={fail_at}")
+
+    def disarm(self) -> int:
+        return self._call("/_fault/disarm")
+
+
+@contextlib.contextmanager
+def faulty_s3(bucket: str, work: Path) -> Iterator[tuple[FaultyFront, Any]]:
+    """A :func:`serve` process with ``bucket`` made, the AWS variables pointed at it."""
+    import subprocess
+    import time
+
+    import s3fs
+
+    port_file = work / "s3.port"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tests.datasets.faults", "serve", str(port_file)],
+        cwd=Path(__file__).resolve().parents[2],
+    )
+    try:
+        for _ in range(300):
+            if port_file.is_file() and port_file.read_text():
+                break
+            time.sleep(0.05)
+        endpoint = f"http://127.0.0.1:{port_file.read_text()}"
+        env = {
+            "AWS_ACCESS_KEY_ID": "fault-key",
+            "AWS_SECRET_ACCESS_KEY": "fault-secret",
+            "AWS_DEFAULT_REGION": "us-east-1",
+            "AWS_ENDPOINT_URL": endpoint,
+        }
+        saved = {k: os.environ.get(k) for k in env}
+        os.environ.update(env)
+        try:
+            fs = s3fs.S3FileSystem(endpoint_url=endpoint)
+            fs.mkdir(bucket)
+            yield FaultyFront(endpoint), fs
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def s3_cases(work: Path, bucket: str) -> dict[str, Any]:
+    """Every k over one episode's write requests on a dataset in moto (this process)."""
+    import s3fs
+
+    cfg = str(write_config(work / "small.json"))
+    with faulty_s3(bucket, work) as (front, fs):
+        base = f"s3://{bucket}/base"
+        code, err = run_cli(["collect", base, "--config", cfg, "--episodes", str(BASE)])
+        assert code == 0, err
+        want = committed_objects(base)
+        fs.copy(f"{bucket}/base", f"{bucket}/probe", recursive=True)
+        front.arm(f"/{bucket}/", 0)
+        code, err = run_cli(_resume(f"s3://{bucket}/probe", cfg))
+        writes = front.disarm()
+        assert code == 0, err
+        report: dict[str, Any] = {"writes": writes, "tried": 0, "survived": 0, "failures": []}
+        for k in range(1, writes + 1):
+            url = f"s3://{bucket}/k{k:03d}/data"
+            fs.copy(f"{bucket}/base", f"{bucket}/k{k:03d}/data", recursive=True)
+            fs.invalidate_cache()
+            front.arm(f"/{bucket}/k{k:03d}/", k)
+            code, err = run_cli(_resume(url, cfg))
+            front.disarm()
+            s3fs.S3FileSystem.clear_instance_cache()
+            problems = check_case(url, code, err, want) + resume_and_validate(url)
+            report["tried"] += 1
+            if problems:
+                report["failures"].append({"k": k, "problems": problems})
+            else:
+                report["survived"] += 1
+    return report
+
+
+if __name__ == "__main__":
+    kind, work = sys.argv[1], Path(sys.argv[2])
+    if kind == "local":
+        print(json.dumps(local_cases(work)))
+    elif kind == "serve":
+        serve(sys.argv[2])
