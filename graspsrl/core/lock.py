@@ -185,6 +185,7 @@ class Lock:
     token: int
     kind: str  # "file", "lease" or "none" (a store without conditional writes)
     took_over: dict[str, Any] | None = None
+    why: str = "is gone"  # what became of the holder taken over from
     depth: int = 1
     _fd: int | None = None
     _etag: str | None = None
@@ -373,8 +374,15 @@ def _take_over(fs: Any, bucket: str, key: str, target: str, location: str, ttl: 
         etag = _put(fs, bucket, key, new_record(token, ttl), IfMatch=old_etag)
     except _Conflict:
         raise LockError(f"{target}: another writer took the lock at the same moment") from None
+    why = "is gone" if holder_gone(previous) or _ours(previous) else "let its lease lapse"
     return Lock(
-        target, location, token, "lease", _etag=etag, took_over=None if released else previous
+        target,
+        location,
+        token,
+        "lease",
+        _etag=etag,
+        took_over=None if released else previous,
+        why=why,
     )
 
 
@@ -444,9 +452,10 @@ def acquire(target: str | Path, *, ttl: float = LEASE_TTL_S) -> Lock:
         _HELD[location] = lock
     if lock.took_over is not None:
         _log.warning(
-            "took over the stale lock on %s: its holder (%s) is gone",
+            "took over the stale lock on %s: its holder (%s) %s",
             text,
             describe(lock.took_over),
+            lock.why,
         )
     return lock
 

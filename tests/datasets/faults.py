@@ -60,15 +60,22 @@ def write_config(path: Path) -> Path:
 
 def run_cli(argv: list[str]) -> tuple[int, list[str]]:
     """``graspsrl ARGV`` in this process: (exit code, non-empty stderr lines)."""
+    import logging
+
     from graspsrl.cli.main import main
 
     err, out = io.StringIO(), io.StringIO()
     code = 0
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
-        try:
-            main(argv)
-        except SystemExit as exc:
-            code = int(exc.code or 0)
+    said = logging.StreamHandler(err)  # what the CLI's warnings print (pytest takes the rest)
+    logging.getLogger("graspsrl").addHandler(said)
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+            try:
+                main(argv)
+            except SystemExit as exc:
+                code = int(exc.code or 0)
+    finally:
+        logging.getLogger("graspsrl").removeHandler(said)
     return code, [line for line in err.getvalue().splitlines() if line.strip()]
 
 
