@@ -377,9 +377,78 @@ def s3_cases(work: Path, bucket: str) -> dict[str, Any]:
     return report
 
 
+def level_objects(url: str, levels: tuple[str, ...]) -> dict[str, str]:
+    """sha256 of the level slot objects of every episode the levels record as done."""
+    from graspsrl.datasets import schema
+    from graspsrl.datasets.reader import open_dataset
+
+    ds = open_dataset(url)
+    out: dict[str, str] = {}
+    for ep in ds.episodes:
+        g = ds._shards[ep.shard]
+        for lv in levels:
+            try:
+                arr = schema.array(g, f"levels/{lv}")
+            except KeyError:
+                continue
+            if ep.slot < int(dict(arr.attrs[schema.LEVEL_KEY])["episodes"]):  # type: ignore[arg-type]
+                key = schema.slot_key(arr, ep.slot)
+                out[key] = hashlib.sha256(ds.read_file(key) or b"").hexdigest()
+    return out
+
+
+def preprocess_cases(work: Path, disk: DiskFull) -> dict[str, Any]:
+    """Every k over the writes of a ``preprocess`` that adds one episode's levels."""
+    from graspsrl.datasets.preprocess import PreprocessConfig, preprocess
+    from graspsrl.datasets.validate import validate
+
+    levels = ("L0", "L3")
+    argv = ["preprocess", "", "--levels", ",".join(levels), "--workers", "1"]
+    cfg = str(write_config(work / "small.json"))
+    base = work / "pre-base"
+    assert run_cli(["collect", str(base), "--config", cfg, "--episodes", str(BASE)])[0] == 0
+    preprocess(PreprocessConfig(levels=levels, workers=1), base)
+    assert run_cli(_resume(base, cfg))[0] == 0  # one more episode, its levels still to make
+    want = {**committed_objects(str(base)), **level_objects(str(base), levels)}
+    probe = work / "pre-probe"
+    shutil.copytree(base, probe)
+    disk.arm(work, 0)
+    code, err = run_cli([argv[0], str(probe), *argv[2:]])
+    writes = disk.disarm()
+    assert code == 0, err
+    report: dict[str, Any] = {"writes": writes, "tried": 0, "survived": 0, "failures": []}
+    for k in range(1, writes + 1):
+        case = work / f"p{k:03d}" / "data"
+        shutil.copytree(base, case)
+        disk.arm(case.parent, k)
+        code, err = run_cli([argv[0], str(case), *argv[2:]])
+        disk.disarm()
+        problems = check_case(str(case), code, err, {})
+        got = {**committed_objects(str(case)), **level_objects(str(case), levels)}
+        changed = [key for key, v in want.items() if got.get(key) != v]
+        if changed:
+            problems.append(f"committed objects changed: {changed[:3]}")
+        preprocess(PreprocessConfig(levels=levels, workers=1), case)
+        from graspsrl.datasets.reader import open_dataset
+
+        made = open_dataset(str(case)).levels
+        checked = validate(str(case))
+        if not checked["ok"] or set(made) != set(levels):
+            problems.append(f"rerun: levels {made}, {checked['problems'][:3]}")
+        report["tried"] += 1
+        if problems:
+            report["failures"].append({"k": k, "problems": problems})
+        else:
+            report["survived"] += 1
+        shutil.rmtree(case.parent)
+    return report
+
+
 if __name__ == "__main__":
     kind, work = sys.argv[1], Path(sys.argv[2])
     if kind == "local":
         print(json.dumps(local_cases(work)))
+    elif kind == "preprocess":
+        print(json.dumps(preprocess_cases(work, DiskFull())))
     elif kind == "serve":
         serve(sys.argv[2])
