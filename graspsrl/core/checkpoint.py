@@ -6,6 +6,13 @@ file under ``"<prefix>/<param index>/<slot>"`` (e.g. ``optim/3/exp_avg``,
 the param groups) into the checkpoint's JSON metadata as
 ``{"param_groups": [...], "scalars": {"<param index>": {slot: value}}}``.
 Tensors keep their saved dtype on load. No pickle anywhere.
+
+A checkpoint of several files is staged in ``NAME.tmp/`` and made current by
+:func:`commit_dir`: every staged file and the folder are flushed to disk first, then the
+folder is swapped in whole (:func:`graspsrl.core.files.swap_dir`) and the parent flushed, so
+a kill, a full disk or a power cut at any instant leaves the previous checkpoint loadable
+(a swap killed between its renames leaves ``NAME.old``, which
+:func:`graspsrl.core.files.recover_swap` puts back).
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ import torch
 from safetensors.torch import save_file
 from torch import Tensor
 
-from graspsrl.core.files import tmp_path
+from graspsrl.core.files import swap_dir, tmp_path
 
 
 def optimizer_state(
@@ -64,3 +71,21 @@ def save_safetensors_atomic(
     tmp = tmp_path(p)
     save_file(tensors, str(tmp), metadata=metadata)
     os.replace(tmp, p)
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def commit_dir(tmp: Path, final: Path) -> None:
+    """Make the staged checkpoint folder ``tmp`` the current ``final`` (see module doc)."""
+    for top, _dirs, files in os.walk(tmp):
+        for name in files:
+            _fsync(Path(top) / name)
+        _fsync(Path(top))
+    swap_dir(tmp, final)
+    _fsync(final.parent)

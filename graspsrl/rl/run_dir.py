@@ -15,8 +15,8 @@
                            "latest_eval": [per robot], "elapsed_s", "learner_threads",
                            "prefill"}
 
-A checkpoint is written into ``checkpoint.tmp/`` and swapped in whole
-(:func:`graspsrl.core.files.swap_dir`). Resuming keeps the saved config (a larger
+A checkpoint is written into ``checkpoint.tmp/``, flushed and swapped in whole
+(:func:`graspsrl.core.checkpoint.commit_dir`). Resuming keeps the saved config (a larger
 ``steps`` extends the run; ``device`` is the caller's).
 """
 
@@ -32,7 +32,8 @@ import torch
 
 from graspsrl.collect import WorldConfig, world_config
 from graspsrl.config import from_dict, to_dict
-from graspsrl.core.files import read_run_json, recover_swap, swap_dir, write_json_atomic
+from graspsrl.core.checkpoint import commit_dir
+from graspsrl.core.files import read_run_json, recover_swap, write_json_atomic
 from graspsrl.datasets import LEVEL_CHANNELS
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl import encoders
@@ -253,4 +254,4 @@ def write_checkpoint(
     learner.save(tmp)
     replay.save_segments(tmp / REPLAY_DIR, previous=final / REPLAY_DIR)
     write_json_atomic(tmp / STATE_FILE, state)
-    swap_dir(tmp, final)
+    commit_dir(tmp, final)  # flushed, then swapped in whole

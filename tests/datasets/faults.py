@@ -444,10 +444,84 @@ def preprocess_cases(work: Path, disk: DiskFull) -> dict[str, Any]:
     return report
 
 
+def checkpoint_cases(work: Path, disk: DiskFull) -> dict[str, Any]:
+    """Every k over the writes of an RL checkpoint (learner, replay segments, state): the
+    failed write raises and the previous checkpoint still loads whole, or (a fault only in
+    the cleanup after the swap) the new one does."""
+    import numpy as np
+    import torch
+
+    from graspsrl.core.files import recover_swap
+    from graspsrl.rl.config import RLConfig
+    from graspsrl.rl.learning import load_learner, make_learner
+    from graspsrl.rl.replay import Replay
+    from graspsrl.rl.run_dir import CHECKPOINT_DIR, REPLAY_DIR, STATE_FILE, write_checkpoint
+
+    torch.manual_seed(0)
+    learner = make_learner(RLConfig(algo="ddpg"), latent_dim=8)
+    replay = Replay(32, latent_dim=8)
+    rng = np.random.default_rng(0)
+
+    def grow(n: int) -> None:
+        for _ in range(n):
+            z = rng.standard_normal(8).astype(np.float32)
+            state, action = np.zeros(2, np.float32), np.zeros(6, np.float32)
+            replay.add(z, state, action, 0.0, 1.0, z, state)
+
+    def fingerprint(ckpt: Path) -> tuple[int, float, int]:
+        state = json.loads((ckpt / STATE_FILE).read_text())
+        loaded = load_learner(ckpt)
+        total = float(sum(float(p.sum()) for p in loaded.state_dict()[0].values()))
+        return int(state["step"]), round(total, 4), len(Replay.load_any(ckpt / REPLAY_DIR))
+
+    base = work / "ckpt-base"
+    base.mkdir()
+    grow(10)
+    write_checkpoint(base, learner, replay, {"step": 1, "generation": 0})
+    before = fingerprint(base / CHECKPOINT_DIR)
+    grow(10)
+    with torch.no_grad():
+        for p in learner.actor.parameters():
+            p.add_(0.5)
+    probe = work / "ckpt-probe"
+    shutil.copytree(base, probe)
+    disk.arm(probe, 0)
+    write_checkpoint(probe, learner, replay, {"step": 2, "generation": 0})
+    writes = disk.disarm()
+    after = fingerprint(probe / CHECKPOINT_DIR)
+    report: dict[str, Any] = {"writes": writes, "tried": 0, "survived": 0, "failures": []}
+    for k in range(1, writes + 1):
+        case = work / f"c{k:03d}"
+        shutil.copytree(base, case)
+        disk.arm(case, k)
+        failed = ""
+        try:
+            write_checkpoint(case, learner, replay, {"step": 2, "generation": 0})
+        except OSError as exc:
+            failed = str(exc)
+        disk.disarm()
+        recover_swap(case / CHECKPOINT_DIR)  # what resuming does first
+        try:
+            got = fingerprint(case / CHECKPOINT_DIR)
+        except Exception as exc:  # noqa: BLE001 - the failure this test looks for
+            got = (-1, 0.0, 0)
+            failed += f" / unloadable: {exc}"
+        ok = got == before if failed else got == after
+        report["tried"] += 1
+        if ok:
+            report["survived"] += 1
+        else:
+            report["failures"].append({"k": k, "problems": [failed or "no error", str(got)]})
+        shutil.rmtree(case)
+    return report
+
+
 if __name__ == "__main__":
     kind, work = sys.argv[1], Path(sys.argv[2])
     if kind == "local":
         print(json.dumps(local_cases(work)))
+    elif kind == "checkpoint":
+        print(json.dumps(checkpoint_cases(work, DiskFull())))
     elif kind == "preprocess":
         print(json.dumps(preprocess_cases(work, DiskFull())))
     elif kind == "serve":

@@ -1,5 +1,5 @@
-"""Faults injected at every write of a collect (local and moto S3) and of a preprocess,
-and a real file-size limit (RLIMIT_FSIZE); see :mod:`tests.datasets.faults`."""
+"""Faults injected at every write of a collect (local and moto S3), of a preprocess and of
+an RL checkpoint, and a real file-size limit (RLIMIT_FSIZE); see :mod:`tests.datasets.faults`."""
 
 from __future__ import annotations
 
@@ -52,6 +52,12 @@ def test_every_local_write_of_a_preprocess_fails_cleanly(tmp_path: Path) -> None
     the card); its level data go through the zarrs pipeline (Rust), which the file-size
     limit below reaches instead."""
     _assert_all_survived(_sweep("preprocess", tmp_path), at_least=4)
+
+
+def test_every_write_of_an_rl_checkpoint_leaves_one_loadable(tmp_path: Path) -> None:
+    """ENOSPC at each write of ``write_checkpoint`` (learner, replay, state): it raises, and
+    the previous checkpoint loads whole (a SIGKILL at any instant: tests/rl/test_sigkill_resume)."""
+    _assert_all_survived(_sweep("checkpoint", tmp_path), at_least=5)
 
 
 def _limited(argv: list[str], limit: int) -> subprocess.CompletedProcess:
