@@ -56,7 +56,7 @@ def test_every_local_write_of_a_preprocess_fails_cleanly(tmp_path: Path) -> None
 
 def test_every_write_of_an_rl_checkpoint_leaves_one_loadable(tmp_path: Path) -> None:
     """ENOSPC at each write of ``write_checkpoint`` (learner, replay, state): it raises, and
-    the previous checkpoint loads whole (a SIGKILL at any instant: tests/rl/test_sigkill_resume)."""
+    the previous checkpoint loads whole (SIGKILL at any instant: tests/rl/test_sigkill_resume)."""
     _assert_all_survived(_sweep("checkpoint", tmp_path), at_least=5)
 
 
@@ -85,8 +85,8 @@ def _errors(stderr: str) -> list[str]:
 
 def test_a_real_file_size_limit_mid_collect_and_mid_preprocess(tmp_path: Path) -> None:
     """RLIMIT_FSIZE below the size of one episode's frame shard (above every metadata
-    document a resume rewrites): the kernel fails the write (EFBIG) part way; committed data stay as they
-    were, and the rerun without the limit completes."""
+    document a resume rewrites): the kernel fails the write (EFBIG) part way; committed
+    data stay as they were, and the rerun without the limit completes."""
     from graspsrl.datasets.preprocess import PreprocessConfig, preprocess
     from graspsrl.datasets.validate import validate
 
