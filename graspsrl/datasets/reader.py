@@ -308,7 +308,7 @@ class GraspDataset:
             if ep.shard != shard or b <= (lo or 0) or a >= hi:
                 continue
             try:
-                np.asarray(self._shards[shard][name][max(a, lo or 0) : min(b, hi)])
+                np.asarray(schema.array(self._shards[shard], name)[max(a, lo or 0) : min(b, hi)])
             except Exception:  # noqa: BLE001 - this one is damaged
                 return ep.index
         return None

@@ -230,7 +230,7 @@ def array_expectations(meta: dict[str, Any]) -> dict[str, dict[str, Any]]:
     from graspsrl.datasets.disentangle import LEVEL_CHANNELS
 
     world = (meta.get("config") or {}).get("world") or {}
-    h, w = world.get("height"), world.get("width")
+    h, w = world.get("height", 0), world.get("width", 0)
     slot = meta.get("slot_frames")
     out: dict[str, dict[str, Any]] = {}
     if _int(h, 1, MAX_SIDE) and _int(w, 1, MAX_SIDE):

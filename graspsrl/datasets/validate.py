@@ -140,7 +140,7 @@ def _check_shard(ds: Any, name: str, problems: list[str]) -> int:
 
 def _unchecksummed(ds: Any) -> list[str]:
     """The shards with a frame array whose chunks carry no crc32c (written before 1.5)."""
-    have = getattr(ds.root.store, "checksummed", set())
+    have: set[str] = getattr(ds.root.store, "checksummed", set())
     return [
         name
         for name in ds.shards
