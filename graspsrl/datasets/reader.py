@@ -92,6 +92,22 @@ def _open_root(url: str | Path) -> zarr.Group:
     return root
 
 
+def _read_table(group: zarr.Group, n: int) -> dict[str, np.ndarray]:
+    """The first ``n`` rows of a shard's episode table, all its arrays read at once (one
+    round trip on an object store instead of six)."""
+    import asyncio
+
+    from zarr.core.sync import sync
+
+    names = (*schema.EPISODE_FIELDS, "objects")
+    arrays = [schema.array(group, f"episodes/{k}").async_array for k in names]
+
+    async def read_all() -> list[Any]:
+        return await asyncio.gather(*(a.getitem(slice(0, n)) for a in arrays))
+
+    return {k: np.asarray(v) for k, v in zip(names, sync(read_all()), strict=True)}
+
+
 class GraspDataset:
     """A read-only view of the committed part of a dataset."""
 
@@ -203,11 +219,8 @@ class GraspDataset:
         for name, g in self._shards.items():
             try:
                 n = int(schema.attrs(g, schema.SHARD_KEY)["committed"])
-                cols = {
-                    k: np.asarray(schema.array(g, f"episodes/{k}")[:n])
-                    for k in schema.EPISODE_FIELDS
-                }
-                objects = np.asarray(schema.array(g, "episodes/objects")[:n])
+                cols = _read_table(g, n)  # the table's arrays read concurrently
+                objects = cols.pop("objects")
             except Exception as exc:  # noqa: BLE001 - damaged table: one line
                 n_text = schema.attrs(g, schema.SHARD_KEY).get("committed", "?")
                 first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__

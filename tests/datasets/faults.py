@@ -163,6 +163,34 @@ def _resume(path: Path | str, cfg: str) -> list[str]:
     return ["collect", str(path), "--config", cfg, "--episodes", str(BASE + 1), "--resume"]
 
 
+def run_library(url: str) -> tuple[int, list[str]]:
+    """``collect(..., resume=True)`` to BASE+1 as the CLI calls it: (2 for a refusal or 1 for
+    any other exception as the CLI exits, its one-line message + warnings), (0, warnings)."""
+    import dataclasses
+    import logging
+
+    from graspsrl.collect.collector import collect, collect_config
+    from graspsrl.config import replace
+    from graspsrl.errors import GraspSRLError
+
+    cfg = dataclasses.replace(replace(collect_config("tiny"), SMALL_WORLD), episodes=BASE + 1)
+    err = io.StringIO()
+    said = logging.StreamHandler(err)
+    logging.getLogger("graspsrl").addHandler(said)
+    try:
+        collect(cfg, url, resume=True)
+        code, lines = 0, []
+    except GraspSRLError as exc:
+        code, lines = exc.exit_code, [f"error: {exc}"]
+    except Exception as exc:  # noqa: BLE001 - what the CLI prints as one line
+        code, lines = 1, [f"error: {type(exc).__name__}: {exc}"]
+    finally:
+        logging.getLogger("graspsrl").removeHandler(said)
+    if any("\n" in line for line in lines):
+        lines = lines[0].splitlines()  # more than one line: check_case says so
+    return code, [line for line in err.getvalue().splitlines() if line.strip()] + lines
+
+
 def resume_and_validate(url: str) -> list[str]:
     """``collect(..., resume=True)`` to exactly BASE+1, then ``validate``: what went wrong."""
     import dataclasses
@@ -365,7 +393,7 @@ def s3_cases(work: Path, bucket: str) -> dict[str, Any]:
             fs.copy(f"{bucket}/base", f"{bucket}/k{k:03d}/data", recursive=True)
             fs.invalidate_cache()
             front.arm(f"/{bucket}/k{k:03d}/", k)
-            code, err = run_cli(_resume(url, cfg))
+            code, err = run_library(url)  # the CLI's rendering of it: the local sweep
             front.disarm()
             s3fs.S3FileSystem.clear_instance_cache()
             problems = check_case(url, code, err, want) + resume_and_validate(url)
