@@ -13,8 +13,10 @@ record of its holder (host, boot id, pid, the pid's start time, start time, comm
 fencing token). The kernel drops a flock when its holder dies, however it dies, so a lock
 left by a killed process is free: the next writer takes it, and because the record still
 names a holder (a clean release clears it) it says that it took over a stale lock, and
-whose. The file is never deleted (deleting a flocked file lets two writers lock two
-inodes), and a released record keeps the last token.
+whose. A clean release deletes the file while still holding the flock; a writer that
+locked the deleted inode sees it is no longer the file at the path and starts over, so two
+writers never hold two inodes. Local tokens are ``max(previous + 1, time_ns)``: unique
+across clean releases, which leave no record.
 
 **Object stores** (``s3://``): a *lease*, the same JSON record in the lock object,
 created with a conditional write (``If-None-Match: *``), renewed every ``ttl/3`` seconds
@@ -27,7 +29,7 @@ contender's: clocks must agree to well within ``ttl``. A store that cannot do co
 writes (``memory://``, ``gs://`` through fsspec, an S3 clone without them) gets one warning
 line and no lock.
 
-**Fencing.** Each acquisition carries a token one above the previous holder's. A writer
+**Fencing.** Each acquisition carries a token above the previous holder's. A writer
 that lost its lock (an orphaned Ray worker whose driver was killed, a worker still running
 in the second before it notices its parent died) is refused at its next commit:
 :func:`check_fence` reads the lock record and raises :class:`LockError` unless the token is
@@ -234,7 +236,8 @@ def _acquire_file(target: str, location: str) -> Lock:
             break
         os.close(fd)
     previous = _parse(_read_fd(fd))
-    lock = Lock(target, location, _token(previous) + 1, "file", _fd=fd)
+    token = max(_token(previous) + 1, time.time_ns())  # unique even after a clean release
+    lock = Lock(target, location, token, "file", _fd=fd)
     if previous.get("pid") is not None or previous.get("garbled"):
         lock.took_over = previous
     _write_fd(fd, new_record(lock.token, None))
@@ -246,11 +249,15 @@ def _read_fd(fd: int) -> bytes:
 
 
 def _release_file(lock: Lock) -> None:
+    """Delete the lock file, then drop the flock (a writer waiting on the deleted file sees
+    it is no longer the one at the path and opens the new one: see :func:`_acquire_file`)."""
     assert lock._fd is not None
     try:
-        _write_fd(lock._fd, {"token": lock.token, "released": _now_text()})
+        os.unlink(lock.location)
+    except FileNotFoundError:
+        pass
     except OSError as exc:  # the flock still goes with the close; the record says "stale"
-        _log.warning("warning: could not clear the lock record of %s: %s", lock.target, exc)
+        _log.warning("warning: could not remove the lock file of %s: %s", lock.target, exc)
     os.close(lock._fd)  # closing drops the flock
     lock._fd = None
 

@@ -100,7 +100,7 @@ def _base(url: str, config: str, episodes: int = 4) -> None:
 def test_a_second_local_writer_is_refused_naming_the_holder(tmp_path: Path) -> None:
     target = tmp_path / "data"
     with L.writer_lock(target) as held:
-        assert held.kind == "file" and held.token == 1
+        assert held.kind == "file" and held.token > 0
         other = subprocess.run(
             [
                 sys.executable,
@@ -117,8 +117,7 @@ def test_a_second_local_writer_is_refused_naming_the_holder(tmp_path: Path) -> N
         assert f"pid {os.getpid()}" in line and "host " in line and "since 20" in line
         with L.writer_lock(target) as again:  # re-entrant within one process
             assert again is held
-    record = L.read_record(L.lock_location(target))
-    assert record["token"] == 1 and "released" in record and "pid" not in record
+    assert not Path(L.lock_location(target)).exists()  # a clean release leaves nothing
 
 
 def test_the_concurrent_resume_of_the_issue_is_refused(tmp_path: Path, small_config: str) -> None:
