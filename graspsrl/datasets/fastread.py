@@ -155,7 +155,12 @@ class SlabReader:
             if self.engine == "tensorstore":
                 import tensorstore as ts
 
-                spec = {"driver": "zarr3", "kvstore": tensorstore_kvstore(self.ds.url, path)}
+                spec: dict[str, Any] = {
+                    "driver": "zarr3",
+                    "kvstore": tensorstore_kvstore(self.ds.url, path),
+                }
+                if path in getattr(self.ds.root.store, "checksummed", ()):
+                    spec["fill_missing_data_reads"] = False  # 1.5: a missing chunk is damage
                 return ts.open(spec, read=True, open=True, context=self._context()).result()
             if self.engine == "zarrs":
                 import zarr
