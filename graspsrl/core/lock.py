@@ -257,7 +257,11 @@ def _release_file(lock: Lock) -> None:
     except FileNotFoundError:
         pass
     except OSError as exc:  # the flock still goes with the close; the record says "stale"
-        _log.warning("warning: could not remove the lock file of %s: %s", lock.target, exc)
+        _log.warning(
+            "warning: could not release the lock on %s (%s): the next writer takes it over",
+            lock.target,
+            exc,
+        )
     os.close(lock._fd)  # closing drops the flock
     lock._fd = None
 
