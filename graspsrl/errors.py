@@ -26,3 +26,5 @@ def one_line(exc: BaseException) -> str:
     library's) as the tail of a one-line error."""
     first = (str(exc).splitlines() or [""])[0]
     return f"{type(exc).__name__}: {first}"
+class LockError(GraspSRLError):
+    """Another process holds the writer lock of an artifact (or took it over from us)."""

@@ -33,8 +33,10 @@ from typing import Any
 import numpy as np
 import zarr
 
+from graspsrl.core.lock import writer_locked
 from graspsrl.datasets import schema
 from graspsrl.datasets.reader import GraspDataset, open_dataset
+from graspsrl.datasets.writer import ALL_CHUNKS
 from graspsrl.errors import ConfigError, DatasetError
 
 
@@ -167,7 +169,8 @@ class _ShardCopy:
         committed = int(self.ds.shard_info(self.shard)["committed"])
         for name in table:
             values = np.asarray(schema.array(src, f"episodes/{name}")[:committed])
-            schema.array(dst, f"episodes/{name}")[:n] = values[self.slots]
+            table_array = schema.array(dst, f"episodes/{name}").with_config(ALL_CHUNKS)
+            table_array[:n] = values[self.slots]  # every chunk stored (format 1.5)
         sizes = {name: self._copy_slots(src, dst, name) for name in arrays}
         for lv in levels:
             info = schema.attrs(schema.array(src, f"levels/{lv}"), schema.LEVEL_KEY)
@@ -216,6 +219,7 @@ def _provenance(ds: GraspDataset, episodes: Any, success_only: bool, kept: list[
     }
 
 
+@writer_locked("out")
 def merge(
     sources: list[str],
     out: str | Path,
@@ -276,7 +280,7 @@ def merge(
             copied += _ShardCopy(ds, shard, slots, tmp, name).run(levels)
             if on_shard is not None:
                 on_shard(j + 1, len(plan))
-        write_card(tmp)
+        write_card.__wrapped__(tmp)  # type: ignore[attr-defined]  # inside merge's own lock
         os.replace(tmp, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from graspsrl.core.lock import writer_locked
 from graspsrl.datasets.writer import is_dataset
 from graspsrl.errors import DatasetError
 
@@ -126,6 +127,7 @@ def verify(pack_path: str | Path) -> str:
     return got
 
 
+@writer_locked("out")
 def unpack(
     pack_path: str | Path, out: str | Path, *, on_file: Callable[[int, int], None] | None = None
 ) -> Path:
@@ -150,10 +152,9 @@ def unpack(
         names = z.namelist()
         if "zarr.json" not in names:
             raise DatasetError(f"{p} is not a graspsrl pack (no zarr.json at its root)")
-        for name in names:
-            parts = Path(name).parts
-            if Path(name).is_absolute() or ".." in parts:
-                raise DatasetError(f"{p} holds an unsafe member name {name!r}")
+        from graspsrl.datasets.safety import check_pack_members
+
+        check_pack_members(str(p), z.infolist())  # before anything is extracted
         for i, name in enumerate(names):
             z.extract(name, tmp)
             if on_file is not None:

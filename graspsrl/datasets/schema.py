@@ -1,4 +1,4 @@
-"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.4``.
+"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.5``.
 
 ```
 DATA/                                   root group; attrs["graspsrl"] = DatasetMeta (JSON)
@@ -64,6 +64,11 @@ only and are format 1.0.
   ``done`` step that is not ``terminated`` ran out of time (step ``max_steps``). The
   terminal frame ``x_T`` (``done`` True) repeats the last step's value. Older datasets
   derive it where their data allow (:func:`derive_terminated`).
+- 1.5: every array (frames, episode table, levels) ends its codec chain with zarr v3's
+  ``crc32c``, so each stored chunk carries a checksum and a flipped or torn chunk is an
+  error, never other numbers; every chunk of a written slot is stored, empty ones too
+  (``write_empty_chunks``), so a missing chunk object is damage. Older datasets are read
+  as before; ``validate`` says what it cannot check in them (:data:`CHUNK_CHECKSUMS`).
 """
 
 from __future__ import annotations
@@ -73,7 +78,7 @@ from typing import Any, NamedTuple
 SCHEMA_VERSION = 1
 """The format's major version (the root attrs' ``schema_version``, kept for 1.0 readers)."""
 FORMAT_NAME = "graspsrl.dataset"
-FORMAT_VERSION = (1, 4)
+FORMAT_VERSION = (1, 5)
 FORMAT = f"{FORMAT_NAME}/{FORMAT_VERSION[0]}.{FORMAT_VERSION[1]}"
 META_KEY = "graspsrl"
 SHARD_KEY = "graspsrl_shard"
@@ -119,6 +124,8 @@ class EpisodeRecord(NamedTuple):
     slot: int  # episode index within its shard (its frames live in slot·S ..)
     checksum: int
     policy: str = "scripted"  # the policy that played it (meta["policies"]; format 1.3)
+CHUNK_CHECKSUMS = (1, 5)
+"""The format version since which every chunk carries a crc32c and every chunk is stored."""
 
 
 def parse_format(meta: dict[str, Any], url: str) -> tuple[int, int]:

@@ -32,6 +32,7 @@ import numpy as np
 import torch
 import zarr
 
+from graspsrl.core.lock import writer_locked
 from graspsrl.errors import ArtifactError, DatasetError
 
 LATENTS = "latents"
@@ -80,6 +81,7 @@ class EncodeResult:
     """Frames encoded by this call (0 when every committed frame was cached already)."""
 
 
+@writer_locked("data")
 def encode(
     run: str | Path,
     data: str | Path | Any,

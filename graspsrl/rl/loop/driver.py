@@ -30,6 +30,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from graspsrl.core.lock import writer_locked
 from graspsrl.rl.loop.learner_loop import LearnerLoop, RLTrainResult, TrainProgress
 from graspsrl.rl.loop.robots import robot_payloads, run_robot
 from graspsrl.rl.loop.run_dir import open_run
@@ -39,6 +40,7 @@ ROBOT_RESTARTS = 3
 """Restarts Ray grants a lost robot on the ray backend when none are asked for."""
 
 
+@writer_locked("out")
 def train(
     run: RLRun,
     out: str | Path,
