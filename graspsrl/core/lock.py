@@ -212,8 +212,11 @@ def _write_fd(fd: int, record: dict[str, Any]) -> None:
 
 def _acquire_file(target: str, location: str) -> Lock:
     path = Path(location)
-    if not path.parent.is_dir():
-        raise LockError(f"cannot lock {target}: directory {path.parent} does not exist")
+    if not path.parent.is_dir():  # the writer would create it: so does its lock
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise LockError(f"cannot lock {target}: cannot create {path.parent} ({exc})") from None
     import fcntl
 
     while True:

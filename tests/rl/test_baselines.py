@@ -403,11 +403,12 @@ def test_cli_train_takes_its_world_from_a_file_and_refuses_a_prefill_of_another(
     world = tmp_path / "world.yaml"
     world.write_text("gripper_force: 12.0\n")
     base = ["rl", "train", "--encoder", "truth", "--level", "L3", "--world", str(world)]
-    with pytest.raises(SystemExit) as exit_info:  # the dataset's gripper is the preset's 8 N
+    with pytest.raises(SystemExit) as exit_info:  # the dataset's gripper is the preset's 40 N
         main([*base, "--out", str(tmp_path / "refused"), "--prefill", tiny_dataset])
     assert exit_info.value.code != 0
     err = capsys.readouterr().err
-    assert "gripper_force = 8.0" in err and "--world" in err and "Traceback" not in err
+    assert f"gripper_force = {WORLD.gripper_force}" in err and "--world" in err
+    assert "Traceback" not in err
     config = tmp_path / "rl.json"
     config.write_text(json.dumps({"warmup": 8, "eval_every_attempts": 50, "log_every": 2}))
     run = tmp_path / "run"
@@ -577,9 +578,9 @@ def test_object_scale_is_part_of_the_world_a_prefill_must_match():
     dataset of smaller objects is another world's, refused in one line naming the field."""
     from graspsrl.config import to_dict
 
-    world = world_config("tiny")
+    world = world_config("tiny", version="v1")
     older = to_dict(world)
-    del older["object_scale"]
+    del older["object_scale"], older["world_version"]  # a v1 dataset from before either field
     check_world(older, world, "old-dataset", (1, 2))  # accepted: 1.0 is what it was
     with pytest.raises(DatasetError, match=r"object_scale = 0\.8, the run's is 1\.0"):
         check_world(to_dict(dataclasses.replace(world, object_scale=0.8)), world, "ds", (1, 2))

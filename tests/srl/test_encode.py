@@ -47,7 +47,9 @@ def test_encode_writes_latents_and_prefill_uses_them(
         raise AssertionError("encoded although latents are cached")
 
     monkeypatch.setattr(prefill, "load_frozen", no_encoder)
-    desc = {"kind": "srl", "run": str(run)}
+    from graspsrl.rl.run import EncoderDesc
+
+    desc = EncoderDesc(kind="srl", run=str(run))
     rows = list(prefill.prefill_episodes(ds, desc, "L3", world_config("tiny"), any_object=False))
     last = rows[-1].transitions
     np.testing.assert_allclose(last["latent"], want[:-1], rtol=1e-5, atol=1e-5)
