@@ -21,7 +21,9 @@ than it is), ``refill_resets`` (how many of them rebuilt the bin) and
 ``build_ms`` (mean ``reset(seed=...)``: a fresh scene, 20 objects dropped and settled).
 ``speedup`` is legacy / new of each mean.
 
-Usage: ``python bench/env_step.py [--preset paper] [--steps 60] [--seed 0] [--builds 2]``
+Usage: ``python bench/env_step.py [--preset paper] [--steps 60] [--seed 0] [--builds 2]
+[--write-costs]`` (``--write-costs``: the new world's ``step_cpu_ms`` becomes the dry run's
+``env_step_s`` of the preset in ``experiments/costs.json``)
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ import numpy as np
 
 from graspsrl.collect import ClutterGraspEnv, ScriptedPolicy, world_config
 from graspsrl.collect.config import WorldConfig
+from graspsrl.experiment.costs import WRITE_COSTS_HELP, bench_command, record_cost
 
 CHUNK = 5
 """Steps one world plays before the other takes its turn."""
@@ -176,8 +179,18 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=60)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--builds", type=int, default=2, help="timed reset(seed=...) per world")
+    parser.add_argument("--write-costs", action="store_true", help=WRITE_COSTS_HELP)
     args = parser.parse_args()
-    print(json.dumps(measure(args.preset, args.steps, args.seed, args.builds)))
+    out = measure(args.preset, args.steps, args.seed, args.builds)
+    if args.write_costs:
+        new = out["new"]
+        assert isinstance(new, dict)
+        record_cost(
+            "env_step_s", args.preset, float(new["step_cpu_ms"]) / 1e3, unit="s/step",
+            command=bench_command(), world=world_config(args.preset).world_version,
+            note="CPU time of one step (physics and render), today's world",
+        )  # fmt: skip
+    print(json.dumps(out))
 
 
 if __name__ == "__main__":

@@ -1,10 +1,12 @@
 """Preprocess throughput per level, 1 and 2 workers, against the floor.
 
-    python bench/preprocess.py [--preset cpu] [--episodes 8]
+    python bench/preprocess.py [--preset cpu] [--episodes 8] [--write-costs]
 
 The *floor* is what preprocessing cannot avoid: reading each episode's raw rgb + mask and
 writing a level array of the same size, with no transform. ``ratio_to_floor`` =
 (frames/s of preprocess) / (frames/s of the floor), same worker count, same run.
+``--write-costs``: the one-worker rate (mean over the levels) becomes the dry run's
+``preprocess_frames_per_s`` of the preset in ``experiments/costs.json``.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 from graspsrl.collect.collector import collect, collect_config
 from graspsrl.datasets import LEVEL_CHANNELS, open_dataset, schema
 from graspsrl.datasets.preprocess import PreprocessConfig, preprocess
+from graspsrl.experiment.costs import WRITE_COSTS_HELP, bench_command, record_cost
 
 
 def floor_rate(path: Path, level: str) -> float:
@@ -60,6 +63,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--preset", default="cpu")
     ap.add_argument("--episodes", type=int, default=16)
+    ap.add_argument("--write-costs", action="store_true", help=WRITE_COSTS_HELP)
     args = ap.parse_args()
     out: dict = {"preset": args.preset, "episodes": args.episodes, "levels": {}}
     with tempfile.TemporaryDirectory() as tmp:
@@ -84,6 +88,12 @@ def main() -> None:
                 row["workers_2_frames_per_s"] / row["workers_1_frames_per_s"], 3
             )
             out["levels"][level] = row
+    if args.write_costs:
+        rates = [row["workers_1_frames_per_s"] for row in out["levels"].values()]
+        world = collect_config(args.preset).world.world_version
+        record_cost("preprocess_frames_per_s", args.preset, sum(rates) / len(rates),
+                    unit="frames/s", command=bench_command(), world=world,
+                    note="one worker, the mean over L0-L3")  # fmt: skip
     print(json.dumps(out, indent=2))
 
 

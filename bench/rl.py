@@ -1,4 +1,4 @@
-"""RL throughput: learner updates/s at batch 256, and a robot step split into its parts.
+"""RL throughput: learner updates/s at the preset's batch (256 but tiny's 32), and a robot step split into its parts.
 
 **Learner**: fills a replay with random latent transitions (256-d latents, the task's
 dims), runs a few warm-up updates, then times ``updates`` updates per algorithm — batch
@@ -28,7 +28,9 @@ Prints JSON::
 
 Usage: ``python bench/rl.py [--preset cpu] [--updates 200] [--batch 256] [--threads 1]
 [--robot-steps 60 --world-preset cpu --srl-preset cpu --level L3 [--encoder RUN]]
-[--variant-updates 5 --variant-batch 32 --variant-nets tiny,cpu --variant-model fm_ae]``
+[--variant-updates 5 --variant-batch 32 --variant-nets tiny,cpu --variant-model fm_ae]
+[--write-costs]`` (``--write-costs``: the D4PG rate and each variant's seconds per update become
+the dry run's ``rl_updates_per_s`` and ``pixel_update_s`` in ``experiments/costs.json``)
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ import numpy as np
 import torch
 
 from graspsrl.collect import ClutterGraspEnv, world_config
+from graspsrl.experiment.costs import WRITE_COSTS_HELP, bench_command, record_cost
 from graspsrl.rl import ALGOS, ImageReplay, Replay, make_learner, new_run, rl_config
 from graspsrl.rl.agent.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
 from graspsrl.rl.loop.robots import RLRobot
@@ -214,7 +217,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="cpu", choices=("tiny", "cpu", "paper"))
     parser.add_argument("--updates", type=int, default=200)
-    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--batch", type=int, default=None, help="default: the preset's")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: as is)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--robot-steps", type=int, default=0, help="0: skip the robot split")
@@ -227,10 +230,13 @@ def main() -> None:
     parser.add_argument("--variant-nets", default="tiny,cpu", help="conv presets, comma-separated")
     parser.add_argument("--variant-model", default="fm_ae", help="SRL model of interleaved")
     parser.add_argument("--variant-level", default="L3", choices=("L0", "L1", "L2", "L3"))
+    parser.add_argument("--write-costs", action="store_true", help=WRITE_COSTS_HELP)
     args = parser.parse_args()
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     cfg = rl_config(args.preset)
+    if args.batch is None:
+        args.batch = cfg.batch_size
     result = {
         "preset": args.preset,
         "batch_size": args.batch,
@@ -264,7 +270,26 @@ def main() -> None:
             batch_size=args.variant_batch,
             device=args.device,
         )
+    if args.write_costs:
+        write_costs(result)
     print(json.dumps(result))
+
+
+def write_costs(result: dict) -> None:
+    """The dry run's ``rl_updates_per_s`` (D4PG, this preset) and ``pixel_update_s`` (each
+    variant and conv network at this batch) into ``experiments/costs.json``."""
+    note = f"{result['threads']} torch thread(s), {result['device']}"
+    record_cost(
+        "rl_updates_per_s", result["preset"], result["learner"]["d4pg"]["updates_per_s"],
+        unit="updates/s", command=bench_command(),
+        note=f"D4PG, batch {result['batch_size']}, {note}",
+    )  # fmt: skip
+    variants = result.get("variants") or {}
+    for variant in ("interleaved", "pure"):
+        for net, row in (variants.get(variant) or {}).items():
+            key = f"{variant}/{net}/{variants['batch_size']}"
+            record_cost("pixel_update_s", key, row["ms_per_update"] / 1e3, unit="s/update",
+                        command=bench_command(), note=note)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
     python bench/srl_step.py [--data DATASET] [--networks tiny,cpu] [--model fm_ae]
                              [--batch-size 32] [--steps 8] [--threads N] [--workers W]
-                             [--in-memory] [--rounds 1]
+                             [--in-memory] [--rounds 1] [--write-costs]
 
 Prints one JSON object. For each network preset: samples/s of a plain loop (the same model
 built by ``graspsrl.srl.train.init_model``, Adam, one fixed real batch of the level already
@@ -14,7 +14,8 @@ nothing), and the torch thread count both sides ran with (``train_threads``: the
 process, alternately (``--rounds`` pairs), over steady-state steps only: the first
 ``--warmup`` steps of each side, the trainer's start-up and its final validation and
 checkpoint are excluded. Without ``--data`` a tiny dataset is collected and preprocessed
-into a temporary folder first (see ``bench/srl.py``).
+into a temporary folder first (see ``bench/srl.py``). ``--write-costs``: each network's
+trainer rate becomes the dry run's ``srl_samples_per_s`` in ``experiments/costs.json``.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from typing import Any
 
 import torch
 
+from graspsrl.experiment.costs import WRITE_COSTS_HELP, bench_command, record_cost
 from graspsrl.srl import srl_config, train
 from graspsrl.srl.config import SRLConfig
 from graspsrl.srl.data import evenly_spaced, load_all, open_source
@@ -120,6 +122,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=None, help="SRLConfig.threads")
     ap.add_argument("--workers", type=int, default=None, help="default: the cpu preset's")
     ap.add_argument("--in-memory", action="store_true", help="train from RAM, no workers")
+    ap.add_argument("--write-costs", action="store_true", help=WRITE_COSTS_HELP)
     args = ap.parse_args()
     if args.steps < args.warmup + 3:
         ap.error("--steps must be at least --warmup + 3")
@@ -157,6 +160,13 @@ def main() -> None:
                 }
             )
         results["runs"] = runs
+    if args.write_costs:
+        for run in runs:
+            note = (
+                f"{args.model} {args.level}, batch {run['batch_size']}, {run['threads']} thread(s)"
+            )
+            record_cost("srl_samples_per_s", run["network"], run["train_samples_per_s"],
+                        unit="samples/s", command=bench_command(), note=note)  # fmt: skip
     print(json.dumps(results, indent=2))
 
 

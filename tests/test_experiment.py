@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from graspsrl.errors import ConfigError
-from graspsrl.experiment import Plan, cell_states, load_experiment, plan_table
+from graspsrl.experiment import Plan, cell_states, load_experiment, plan_table, read_costs
+from graspsrl.experiment.run import ensure_data
 
 PANELS = ("fig_a", "fig_b", "fig_c", "fig_d", "fig_e", "fig_f", "baselines")
 
@@ -27,7 +28,7 @@ def tiny_panel_data(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("panel-data")
     plan = Plan(load_experiment("fig_c"), "tiny", root)
     assert plan.data_dir() == Plan(load_experiment("fig_f"), "tiny", root).data_dir()
-    plan.ensure_data(["L0", "L1", "L2", "L3"], 2, "process", lambda line: None)
+    ensure_data(plan, ["L0", "L1", "L2", "L3"], 2, "process", lambda line: None)
     return root / "data"
 
 
@@ -86,7 +87,7 @@ def test_dry_run_plans_every_panel_at_paper_scale(tmp_path):
     for name in PANELS:
         plan = plan_table(name, scale="paper", root=tmp_path)
         assert all(r["state"] == "pending" and r["cpu_h"] > 0 for r in plan["cells"])
-        assert plan["total_cpu_h"] > 0 and plan["total_gpu_h_assumed"] >= 0
+        assert plan["total_cpu_h"] > 0
     c = plan_table("fig_c", scale="paper", root=tmp_path)
     row = c["cells"][0]
     # 300k updates at 0.25 per transition = 1.2M robot steps at 0.12 s plus the eval share
@@ -94,22 +95,73 @@ def test_dry_run_plans_every_panel_at_paper_scale(tmp_path):
     assert "assumed" in json.dumps(c["assumptions"]).lower()
 
 
-def test_dry_run_prices_conv_training_variants_by_their_measured_update_cost(tmp_path):
-    """interleaved and pure train the conv every update: their learner hours come from
-    PIXEL_UPDATE_S (seconds per update at the cell's batch), not the latent learner's rate."""
-    from graspsrl.experiment import PIXEL_UPDATE_S, pixel_update_s
+def test_dry_run_reads_the_costs_file_and_names_each_unknown_cost_with_its_command(tmp_path):
+    """The costs are data (experiments/costs.json): at cpu scale every fig_c cost is measured;
+    at paper scale the SRL and learner rates of the paper networks are not, and the plan
+    leaves those hours out and says which command measures each. A costs file without the
+    env step leaves the robots' hours unknown as well."""
+    cpu = plan_table("fig_c", scale="cpu", root=tmp_path)
+    assert cpu["complete"] and cpu["unknown"] == [] and cpu["total_gpu_h_assumed"] > 0
+    paper = plan_table("fig_c", scale="paper", root=tmp_path)
+    assert not paper["complete"]
+    unknown = {u["cost"]: u["measure"] for u in paper["unknown"]}
+    assert set(unknown) == {"srl_samples_per_s[paper]", "rl_updates_per_s[paper]"}
+    assert unknown["rl_updates_per_s[paper]"].startswith("python bench/rl.py --preset paper")
+    row = paper["cells"][0]
+    assert row["srl_cpu_h"] is None and row["learner_cpu_h"] is None and not row["complete"]
+    assert row["cpu_h"] == pytest.approx(row["robots_cpu_h"] + row["eval_cpu_h"], abs=0.02)
 
+    table = read_costs()
+    del table["env_step_s"]
+    bare = tmp_path / "costs.json"
+    bare.write_text(json.dumps({"format": "graspsrl.experiment.costs/1", "costs": table}))
+    got = plan_table("fig_c", scale="cpu", root=tmp_path, costs_file=bare)
+    assert [u["cost"] for u in got["unknown"]] == ["env_step_s[cpu]"]
+    assert got["cells"][0]["robots_cpu_h"] is None and got["dataset"]["collect_cpu_h"] is None
+    r = subprocess.run([sys.executable, "-m", "graspsrl", "experiment", "run", "fig_c",
+                        "--scale", "paper", "--dry-run", "--root", str(tmp_path)],
+                       capture_output=True, text=True,
+                       env={**os.environ, "COLUMNS": "200"})  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    said = r.stdout + r.stderr
+    assert "unknown cost rl_updates_per_s[paper]: measure it with `python bench/rl.py" in said
+
+
+def test_a_bench_writes_its_figure_into_the_costs_file(tmp_path):
+    """``record_cost`` (each bench's ``--write-costs``) adds a dated entry the plan reads."""
+    from graspsrl.experiment import record_cost
+
+    path = tmp_path / "costs.json"
+    path.write_text(json.dumps({"format": "graspsrl.experiment.costs/1", "costs": read_costs()}))
+    entry = record_cost("rl_updates_per_s", "paper", 12.5, unit="updates/s",
+                        command="python bench/rl.py --preset paper", path=path)  # fmt: skip
+    assert entry["value"] == 12.5 and entry["measured"] and "cores" in entry["machine"]
+    plan = plan_table("fig_c", scale="paper", root=tmp_path, costs_file=path)
+    assert [u["cost"] for u in plan["unknown"]] == ["srl_samples_per_s[paper]"]
+    assert plan["cells"][0]["learner_cpu_h"] == pytest.approx(300_000 / 12.5 / 3600, abs=0.01)
+
+
+def test_dry_run_prices_conv_training_variants_by_their_measured_update_cost(tmp_path):
+    """interleaved and pure train the conv every update: their learner hours come from the
+    measured seconds per update at the cell's batch (pixel_update_s), not the latent
+    learner's rate; a batch not measured scales linearly from the nearest one."""
+    from graspsrl.experiment.costs import Costs
+
+    pixel = read_costs()["pixel_update_s"]
     plan = plan_table("fig_f", scale="cpu", root=tmp_path)
     rows = {r["cell"]: r for r in plan["cells"]}
     frozen, pure = rows["fm_ae/L3/d4pg/frozen/s0"], rows["fm_ae/L3/d4pg/pure/s0"]
     inter = rows["fm_ae/L3/d4pg/interleaved/s0"]
     steps = 16000  # fig_f's cpu scale, batch 256 (the cpu RL preset)
     assert pure["learner_cpu_h"] == pytest.approx(
-        steps * PIXEL_UPDATE_S[("pure", "tiny")][256] / 3600, rel=0.01
+        steps * pixel["pure/tiny/256"]["value"] / 3600, rel=0.01
     )
     assert inter["learner_cpu_h"] > pure["learner_cpu_h"] > 100 * frozen["learner_cpu_h"]
-    assert pixel_update_s("pure", "tiny", 128)[0] == pytest.approx(0.404 * 4, rel=1e-6)
-    assert pixel_update_s("pure", "cpu", 32)[0] == pytest.approx(0.404 * 4, rel=1e-6)
+    costs = Costs(read_costs())
+    at32 = pixel["pure/tiny/32"]["value"]
+    assert costs.pixel_update_s("pure", "tiny", 128)[0] == pytest.approx(at32 * 4, rel=1e-6)
+    assert costs.pixel_update_s("pure", "cpu", 32)[0] is None
+    assert [u["cost"] for u in costs.unknown] == ["pixel_update_s[pure/cpu/32]"]
 
 
 def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path, tiny_panel_data):

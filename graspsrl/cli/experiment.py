@@ -74,7 +74,12 @@ def run_cmd(
         console.print(f"  {policy}: {res['success_rate']:.1%} [{lo:.1%}, {hi:.1%}]")
 
 
+def _hours(value: float | None) -> str:
+    return "?" if value is None else f"{value:.2f}"
+
+
 def _print_plan(plan: dict) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title=f"{plan['experiment']} at scale {plan['scale']}: plan")
@@ -82,23 +87,29 @@ def _print_plan(plan: dict) -> None:
         left = col in ("cell", "state")
         table.add_column(col, justify="left" if left else "right", no_wrap=col == "cell")
     for r in plan["cells"]:
+        cpu = _hours(r["cpu_h"]) + ("" if r["complete"] else "+?")
         table.add_row(
-            r["cell"], r["state"], f"{r['srl_cpu_h']:.2f}", f"{r['robots_cpu_h']:.2f}",
-            f"{r['learner_cpu_h']:.2f}", f"{r['eval_cpu_h']:.2f}", f"{r['cpu_h']:.2f}",
-            f"{r['gpu_h_assumed']:.2f}",
+            r["cell"], r["state"], _hours(r["srl_cpu_h"]), _hours(r["robots_cpu_h"]),
+            _hours(r["learner_cpu_h"]), _hours(r["eval_cpu_h"]), cpu,
+            _hours(r["gpu_h_assumed"]),
         )  # fmt: skip
     console.print(table)
     d = plan["dataset"]
+    speedup = plan["assumptions"]["gpu_speedup_assumed"]
     console.print(
-        f"dataset: {d['episodes']} episodes, collect {d['collect_cpu_h']:.2f} CPU-h, "
-        f"levels {d['preprocess_cpu_h']:.2f} CPU-h (once, shared by every cell)\n"
-        f"total: {plan['total_cpu_h']:.1f} CPU-h; GPU-h* {plan['total_gpu_h_assumed']:.1f} "
-        f"(*assumed {plan['assumptions']['gpu_speedup_assumed']:.0f}× a CPU core for SRL "
-        "and learner updates: no GPU was measured)"
+        f"dataset: {d['episodes']} episodes, collect {_hours(d['collect_cpu_h'])} CPU-h, "
+        f"levels {_hours(d['preprocess_cpu_h'])} CPU-h (once, shared by every cell)\n"
+        f"total: {plan['total_cpu_h']:.1f} CPU-h{'' if plan['complete'] else ' + unknown'}; "
+        f"GPU-h* {_hours(plan['total_gpu_h_assumed'])} (*assumed {_hours(speedup)}× a CPU "
+        f"core for SRL and learner updates: no GPU was measured; costs from "
+        f"{plan['assumptions']['costs_file']})"
     )
     notes = sorted({n for r in plan["cells"] for n in r["notes"]})
     for n in notes:
         console.print(f"  note: {n}")
+    for u in plan["unknown"]:
+        cost, cmd = escape(u["cost"]), escape(u["measure"])
+        console.print(f"  [yellow]unknown cost[/] {cost}: measure it with `{cmd}`")
 
 
 @experiment_app.command("report")

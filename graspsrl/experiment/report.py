@@ -1,0 +1,145 @@
+"""An experiment's report: its panel drawn as the paper does, and its table in markdown.
+
+Each group of cells (the seeds of one model, level, algo and variant) is a learning curve
+and a row of final success on the paired test bins, pooled over seeds with a Wilson 95 %
+interval, beside the baselines (:data:`BASELINES`) measured on the same bins and the
+paper's figure where it gives one.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from graspsrl.errors import ArtifactError
+from graspsrl.experiment.plan import Plan, load_experiment
+from graspsrl.experiment.spec import BASELINES, Experiment
+
+
+def report(
+    name: str | Path,
+    out: str | Path,
+    *,
+    scale: str = "tiny",
+    root: str | Path = "runs/experiments",
+    window: int | None = None,
+) -> dict[str, Any]:
+    """Draw the panel (PNG ``out``) and write its table as markdown beside it (``.md``)."""
+    from graspsrl.core.stats import wilson_interval
+    from graspsrl.rl.use.plot import plot_groups
+
+    exp = load_experiment(name)
+    plan = Plan(exp, scale, Path(root))
+    groups: dict[str, list[Path]] = {}
+    finals: dict[str, list[dict[str, Any]]] = {}
+    unfinished: dict[str, str] = {}
+    for cell in exp.cells(scale=scale):
+        c = plan.configs(cell)
+        if (c.rl_dir / "metrics.jsonl").is_file():
+            groups.setdefault(cell.group, []).append(c.rl_dir)
+        if c.eval_file.is_file():
+            finals.setdefault(cell.group, []).append(json.loads(c.eval_file.read_text()))
+        else:
+            unfinished[cell.id] = plan.state(cell)
+    if not groups:
+        raise ArtifactError(
+            f"{exp.name} at scale {scale} has no RL run under {root}: run "
+            f"`graspsrl experiment run {exp.name} --scale {scale}` first"
+        )
+    baselines: dict[str, float] = {}
+    baseline_ci: dict[str, list[float]] = {}
+    for policy in BASELINES:
+        path = plan.baseline_file(policy)
+        if path.is_file():
+            got = json.loads(path.read_text())
+            baselines[policy] = float(got["success_rate"])
+            baseline_ci[policy] = [float(x) for x in got.get("ci95", [])]
+    png = plot_groups(groups, out, baselines=baselines, window=window,
+                      title=f"{exp.title} — scale {scale}")  # fmt: skip
+    rows = []
+    for group in groups:
+        evals = finals.get(group, [])
+        k = sum(int(e["successes"]) for e in evals)
+        n = sum(int(e["episodes"]) for e in evals)
+        lo, hi = wilson_interval(k, n) if n else (float("nan"), float("nan"))
+        key = "/".join(group.split(" ")[:4])
+        target = sum(round(float(e["target_success_rate"]) * int(e["episodes"])) for e in evals)
+        anyobj = sum(round(float(e["any_success_rate"]) * int(e["episodes"])) for e in evals)
+        rule = "any object" if any(_any_object_run(r) for r in groups[group]) else "target"
+        rows.append({
+            "group": group, "seeds": len(groups[group]), "evaluated": len(evals),
+            "successes": k, "episodes": n, "success_rate": k / n if n else None,
+            "ci95": [lo, hi], "paper": exp.paper.get(key), "rule": rule,
+            "target_success_rate": target / n if n else None,
+            "any_success_rate": anyobj / n if n else None,
+        })  # fmt: skip
+    md = _markdown(exp, scale, rows, baselines, Path(png), root, unfinished, baseline_ci)
+    md_path = Path(out).with_suffix(".md")
+    md_path.write_text(md)
+    return {"png": str(png), "markdown": str(md_path), "rows": rows, "baselines": baselines,
+            "unfinished": unfinished}  # fmt: skip
+
+
+def _any_object_run(run_dir: Path) -> bool:
+    """Whether an RL run trained (and is scored) on any-object success: L0's rule."""
+    from graspsrl.rl import read_run
+    from graspsrl.rl.config import success_rule
+
+    return success_rule(read_run(run_dir).rl)
+
+
+def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],
+              baselines: Mapping[str, float], png: Path, root: str | Path,
+              unfinished: Mapping[str, str] | None = None,
+              baseline_ci: Mapping[str, Sequence[float]] | None = None) -> str:  # fmt: skip
+    lines = [
+        f"### {exp.title} (`{exp.name}`, scale `{scale}`)",
+        "",
+        f"![{exp.name}]({png.name})",
+        "",
+        f"Reproduce: `graspsrl experiment run {exp.name} --scale {scale} --root {root}` then "
+        f"`graspsrl experiment report {exp.name} --scale {scale} --root {root} --out {png}`.",
+        "",
+        "| cell | seeds | final success (paired test bins, pooled over seeds) | 95% CI "
+        "| success rule | target / any object | paper |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        rate = (
+            "–"
+            if r["success_rate"] is None
+            else f"{r['success_rate']:.1%} ({r['successes']}/{r['episodes']})"
+        )
+        ci = "–" if r["success_rate"] is None else f"[{r['ci95'][0]:.1%}, {r['ci95'][1]:.1%}]"
+        both = (
+            "–"
+            if r.get("target_success_rate") is None
+            else f"{r['target_success_rate']:.0%} / {r['any_success_rate']:.0%}"
+        )
+        paper = "–" if r["paper"] is None else f"{r['paper']:.1%}"
+        rule = r.get("rule", "target")
+        lines.append(f"| {r['group']} | {r['seeds']} | {rate} | {ci} | {rule} | {both} | {paper} |")
+    for name, value in baselines.items():
+        got = list((baseline_ci or {}).get(name, []))
+        ci = f"[{got[0]:.1%}, {got[1]:.1%}]" if len(got) == 2 else "–"
+        lines.append(
+            f"| {name} (no learning) | – | {value:.1%} | {ci} | target | – | ~15% (text) |"
+        )
+    if unfinished:
+        states = ", ".join(f"`{cid}` ({state})" for cid, state in unfinished.items())
+        lines += ["", f"Not yet evaluated (last finished stage): {states}. Curves of RL runs "
+                  "still training are drawn as far as they go."]  # fmt: skip
+    if exp.paper_ordering:
+        lines += ["", f"The paper's ordering: {exp.paper_ordering}"]
+    ordered = sorted((r for r in rows if r["success_rate"] is not None),
+                     key=lambda r: -r["success_rate"])  # fmt: skip
+    if ordered:
+        text = f"{ordered[0]['group']} ({ordered[0]['success_rate']:.0%})"
+        for prev, r in itertools.pairwise(ordered):
+            sign = ">" if r["success_rate"] < prev["success_rate"] else "="
+            text += f" {sign} {r['group']} ({r['success_rate']:.0%})"
+        lines += ["", f"Measured ordering (point estimates): {text}"]
+    return "\n".join(lines) + "\n"

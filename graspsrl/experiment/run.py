@@ -1,0 +1,201 @@
+"""Running an experiment: every unfinished stage of its cells, then the baselines.
+
+``process`` runs the cells one after another (each stage with its own worker processes);
+``ray`` runs independent cells in parallel as Ray tasks (the dataset first, shared; each
+distinct SRL artifact once). A stage whose marker is written is never redone
+(:mod:`graspsrl.experiment.plan` keys every artifact by its resolved config).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from graspsrl.config import to_dict
+from graspsrl.core.files import write_json_atomic
+from graspsrl.errors import ConfigError
+from graspsrl.experiment.plan import Plan, done_marker, load_experiment, mark_done
+from graspsrl.experiment.spec import BASELINE_MODELS, BASELINES, Cell
+
+
+def ensure_data(plan: Plan, levels: Sequence[str], workers: int, backend: str,
+                say: Callable[[str], None]) -> Path:  # fmt: skip
+    """Collect the dataset (or resume it) and materialize ``levels``; returns its path."""
+    from graspsrl.collect.collector import collect
+    from graspsrl.datasets.preprocess import PreprocessConfig, preprocess
+
+    data_dir = plan.data_dir()
+    marker = done_marker(data_dir) or {}
+    have = set(marker.get("levels", []))
+    need = sorted(set(levels) - have)
+    if marker and not need:
+        return data_dir
+    cfg = dataclasses.replace(plan.collect_config(), workers=workers, backend=backend)
+    if not marker:
+        say(f"data: collecting {cfg.episodes} episodes → {data_dir}")
+        data_dir.parent.mkdir(parents=True, exist_ok=True)
+        collect(cfg, data_dir, resume=(data_dir / "zarr.json").exists())
+    if need:
+        say(f"data: materializing {', '.join(need)}")
+        preprocess(PreprocessConfig(levels=tuple(need), workers=workers, backend=backend), data_dir)
+    mark_done(data_dir, to_dict(cfg), cfg.seed, levels=sorted(have | set(need)))
+    return data_dir
+
+
+def ensure_srl(plan: Plan, cell: Cell, say: Callable[[str], None]) -> Path | None:
+    """Train (or resume) the SRL model ``cell`` stands on, unless done; its directory.
+    Cells of one (model, level, seed) share it (e.g. fig_f's frozen and interleaved)."""
+    from graspsrl.srl.train import train as srl_train
+
+    c = plan.configs(cell)
+    if c.srl_dir is None or c.srl is None:
+        return None
+    if not done_marker(c.srl_dir):
+        say(f"{cell.id}: srl train {c.srl.model} on {cell.level}")
+        resume = (c.srl_dir / "config.json").is_file()
+        srl_train(c.srl, c.data_dir, c.srl_dir, resume=resume)
+        mark_done(c.srl_dir, to_dict(c.srl), c.srl.seed)
+    return c.srl_dir
+
+
+def run_cell(plan: Plan, cell: Cell, say: Callable[[str], None], backend: str = "process") -> dict:
+    """Run the unfinished stages of ``cell``; returns its evaluation (JSON)."""
+    from graspsrl.rl import Backend, new_run
+    from graspsrl.rl import train as rl_train
+    from graspsrl.rl.use.evaluate import evaluate as rl_evaluate
+
+    c = plan.configs(cell)
+    if c.eval_file.is_file():
+        return dict(json.loads(c.eval_file.read_text()))
+    encoder: str | Path = cell.model.model
+    network = str({**plan.exp.srl, **dict(plan.overrides.get("srl") or {}),
+                   **cell.model.srl}.get("network", "tiny"))  # fmt: skip
+    if c.srl_dir is not None and c.srl is not None:
+        encoder = c.srl_dir
+        ensure_srl(plan, cell, say)
+        network = c.srl.network
+    if not done_marker(c.rl_dir):
+        say(f"{cell.id}: rl train {cell.algo} ({cell.variant})")
+        resume = (c.rl_dir / "config.json").is_file()
+        prefill = c.data_dir if (plan.exp.prefill and cell.variant == "frozen") else None
+        run = new_run(
+            c.rl,
+            encoder,
+            world=c.collect.world,
+            prefill=prefill,  # used only until the run's first checkpoint
+            network=network,
+            backend=Backend("process" if backend == "process" else "inline"),
+        )
+        rl_train(run, c.rl_dir, resume=resume)
+        mark_done(c.rl_dir, to_dict(c.rl), c.rl.seed, cell=cell.id)
+    say(f"{cell.id}: rl eval, {c.eval_episodes} paired test episodes")
+    result = rl_evaluate(
+        c.rl_dir, episodes=c.eval_episodes, seed=c.eval_seed, record=False
+    ).to_json()
+    result.update(cell=cell.id, group=cell.group, rl_run=str(c.rl_dir))
+    c.eval_file.parent.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(c.eval_file, result)
+    return result
+
+
+def run_baselines(plan: Plan, any_run: Path, say: Callable[[str], None]) -> dict[str, dict]:
+    """The world's policies (:data:`BASELINES`: both scripts and the expert, the world's
+    ceiling) on the same paired bins (evaluated once per world)."""
+    from graspsrl.rl.use.evaluate import evaluate as rl_evaluate
+
+    out = {}
+    n = int(plan.overrides.get("eval_episodes", 100))
+    seed = int(plan.overrides.get("eval_seed", 7))
+    for policy in BASELINES:
+        path = plan.baseline_file(policy)
+        if not path.is_file():
+            say(f"baseline: {policy}, {n} paired test episodes")
+            res = rl_evaluate(any_run, episodes=n, policy=policy, seed=seed, record=False)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(path, res.to_json())
+        out[policy] = dict(json.loads(path.read_text()))
+    return out
+
+
+def run_experiment(
+    name: str | Path,
+    *,
+    scale: str = "tiny",
+    root: str | Path = "runs/experiments",
+    cells: Sequence[str] | None = None,
+    backend: str = "process",
+    workers: int = 2,
+    address: str | None = None,
+    say: Callable[[str], None] = lambda line: None,
+) -> dict[str, Any]:
+    """Run every missing stage of the experiment's cells; returns ``{"cells": {...}}``.
+
+    ``backend``: ``process`` runs the cells one after another (each stage with its own
+    worker processes); ``ray`` runs independent cells in parallel as Ray tasks (the dataset
+    first, shared).
+    """
+    if backend not in ("process", "ray"):
+        raise ConfigError(f"unknown backend {backend!r}; known: process, ray")
+    exp = load_experiment(name)
+    plan = Plan(exp, scale, Path(root))
+    todo = exp.cells(cells, scale)
+    levels = sorted({c.level for c in todo if c.model.model not in BASELINE_MODELS} or {"L3"})
+    data_backend = "ray" if backend == "ray" else "process"
+    ensure_data(plan, levels, workers, data_backend, say)
+    results: dict[str, dict[str, Any]] = {}
+    if backend == "ray":
+        results = _run_cells_on_ray(plan, todo, address, say)
+    else:
+        for cell in todo:
+            results[cell.id] = run_cell(plan, cell, say)
+    baselines = run_baselines(plan, plan.configs(todo[0]).rl_dir, say)
+    return {"experiment": exp.name, "scale": scale, "cells": results, "baselines": baselines}
+
+
+def _run_cells_on_ray(
+    plan: Plan, cells: Sequence[Cell], address: str | None, say: Callable[[str], None]
+) -> dict[str, dict[str, Any]]:
+    from graspsrl.core.ray_backend import connect
+
+    ray = connect(address)
+
+    @ray.remote(num_cpus=1)
+    def srl(index: int) -> str | None:
+        import torch
+
+        torch.set_num_threads(1)
+        path = ensure_srl(plan, cells[index], lambda line: None)
+        return None if path is None else str(path)
+
+    @ray.remote(num_cpus=1)
+    def one(index: int) -> dict[str, Any]:
+        import torch
+
+        torch.set_num_threads(1)
+        return run_cell(plan, cells[index], lambda line: None, backend="inline")
+
+    # The SRL stages first, one task per distinct artifact: cells sharing one (fig_f's
+    # frozen and interleaved at a seed) must not train it twice at once.
+    first: dict[Path, int] = {}
+    for i, cell in enumerate(cells):
+        srl_dir = plan.configs(cell).srl_dir
+        if srl_dir is not None and not done_marker(srl_dir):
+            first.setdefault(srl_dir, i)
+    for path in ray.get([srl.remote(i) for i in first.values()]):
+        say(f"srl: {path} done")
+    refs = {cells[i].id: one.remote(i) for i in range(len(cells))}
+    out = {}
+    for cid, ref in refs.items():
+        out[cid] = ray.get(ref)
+        say(f"{cid}: done")
+    return out
+
+
+def cell_states(name: str | Path, *, scale: str, root: str | Path = "runs/experiments",
+                cells: Sequence[str] | None = None) -> list[tuple[str, str]]:  # fmt: skip
+    exp = load_experiment(name)
+    plan = Plan(exp, scale, Path(root))
+    return [(c.id, plan.state(c)) for c in exp.cells(cells, scale)]
