@@ -232,3 +232,116 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parall
         assert (c.rl_dir / "config.json").stat().st_mtime_ns > srl_done  # RL after the SRL
     states = dict(cell_states("fig_f", scale="tiny", root=root, cells=cells.split(",")))
     assert set(states.values()) == {"done"}
+
+
+ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
+          "round08", "round09", "round09_seed8", "round10", "round11", "round12", "round13",
+          "round14", "round15", "round16")  # fmt: skip
+
+
+def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
+    """The rounds that scripts/learning_round* ran are experiment configs: each loads (every
+    cell resolves at every scale), and rounds that reuse another's runs share its artifacts
+    by key: round 15's L3 s0 is round 14's run, round 16 evaluates round 15's runs ten trials
+    a bin, and round 13 trains round 12's runs on from a copy at 16k updates."""
+    from graspsrl.experiment.spec import experiments_dir
+
+    assert {p.stem for p in experiments_dir().glob("round*.yaml")} == set(ROUNDS)
+    for name in ROUNDS:
+        exp = load_experiment(name)
+        assert exp.cells(scale="cpu") and exp.cells(scale="tiny")
+        assert plan_table(name, scale="cpu", root=tmp_path)["complete"]
+
+    def configs(name, cell):
+        exp = load_experiment(name)
+        return Plan(exp, "cpu", tmp_path).configs(exp.cells([cell], "cpu")[0])
+
+    r14, r15, r16 = (configs(n, "fm_aecpu/L3/d4pg/frozen/s0")
+                     for n in ("round14", "round15", "round16"))  # fmt: skip
+    assert r14.rl_dir == r15.rl_dir == r16.rl_dir and r15.eval_file != r16.eval_file
+    assert r16.protocol.bin_trials == 10 and r16.protocol.episodes == 600
+    assert r15.collect.world.world_version == "v1" and r15.rl.bc_weight == 10.0
+    assert r15.rl.robots == 1 and not r15.rl.batch_norm and r15.srl.network == "cpu"
+    r12 = configs("round12", "fm_aecpu/L3/d4pg/frozen/s0")
+    r12.rl_dir.mkdir(parents=True)  # round 12's run, done under its own label
+    r13 = configs("round13", "fm_aecpu_24k/L3/d4pg/frozen/s0")
+    assert r13.base_rl_dir == r12.rl_dir and r13.base_rl.steps == 16000 and r13.rl.steps == 24000
+    r5 = configs("round05", "fm_ae/L0/d4pg/frozen/s0")
+    assert r5.collect.world.gripper_force == 12.0 and r5.protocol.episodes == 100
+    assert configs("round05", "truth/L3/d4pg/frozen/s0").protocol.episodes == 300
+    assert configs("round01", "fm_ae/L3/d4pg/frozen/s0").collect.world.world_version == "legacy"
+
+
+def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("models:\n  - {model: fm_ae, rl_steps: 3}\n")
+    with pytest.raises(ConfigError, match="unknown key 'rl_steps'"):
+        load_experiment(bad)
+    bad.write_text("models: [truth]\nscales: {tiny: {rl: {steps: 20}, extends: 30}}\n")
+    with pytest.raises(ConfigError, match="extends .30. must be below steps"):
+        load_experiment(bad)
+
+
+ARMS = """\
+name: arms
+title: arms of a round
+levels: [L3]
+rl_backend: inline
+probe: {episodes: 3, seed: 1, fit: [own, train]}
+eval_bin_trials: 2
+models:
+  - {label: fm_ae, model: fm_ae, train: srl}
+  - {label: rand_cc, model: random, srl: {network: tiny, coord_conv: true}, rl: {n_step: 2}}
+  - {label: rand_long, model: random, srl: {network: tiny},
+     scales: {tiny: {rl: {steps: 30}, extends: 20}}}
+scales:
+  tiny:
+    seeds: [0]
+    dataset: {episodes: 8, workers: 2}
+    srl: {steps: 30}
+    rl: {steps: 20, warmup: 64}
+    eval_episodes: 4
+"""
+
+
+def test_a_rounds_capabilities_run_at_tiny_scale(tmp_path, tiny_panel_data):
+    """Arms with their own settings, an SRL-only arm probed on a held-out dataset (the probes
+    fit on its own split and on the train set), a random coord_conv encoder, a run trained on
+    from a copy of a shorter one (extends), inline robots and two trials per bin."""
+    root = _with_data(tmp_path / "exp", tiny_panel_data)
+    spec = tmp_path / "arms.yaml"
+    spec.write_text(ARMS)
+    r = subprocess.run([sys.executable, "-m", "graspsrl", "experiment", "run", str(spec),
+                        "--scale", "tiny", "--root", str(root)],
+                       capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    exp = load_experiment(spec)
+    plan = Plan(exp, "tiny", root)
+    srl_only, cc, long = (plan.configs(c) for c in exp.cells(scale="tiny"))
+    assert [json.loads(f.read_text())["fit"] for f in srl_only.probe_files] == ["own", "train"]
+    assert all("probe_r2_target" in json.loads(f.read_text()) for f in srl_only.probe_files)
+    assert not srl_only.rl_dir.exists()
+    run = json.loads((cc.rl_dir / "config.json").read_text())
+    assert run["encoder"]["coord_conv"] and run["rl"]["n_step"] == 2
+    assert run["backend"]["name"] == "inline"
+    base = json.loads((long.base_rl_dir / "config.json").read_text())
+    longer = json.loads((long.rl_dir / "config.json").read_text())
+    assert base["rl"]["steps"] == 20 and longer["rl"]["steps"] == 30
+    state = json.loads((long.rl_dir / "checkpoint" / "state.json").read_text())
+    assert state["step"] == 30 and state["generation"] == 1  # resumed from the copy
+    base_state = json.loads((long.base_rl_dir / "checkpoint" / "state.json").read_text())
+    assert base_state["step"] == 20  # the shorter run stays as it was
+    for c in (cc, long):
+        got = json.loads(c.eval_file.read_text())
+        assert got["bin_trials"] == 2 and got["episodes"] == 4
+    assert json.loads(plan.baseline_file("expert").read_text())["bin_trials"] == 2
+    states = dict(cell_states(spec, scale="tiny", root=root))
+    assert set(states.values()) == {"done"}
+
+    png = tmp_path / "arms.png"
+    from graspsrl.experiment import report
+
+    res = report(spec, png, scale="tiny", root=root)
+    md = Path(res["markdown"]).read_text()
+    assert "SRL probes on held-out test-object episodes" in md
+    assert "| fm_ae/L3/d4pg/frozen/s0 | train |" in md

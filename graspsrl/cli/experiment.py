@@ -66,6 +66,10 @@ def run_cmd(
         return
     _state_table(cell_states(name, scale=scale, root=root), f"{name} at scale {scale}")
     for cid, res in result["cells"].items():
+        if "success_rate" not in res:  # an SRL-only cell: its probes
+            r2 = ", ".join(f"{p['fit']} R² {p['probe_r2_target']}" for p in res["probes"])
+            console.print(f"  {cid}: target probe {r2 or '(no probe dataset)'}")
+            continue
         lo, hi = res["ci95"]
         console.print(f"  {cid}: {res['success_rate']:.1%} [{lo:.1%}, {hi:.1%}] "
                       f"over {res['episodes']} paired test episodes")  # fmt: skip

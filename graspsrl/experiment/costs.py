@@ -172,6 +172,11 @@ def estimate(plan: Plan, cell: Cell, costs: Costs) -> dict[str, Any]:
     if c.srl is not None:
         rate = costs.get("srl_samples_per_s", c.srl.network)
         srl_h = None if rate is None else c.srl.steps * c.srl.batch_size / rate / 3600
+    if cell.model.train == "srl":  # an SRL-only cell: no RL stage (its probes are cheap)
+        return {"cell": cell.id, "srl_cpu_h": _round(srl_h), "robots_cpu_h": 0.0,
+                "learner_cpu_h": 0.0, "eval_cpu_h": 0.0, "cpu_h": _round(srl_h or 0.0),
+                "cpu_h_with_gpu": 0.0, "gpu_h_assumed": None, "complete": srl_h is not None,
+                "notes": ["SRL only"]}  # fmt: skip
     transitions = c.rl.steps / c.rl.updates_per_transition
     robot_h = None if step_s is None or share is None else transitions * step_s * (1 + share) / 3600
     if cell.variant == "frozen":

@@ -36,8 +36,14 @@ def report(
     groups: dict[str, list[Path]] = {}
     finals: dict[str, list[dict[str, Any]]] = {}
     unfinished: dict[str, str] = {}
+    probes: dict[Path, dict[str, Any]] = {}
     for cell in exp.cells(scale=scale):
         c = plan.configs(cell)
+        for path in c.probe_files:
+            if path.is_file() and path not in probes:
+                probes[path] = {"cell": cell.id, **json.loads(path.read_text())}
+        if cell.model.train == "srl":
+            continue
         if (c.rl_dir / "metrics.jsonl").is_file():
             groups.setdefault(cell.group, []).append(c.rl_dir)
         if c.eval_file.is_file():
@@ -77,10 +83,31 @@ def report(
             "any_success_rate": anyobj / n if n else None,
         })  # fmt: skip
     md = _markdown(exp, scale, rows, baselines, Path(png), root, unfinished, baseline_ci)
+    md += _probe_table(list(probes.values()))
     md_path = Path(out).with_suffix(".md")
     md_path.write_text(md)
     return {"png": str(png), "markdown": str(md_path), "rows": rows, "baselines": baselines,
-            "unfinished": unfinished}  # fmt: skip
+            "unfinished": unfinished, "probes": list(probes.values())}  # fmt: skip
+
+
+def _probe_table(probes: list[dict[str, Any]]) -> str:
+    """The SRL runs' probes on the held-out probe dataset (``probe:``), as markdown."""
+    if not probes:
+        return ""
+    lines = ["", "SRL probes on held-out test-object episodes (ridge fit on `fit`):", "",
+             "| SRL run of cell | fit | target R² | target error (cm) | gripper R² | step |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+
+    def num(value: Any, spec: str) -> str:
+        return "–" if value is None else format(float(value), spec)
+
+    for p in probes:
+        lines.append(
+            f"| {p['cell']} | {p.get('fit', 'own')} | {num(p.get('probe_r2_target'), '.3f')} | "
+            f"{num(p.get('probe_err_target_cm'), '.2f')} | "
+            f"{num(p.get('probe_r2_gripper'), '.3f')} | {p.get('step', '–')} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _any_object_run(run_dir: Path) -> bool:

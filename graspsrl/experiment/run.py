@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -21,21 +22,29 @@ from graspsrl.experiment.plan import Plan, done_marker, load_experiment, mark_do
 from graspsrl.experiment.spec import BASELINE_MODELS, BASELINES, Cell
 
 
-def ensure_data(plan: Plan, levels: Sequence[str], workers: int, backend: str,
-                say: Callable[[str], None]) -> Path:  # fmt: skip
-    """Collect the dataset (or resume it) and materialize ``levels``; returns its path."""
+def ensure_data(
+    plan: Plan,
+    levels: Sequence[str],
+    workers: int,
+    backend: str,
+    say: Callable[[str], None],
+    cfg: Any = None,
+) -> Path:
+    """Collect the dataset of ``cfg`` (default: the train dataset), or resume it, and
+    materialize ``levels``; returns its path."""
     from graspsrl.collect.collector import collect
     from graspsrl.datasets.preprocess import PreprocessConfig, preprocess
 
-    data_dir = plan.data_dir()
+    base = cfg if cfg is not None else plan.collect_config()
+    data_dir = plan.data_dir(base)
     marker = done_marker(data_dir) or {}
     have = set(marker.get("levels", []))
     need = sorted(set(levels) - have)
     if marker and not need:
         return data_dir
-    cfg = dataclasses.replace(plan.collect_config(), workers=workers, backend=backend)
+    cfg = dataclasses.replace(base, workers=workers, backend=backend)
     if not marker:
-        say(f"data: collecting {cfg.episodes} episodes → {data_dir}")
+        say(f"data: collecting {cfg.episodes} {cfg.world.split} episodes → {data_dir}")
         data_dir.parent.mkdir(parents=True, exist_ok=True)
         collect(cfg, data_dir, resume=(data_dir / "zarr.json").exists())
     if need:
@@ -46,8 +55,10 @@ def ensure_data(plan: Plan, levels: Sequence[str], workers: int, backend: str,
 
 
 def ensure_srl(plan: Plan, cell: Cell, say: Callable[[str], None]) -> Path | None:
-    """Train (or resume) the SRL model ``cell`` stands on, unless done; its directory.
-    Cells of one (model, level, seed) share it (e.g. fig_f's frozen and interleaved)."""
+    """Train (or resume) the SRL model ``cell`` stands on, unless done, then its probes on the
+    probe dataset; its directory. Cells of one (model, level, seed) share it (e.g. fig_f's
+    frozen and interleaved)."""
+    from graspsrl.srl.evaluate import evaluate as srl_evaluate
     from graspsrl.srl.train import train as srl_train
 
     c = plan.configs(cell)
@@ -58,42 +69,80 @@ def ensure_srl(plan: Plan, cell: Cell, say: Callable[[str], None]) -> Path | Non
         resume = (c.srl_dir / "config.json").is_file()
         srl_train(c.srl, c.data_dir, c.srl_dir, resume=resume)
         mark_done(c.srl_dir, to_dict(c.srl), c.srl.seed)
+    probe_data = plan.data_dir(plan.probe_config()) if c.probe_files else None
+    for fit, path in zip(plan.probe().get("fit", ()), c.probe_files, strict=True):
+        if not path.is_file():
+            say(f"{cell.id}: srl eval on {probe_data} (probes fit on {fit})")
+            got = srl_evaluate(
+                c.srl_dir, probe_data, fit_data=c.data_dir if fit == "train" else None
+            )
+            got.update(srl_run=str(c.srl_dir), fit=fit, cell=cell.id)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(path, got)
     return c.srl_dir
 
 
-def run_cell(plan: Plan, cell: Cell, say: Callable[[str], None], backend: str = "process") -> dict:
-    """Run the unfinished stages of ``cell``; returns its evaluation (JSON)."""
+def _train_rl(plan: Plan, cell: Cell, rl: Any, out: Path, backend: str) -> None:
+    """Train (or resume) one RL run of ``cell`` with config ``rl`` into ``out``, unless done."""
     from graspsrl.rl import Backend, new_run
     from graspsrl.rl import train as rl_train
+
+    c = plan.configs(cell)
+    if done_marker(out):
+        return
+    encoder: str | Path = c.srl_dir if c.srl_dir is not None else cell.model.model
+    prefill = c.data_dir if (plan.exp.prefill and cell.variant == "frozen") else None
+    run = new_run(
+        rl,
+        encoder,
+        world=c.collect.world,
+        prefill=prefill,  # used only until the run's first checkpoint
+        network=c.srl.network if c.srl is not None else c.network,
+        coord_conv=c.coord_conv,
+        backend=Backend(plan.exp.rl_backend if backend == "process" else "inline"),
+    )
+    rl_train(run, out, resume=(out / "config.json").is_file())
+    mark_done(out, to_dict(rl), rl.seed, cell=cell.id)
+
+
+def _extend_from(base: Path, out: Path) -> None:
+    """Start run ``out`` as a copy of the finished run ``base`` (its checkpoint, config and
+    metrics; ``base``'s evaluation stays where it is)."""
+    tmp = out.with_name(out.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for name in ("checkpoint", "config.json", "metrics.jsonl", "random_encoder.safetensors"):
+        src = base / name
+        if src.is_dir():
+            shutil.copytree(src, tmp / name)
+        elif src.is_file():
+            shutil.copy2(src, tmp / name)
+    tmp.replace(out)
+
+
+def run_cell(plan: Plan, cell: Cell, say: Callable[[str], None], backend: str = "process") -> dict:
+    """Run the unfinished stages of ``cell``; returns its evaluation (JSON), or for an
+    SRL-only cell (``train: srl``) its probes."""
     from graspsrl.rl.use.evaluate import evaluate as rl_evaluate
 
     c = plan.configs(cell)
     if c.eval_file.is_file():
         return dict(json.loads(c.eval_file.read_text()))
-    encoder: str | Path = cell.model.model
-    network = str({**plan.exp.srl, **dict(plan.overrides.get("srl") or {}),
-                   **cell.model.srl}.get("network", "tiny"))  # fmt: skip
-    if c.srl_dir is not None and c.srl is not None:
-        encoder = c.srl_dir
-        ensure_srl(plan, cell, say)
-        network = c.srl.network
+    ensure_srl(plan, cell, say)
+    if cell.model.train == "srl":
+        return {"cell": cell.id, "probes": [json.loads(f.read_text()) for f in c.probe_files]}
     if not done_marker(c.rl_dir):
+        fresh = not (c.rl_dir / "config.json").is_file()
+        if fresh and c.base_rl is not None and c.base_rl_dir is not None:
+            say(f"{cell.id}: rl train {cell.algo} to {c.base_rl.steps} updates first")
+            _train_rl(plan, cell, c.base_rl, c.base_rl_dir, backend)
+            _extend_from(c.base_rl_dir, c.rl_dir)
         say(f"{cell.id}: rl train {cell.algo} ({cell.variant})")
-        resume = (c.rl_dir / "config.json").is_file()
-        prefill = c.data_dir if (plan.exp.prefill and cell.variant == "frozen") else None
-        run = new_run(
-            c.rl,
-            encoder,
-            world=c.collect.world,
-            prefill=prefill,  # used only until the run's first checkpoint
-            network=network,
-            backend=Backend("process" if backend == "process" else "inline"),
-        )
-        rl_train(run, c.rl_dir, resume=resume)
-        mark_done(c.rl_dir, to_dict(c.rl), c.rl.seed, cell=cell.id)
-    say(f"{cell.id}: rl eval, {c.eval_episodes} paired test episodes")
+        _train_rl(plan, cell, c.rl, c.rl_dir, backend)
+    p = c.protocol
+    say(f"{cell.id}: rl eval, {p.episodes} paired test episodes")
     result = rl_evaluate(
-        c.rl_dir, episodes=c.eval_episodes, seed=c.eval_seed, record=False
+        c.rl_dir, episodes=p.episodes, seed=p.seed, bin_trials=p.bin_trials, record=False
     ).to_json()
     result.update(cell=cell.id, group=cell.group, rl_run=str(c.rl_dir))
     c.eval_file.parent.mkdir(parents=True, exist_ok=True)
@@ -101,22 +150,25 @@ def run_cell(plan: Plan, cell: Cell, say: Callable[[str], None], backend: str = 
     return result
 
 
-def run_baselines(plan: Plan, any_run: Path, say: Callable[[str], None]) -> dict[str, dict]:
+def run_baselines(
+    plan: Plan, any_run: Path, say: Callable[[str], None], cells: Sequence[Cell] | None = None
+) -> dict[str, dict]:
     """The world's policies (:data:`BASELINES`: both scripts and the expert, the world's
-    ceiling) on the same paired bins (evaluated once per world)."""
+    ceiling) on the same paired bins as ``cells`` (once per world and protocol). Keyed by
+    policy, or ``policy@n…-s…`` for every protocol after the first."""
     from graspsrl.rl.use.evaluate import evaluate as rl_evaluate
 
     out = {}
-    n = int(plan.overrides.get("eval_episodes", 100))
-    seed = int(plan.overrides.get("eval_seed", 7))
-    for policy in BASELINES:
-        path = plan.baseline_file(policy)
-        if not path.is_file():
-            say(f"baseline: {policy}, {n} paired test episodes")
-            res = rl_evaluate(any_run, episodes=n, policy=policy, seed=seed, record=False)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            write_json_atomic(path, res.to_json())
-        out[policy] = dict(json.loads(path.read_text()))
+    for i, p in enumerate(plan.protocols(list(cells) if cells is not None else None)):
+        for policy in BASELINES:
+            path = plan.baseline_file(policy, p)
+            if not path.is_file():
+                say(f"baseline: {policy}, {p.episodes} paired test episodes ({p.tag})")
+                res = rl_evaluate(any_run, episodes=p.episodes, policy=policy, seed=p.seed,
+                                  bin_trials=p.bin_trials, record=False)  # fmt: skip
+                path.parent.mkdir(parents=True, exist_ok=True)
+                write_json_atomic(path, res.to_json())
+            out[policy if i == 0 else f"{policy}@{p.tag}"] = dict(json.loads(path.read_text()))
     return out
 
 
@@ -145,13 +197,19 @@ def run_experiment(
     levels = sorted({c.level for c in todo if c.model.model not in BASELINE_MODELS} or {"L3"})
     data_backend = "ray" if backend == "ray" else "process"
     ensure_data(plan, levels, workers, data_backend, say)
+    if plan.probe() and any(c.model.model not in BASELINE_MODELS for c in todo):
+        ensure_data(plan, levels, workers, data_backend, say, cfg=plan.probe_config())
     results: dict[str, dict[str, Any]] = {}
     if backend == "ray":
         results = _run_cells_on_ray(plan, todo, address, say)
     else:
         for cell in todo:
             results[cell.id] = run_cell(plan, cell, say)
-    baselines = run_baselines(plan, plan.configs(todo[0]).rl_dir, say)
+    rl_cells = [c for c in todo if c.model.train == "rl"]
+    baselines = {}
+    if rl_cells:
+        any_run = plan.configs(rl_cells[0]).rl_dir
+        baselines = run_baselines(plan, any_run, say, rl_cells)
     return {"experiment": exp.name, "scale": scale, "cells": results, "baselines": baselines}
 
 

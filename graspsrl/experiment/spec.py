@@ -6,6 +6,19 @@ RL algorithms and variants, the seeds, and per-scale overrides (``tiny`` | ``cpu
 ``truth`` (the ground-truth state) and ``random`` (an untrained encoder) skip the SRL stage.
 This module only reads and checks names; :func:`graspsrl.experiment.plan.load_experiment`
 also resolves every cell's stage configs at every scale.
+
+A model entry is a name, or a mapping that may set, for its cells only, what the experiment
+sets for all (an *arm* of a study round): ``label``, ``model``, ``levels``, ``train`` (``rl``,
+the default, or ``srl``: the cell ends with its SRL stage and probes), the stage settings
+``srl`` and ``rl``, ``seeds``, the evaluation keys, ``extends`` and per-scale ``scales``.
+Settings are layered, later over earlier: the stage's preset, the experiment's, the model's,
+the experiment's at the scale, the model's at the scale. So the ``tiny`` scale of an
+experiment shrinks every arm, and an arm's own size at one scale goes in its ``scales``.
+
+``extends: N``: the cell's RL run is trained on from a copy of the same cell's run at ``N``
+updates (trained first, or found done), so the shorter run and its evaluation stay. An SRL
+run needs no such thing: a run trained to ``N`` steps and resumed equals one trained
+straight through (``graspsrl.srl.train``), so a longer SRL run is just more ``steps``.
 """
 
 from __future__ import annotations
@@ -23,20 +36,43 @@ BASELINE_MODELS = ("truth", "random")
 """Models that stand in for an SRL encoder and skip the SRL stage."""
 BASELINES = ("scripted", "scripted-clean", "expert")
 """The policies every experiment reports beside its learned ones, on the same paired bins."""
+SCALE_KEYS = (
+    "seeds", "dataset", "srl", "rl", "eval_episodes", "eval_seed", "eval_bin_trials", "probe",
+    "extends",
+)  # fmt: skip
+"""The keys a scale (``scales: {tiny: {...}}``) may set; ``dataset`` and ``probe`` are the
+experiment's alone, the others a model may set for its own cells too."""
+MODEL_KEYS = ("label", "model", "levels", "train", "scales", *(k for k in SCALE_KEYS
+              if k not in ("dataset", "probe")))  # fmt: skip
 TOP_KEYS = (
-    "name", "title", "models", "levels", "algos", "variants", "seeds", "dataset", "srl",
-    "rl", "scales", "paper", "paper_ordering", "prefill",
+    "name", "title", "models", "levels", "algos", "variants", "paper", "paper_ordering",
+    "prefill", "rl_backend", "scales", *SCALE_KEYS,
 )  # fmt: skip
 """The keys an experiment file may hold."""
+RL_BACKENDS = ("process", "inline")
+"""``rl_backend``: how a cell's robots run under ``experiment run --backend process``
+(``inline``: in turn with the learner, one core per run, as the study rounds ran)."""
+TRAIN = ("rl", "srl")
+"""A model's ``train``: up to RL (and its evaluation), or up to SRL (and its probes)."""
 
 
 @dataclass(frozen=True)
 class Model:
-    """One SRL model of a panel: the name it is plotted under and its settings."""
+    """One SRL model of a panel (an arm of a round): the name it is plotted under, what it
+    trains, and the settings it layers over the experiment's (see the module doc)."""
 
     label: str
     model: str
     srl: dict[str, Any] = field(default_factory=dict)
+    rl: dict[str, Any] = field(default_factory=dict)
+    levels: tuple[str, ...] | None = None
+    """Its own levels (None: the experiment's)."""
+    train: str = "rl"
+    """``rl`` (the default) or ``srl``: the cell ends with its SRL stage and probes."""
+    settings: dict[str, Any] = field(default_factory=dict)
+    """Its unscaled scalar settings: ``seeds``, ``eval_*``, ``extends``."""
+    scales: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Its settings at each scale (the same keys, and ``srl``/``rl``)."""
 
 
 @dataclass(frozen=True)
@@ -78,18 +114,29 @@ class Experiment:
     paper_ordering: str
     prefill: bool
     source: str
+    rl_backend: str = "process"
+    """How a cell's robots run under the process backend (:data:`RL_BACKENDS`)."""
+    settings: dict[str, Any] = field(default_factory=dict)
+    """Its unscaled scalar settings: ``eval_*``, ``probe``, ``extends``."""
+
+    def layers(self, model: Model, scale: str | None) -> list[dict[str, Any]]:
+        """The setting layers of ``model``'s cells at ``scale``, earlier under later."""
+        top = {"srl": self.srl, "rl": self.rl, "seeds": self.seeds, **self.settings}
+        layers = [top, {"srl": model.srl, "rl": model.rl, **model.settings}]
+        if scale is not None:
+            layers += [self.scales.get(scale, {}), model.scales.get(scale, {})]
+        return layers
 
     def cells(self, only: Sequence[str] | None = None, scale: str | None = None) -> list[Cell]:
         """Every cell (the seeds of ``scale`` where it lists its own), or those of ``only``."""
-        seeds = self.seeds
-        if scale is not None and self.scales.get(scale, {}).get("seeds") is not None:
-            seeds = tuple(int(x) for x in self.scales[scale]["seeds"])
-        cells = [
-            Cell(m, lv, a, v, s)
-            for m, lv, a, v, s in itertools.product(
-                self.models, self.levels, self.algos, self.variants, seeds
-            )
-        ]
+        cells = []
+        for m in self.models:
+            seeds = [lay["seeds"] for lay in self.layers(m, scale) if lay.get("seeds") is not None]
+            levels = m.levels or self.levels
+            cells += [
+                Cell(m, lv, a, v, int(s))
+                for lv, a, v, s in itertools.product(levels, self.algos, self.variants, seeds[-1])
+            ]
         if not only:
             return cells
         known = {c.id: c for c in cells}
@@ -133,17 +180,9 @@ def read_spec(name: str | Path) -> Experiment:
     unknown = set(raw) - set(TOP_KEYS)
     if unknown:
         raise ConfigError(f"{path}: unknown key {sorted(unknown)[0]!r}")
-    models = []
-    for entry in raw.get("models") or []:
-        if isinstance(entry, str):
-            models.append(Model(label=entry, model=entry))
-        elif isinstance(entry, dict) and "model" in entry:
-            label = str(entry.get("label", entry["model"]))
-            models.append(
-                Model(label=label, model=str(entry["model"]), srl=dict(entry.get("srl") or {}))
-            )
-        else:
-            raise ConfigError(f"{path}: a model is a name or {{model: NAME, label:, srl:}}")
+    models = [_model(entry, path) for entry in raw.get("models") or []]
+    for where, scale in (raw.get("scales") or {}).items():
+        _check_keys(scale or {}, SCALE_KEYS, f"{path}: scale {where}")
     exp = Experiment(
         name=str(raw.get("name", path.stem)),
         title=str(raw.get("title", path.stem)),
@@ -160,9 +199,48 @@ def read_spec(name: str | Path) -> Experiment:
         paper_ordering=str(raw.get("paper_ordering", "")),
         prefill=bool(raw.get("prefill", True)),
         source=str(path),
+        rl_backend=str(raw.get("rl_backend", "process")),
+        settings={k: raw[k] for k in SCALE_KEYS if k in raw and k not in _SECTIONS},
     )
     check_names(exp)
     return exp
+
+
+_SECTIONS = ("seeds", "dataset", "srl", "rl")
+"""The scale keys an :class:`Experiment` holds as fields of their own."""
+
+
+def _check_keys(raw: dict[str, Any], allowed: Sequence[str], where: str) -> None:
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{where}: expected a mapping")
+    unknown = sorted(set(raw) - set(allowed))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key {unknown[0]!r}; known: {', '.join(allowed)}")
+
+
+def _model(entry: Any, path: Path) -> Model:
+    """A ``models:`` entry: a name, or a mapping of :data:`MODEL_KEYS`."""
+    if isinstance(entry, str):
+        return Model(label=entry, model=entry)
+    if not isinstance(entry, dict) or "model" not in entry:
+        raise ConfigError(f"{path}: a model is a name or {{model: NAME, label:, srl:, rl:, …}}")
+    label = str(entry.get("label", entry["model"]))
+    _check_keys(entry, MODEL_KEYS, f"{path}: model {label}")
+    scales = {str(k): dict(v or {}) for k, v in (entry.get("scales") or {}).items()}
+    for where, scale in scales.items():
+        _check_keys(scale, [k for k in MODEL_KEYS if k in SCALE_KEYS], f"{path}: {label} {where}")
+    levels = entry.get("levels")
+    return Model(
+        label=label,
+        model=str(entry["model"]),
+        srl=dict(entry.get("srl") or {}),
+        rl=dict(entry.get("rl") or {}),
+        levels=None if levels is None else tuple(str(lv) for lv in levels),
+        train=str(entry.get("train", "rl")),
+        settings={k: entry[k] for k in ("seeds", "eval_episodes", "eval_seed",
+                                        "eval_bin_trials", "extends") if k in entry},  # fmt: skip
+        scales=scales,
+    )
 
 
 def check_names(exp: Experiment) -> None:
@@ -173,12 +251,23 @@ def check_names(exp: Experiment) -> None:
 
     if not exp.models:
         raise ConfigError(f"{exp.source}: an experiment needs at least one model")
+    ids = [c.id for c in exp.cells()]
+    twice = sorted({x for x in ids if ids.count(x) > 1})
+    if twice:
+        raise ConfigError(f"{exp.source}: two models give the cell {twice[0]!r}; label them apart")
     for m in exp.models:
         if m.model not in (*MODELS, *BASELINE_MODELS):
             known = ", ".join((*MODELS, *BASELINE_MODELS))
             raise ConfigError(f"{exp.source}: unknown model {m.model!r}; known: {known}")
+        if m.train not in TRAIN or (m.train == "srl" and m.model in BASELINE_MODELS):
+            raise ConfigError(f"{exp.source}: {m.label}: train must be rl, or srl for an SRL model")
+    if exp.rl_backend not in RL_BACKENDS:
+        raise ConfigError(
+            f"{exp.source}: unknown rl_backend {exp.rl_backend!r}; known: {', '.join(RL_BACKENDS)}"
+        )
+    levels = [lv for m in exp.models for lv in (m.levels or ())]
     choices: tuple[tuple[Sequence[str], Sequence[str], str], ...] = (
-        (exp.levels, LEVELS, "level"),
+        (exp.levels + tuple(levels), LEVELS, "level"),
         (exp.algos, ALGOS, "algo"),
         (exp.variants, VARIANTS, "variant"),
     )

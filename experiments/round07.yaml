@@ -1,0 +1,37 @@
+name: round07
+title: "Round 7: a heavier anchor (BC weight 30 and 100) on the truth baseline, 600 paired bins"
+# Round 7 as its job list ran it and 7b: round 3's settings with bc_weight 30 and 100, 30k
+# updates, seeds 0 and 1, each evaluated on 600 paired test bins (the first 300 are round 6's).
+# The learning study's setting (rounds 2-16): the v1 world, a cpu-preset dataset of 1,000
+# scripted train-object episodes (the SRL data and every RL run's replay prefill) and 100
+# test-object episodes for the SRL probes; one robot per RL run, driven inline with its
+# learner on one core; each actor evaluated on paired test bins (eval_seed) beside the scripts
+# and the expert on the same bins.
+dataset: {episodes: 1000, seed: 0, workers: 2, world: {world_version: v1}}
+probe: {episodes: 100, seed: 1}
+rl_backend: inline
+prefill: true
+eval_seed: 7
+eval_episodes: 600
+srl: {network: tiny, batch_size: 16, lr: 0.001, num_workers: 0, in_memory: true, threads: 1,
+      eval_every: 500, checkpoint_every: 500, steps: 3000}
+rl: {robots: 1, learner_threads: 1, warmup: 2000, updates_per_transition: 2.0,
+     scripted_horizon: 10000, bc_weight: 30.0, bc_filter: false, checkpoint_every: 2000,
+     log_every: 250, steps: 30000}
+levels: [L3]
+seeds: [0, 1]
+models:
+  - {label: truth_bc30, model: truth}
+  - {label: truth_bc100, model: truth, rl: {bc_weight: 100.0}}
+
+
+# How each stage is sized at each scale, over the settings above. `cpu` is what the round ran
+# (the cpu presets of every stage with the settings above); `tiny` runs every stage in minutes.
+scales:
+  tiny:
+    seeds: [0]
+    dataset: {episodes: 8, workers: 2}
+    probe: {episodes: 4}
+    srl: {network: tiny, steps: 30}
+    rl: {steps: 60, warmup: 64}
+    eval_episodes: 4

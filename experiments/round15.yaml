@@ -1,0 +1,39 @@
+name: round15
+title: "Round 15: the paper's strong form over four training seeds per arm (FM+AE L3 vs L0, cpu size)"
+# Round 15 as its job list ran it: FM+AE L3 and L0 at the cpu size, 1,500 steps (round 14's
+# encoder; L3 s0 and s1 are round 14's fm_aecpu runs, the same keys), four training seeds
+# each (L0 with the paper's any-object reward, set from the level), and one random cpu-size
+# L3 encoder; round 8's RL settings, 16k updates, 600 paired bins of seed 7.
+# The learning study's setting (rounds 2-16): the v1 world, a cpu-preset dataset of 1,000
+# scripted train-object episodes (the SRL data and every RL run's replay prefill) and 100
+# test-object episodes for the SRL probes; one robot per RL run, driven inline with its
+# learner on one core; each actor evaluated on paired test bins (eval_seed) beside the scripts
+# and the expert on the same bins.
+dataset: {episodes: 1000, seed: 0, workers: 2, world: {world_version: v1}}
+probe: {episodes: 100, seed: 1}
+rl_backend: inline
+prefill: true
+eval_seed: 7
+eval_episodes: 600
+srl: {network: tiny, batch_size: 16, lr: 0.001, num_workers: 0, in_memory: true, threads: 1,
+      eval_every: 500, checkpoint_every: 500, steps: 3000}
+rl: {robots: 1, learner_threads: 1, warmup: 2000, updates_per_transition: 2.0,
+     scripted_horizon: 10000, bc_weight: 10.0, bc_filter: false, batch_norm: false,
+     checkpoint_every: 2000, log_every: 250, steps: 16000}
+levels: [L3]
+models:
+  - {label: fm_aecpu, model: fm_ae, srl: {network: cpu, checkpoint_every: 250, log_every: 50, steps: 1500},
+     levels: [L3, L0], seeds: [0, 1, 2, 3]}
+  - {label: random, model: random, srl: {network: cpu}}
+
+
+# How each stage is sized at each scale, over the settings above. `cpu` is what the round ran
+# (the cpu presets of every stage with the settings above); `tiny` runs every stage in minutes.
+scales:
+  tiny:
+    seeds: [0]
+    dataset: {episodes: 8, workers: 2}
+    probe: {episodes: 4}
+    srl: {network: tiny, steps: 30}
+    rl: {steps: 60, warmup: 64}
+    eval_episodes: 4
