@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import contextlib
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TypeVar
 
 import typer
 
 from graspsrl.cli.common import console, progress
+
+T = TypeVar("T")
 
 export_app = typer.Typer(
     help="Write episodes in formats other tools read: LeRobot, robomimic HDF5.",
@@ -33,6 +36,25 @@ def _subset(src: str, episodes: str | None, success_only: bool) -> Iterator[str]
         out = Path(tmp) / "subset"
         merge([url], out, episodes=rng, success_only=success_only)
         yield str(out)
+
+
+def _exporting(
+    label: str,
+    info: str,
+    src: str,
+    selection: tuple[str | None, bool],
+    export: Callable[[str, Callable[[int, int], None]], T],
+) -> T:
+    """Run ``export(chosen, on_episode)`` on ``src`` (or the subset ``selection`` =
+    (``--episodes``, ``--success-only``) picks) under a progress bar of episodes."""
+    with progress(transient=True) as bar:
+        task = bar.add_task(label, total=None, info=info)
+
+        def on_episode(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        with _subset(src, *selection) as chosen:
+            return export(chosen, on_episode)
 
 
 _EPISODES_HELP = "LO:HI: export only these episodes (e.g. 0:100)."
@@ -74,14 +96,10 @@ def lerobot_cmd(
         vcodec=vcodec,
         terminal_frame=terminal_frame,
     )
-    with progress(transient=True) as bar:
-        task = bar.add_task("export lerobot", total=None, info="images" if not video else "video")
-
-        def on_episode(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        with _subset(src, episodes, success_only) as chosen:
-            r = export_lerobot(cfg, chosen, out, on_episode=on_episode)
+    r = _exporting(
+        "export lerobot", "video" if video else "images", src, (episodes, success_only),
+        lambda chosen, on_episode: export_lerobot(cfg, chosen, out, on_episode=on_episode),
+    )  # fmt: skip
     rate = r.frames / r.seconds if r.seconds > 0 else 0.0
     console.print(
         f"[green]exported[/] {r.episodes} episodes, {r.frames} frames ({rate:.1f} frames/s) "
@@ -108,14 +126,10 @@ def hdf5_cmd(
         compression=compression,
         valid_fraction=valid_fraction,
     )
-    with progress(transient=True) as bar:
-        task = bar.add_task("export hdf5", total=None, info=cfg.compression)
-
-        def on_episode(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        with _subset(data, episodes, success_only) as chosen:
-            r = export_hdf5(cfg, chosen, out, on_episode=on_episode)
+    r = _exporting(
+        "export hdf5", cfg.compression, data, (episodes, success_only),
+        lambda chosen, on_episode: export_hdf5(cfg, chosen, out, on_episode=on_episode),
+    )  # fmt: skip
     rate = r.samples / r.seconds if r.seconds > 0 else 0.0
     console.print(
         f"[green]exported[/] {r.demos} demos, {r.samples} samples ({rate:.1f} samples/s), "

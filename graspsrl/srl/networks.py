@@ -81,34 +81,26 @@ class NetSpec:
         require(self.sae_kernel in (3, 4), "sae_kernel must be 3 or 4")
 
 
+Widths = tuple[int, ...]
+#: Each preset's (stem, widths, enc_repeats, dec_widths, dec_repeats) of :class:`NetSpec`.
+_NET_SPECS: dict[str, tuple[int, Widths, Widths, Widths, Widths]] = {
+    "paper": (16, (32, 64, 128, 256, 512), (1, 2, 8, 8, 4), (512, 256, 128, 64, 32),
+              (4, 8, 8, 8, 4)),
+    "cpu": (8, (16, 32, 64, 128, 256), (1, 1, 2, 2, 1), (256, 128, 64, 32, 16), (1, 2, 2, 2, 1)),
+    "tiny": (4, (4, 8, 16, 32, 64), (1, 1, 1, 1, 1), (64, 32, 16, 8, 8), (1, 1, 1, 1, 1)),
+}  # fmt: skip
+
+
 def net_spec(preset: str) -> NetSpec:
     """``paper``: Tables I–II exactly; ``cpu``: half the widths, fewer blocks; ``tiny``: an
     eighth of the widths, one block per stage. ``dec_final`` is 16 in all three."""
-    check_preset(preset)
-    if preset == "paper":
-        return NetSpec(
-            stem=16,
-            widths=(32, 64, 128, 256, 512),
-            enc_repeats=(1, 2, 8, 8, 4),
-            dec_widths=(512, 256, 128, 64, 32),
-            dec_repeats=(4, 8, 8, 8, 4),
-            dec_final=16,
-        )
-    if preset == "cpu":
-        return NetSpec(
-            stem=8,
-            widths=(16, 32, 64, 128, 256),
-            enc_repeats=(1, 1, 2, 2, 1),
-            dec_widths=(256, 128, 64, 32, 16),
-            dec_repeats=(1, 2, 2, 2, 1),
-            dec_final=16,
-        )
+    stem, widths, enc_repeats, dec_widths, dec_repeats = _NET_SPECS[check_preset(preset)]
     return NetSpec(
-        stem=4,
-        widths=(4, 8, 16, 32, 64),
-        enc_repeats=(1, 1, 1, 1, 1),
-        dec_widths=(64, 32, 16, 8, 8),
-        dec_repeats=(1, 1, 1, 1, 1),
+        stem=stem,
+        widths=widths,
+        enc_repeats=enc_repeats,
+        dec_widths=dec_widths,
+        dec_repeats=dec_repeats,
         dec_final=16,
     )
 

@@ -27,6 +27,7 @@ Sizes are chosen per preset in :mod:`graspsrl.rl.config` (``paper``: 400-300).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import torch
 from torch import nn
@@ -60,8 +61,12 @@ def mlp(
     return nn.Sequential(*layers)
 
 
-class Actor(nn.Module):
-    """Deterministic policy π_θ: ``latent (B, L), state (B, S) -> action (B, A)`` in [-1, 1]."""
+class Head(nn.Module):
+    """The MLP body every actor and critic shares: ``mlp(L + S [+ A], hidden, out)`` on the
+    concatenated latent (B, L), state (B, S) and, for a critic, action (B, A)."""
+
+    with_action = False
+    """Whether the body also reads the action (the critics)."""
 
     def __init__(
         self,
@@ -71,30 +76,34 @@ class Actor(nn.Module):
         state_dim: int = STATE_DIM,
         action_dim: int = ACTION_DIM,
         batch_norm: bool = True,
+        outputs: int | None = None,
     ) -> None:
         super().__init__()
         self.latent_dim, self.state_dim, self.action_dim = latent_dim, state_dim, action_dim
-        self.body = mlp(latent_dim + state_dim, hidden, action_dim, batch_norm=batch_norm)
+        inputs = latent_dim + state_dim + (action_dim if self.with_action else 0)
+        out = outputs if outputs is not None else self.default_outputs()
+        self.body = mlp(inputs, hidden, out, batch_norm=batch_norm)
+
+    def default_outputs(self) -> int:
+        """Width of the last layer when ``outputs`` is not given."""
+        return 1
+
+
+class Actor(Head):
+    """Deterministic policy π_θ: ``latent (B, L), state (B, S) -> action (B, A)`` in [-1, 1]."""
+
+    def default_outputs(self) -> int:
+        return self.action_dim
 
     def forward(self, latent: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         x = torch.cat([latent, state], dim=-1)  # (B, L + S)
         return torch.tanh(self.body(x))  # (B, A)
 
 
-class Critic(nn.Module):
+class Critic(Head):
     """DDPG's critic Q_ω: ``latent (B, L), state (B, S), action (B, A) -> Q (B,)``."""
 
-    def __init__(
-        self,
-        hidden: Sequence[int] = (400, 300),
-        *,
-        latent_dim: int = LATENT_DIM,
-        state_dim: int = STATE_DIM,
-        action_dim: int = ACTION_DIM,
-        batch_norm: bool = True,
-    ) -> None:
-        super().__init__()
-        self.body = mlp(latent_dim + state_dim + action_dim, hidden, 1, batch_norm=batch_norm)
+    with_action = True
 
     def forward(
         self, latent: torch.Tensor, state: torch.Tensor, action: torch.Tensor
@@ -103,13 +112,15 @@ class Critic(nn.Module):
         return self.body(x).squeeze(-1)  # (B,)
 
 
-class DistributionalCritic(nn.Module):
+class DistributionalCritic(Head):
     """D4PG's critic Z_ω: ``latent, state, action -> logits (B, K)`` over fixed atoms.
 
     ``atoms`` (K,) are ``linspace(v_min, v_max, K)`` in return units; the return's
     distribution is ``softmax(logits)`` on them and Q = Σ_k p_k z_k (:meth:`expected`).
+    ``dims``: :class:`Head`'s ``latent_dim``, ``state_dim``, ``action_dim``, ``batch_norm``.
     """
 
+    with_action = True
     atoms: torch.Tensor
 
     def __init__(
@@ -119,15 +130,9 @@ class DistributionalCritic(nn.Module):
         num_atoms: int = 51,
         v_min: float = -0.8,
         v_max: float = 1.2,
-        latent_dim: int = LATENT_DIM,
-        state_dim: int = STATE_DIM,
-        action_dim: int = ACTION_DIM,
-        batch_norm: bool = True,
+        **dims: Any,
     ) -> None:
-        super().__init__()
-        self.body = mlp(
-            latent_dim + state_dim + action_dim, hidden, num_atoms, batch_norm=batch_norm
-        )
+        super().__init__(hidden, outputs=num_atoms, **dims)
         # Not persistent: atoms are config, not weights (never soft-updated nor saved).
         atoms = torch.linspace(v_min, v_max, num_atoms, dtype=torch.float32)
         self.register_buffer("atoms", atoms, persistent=False)
