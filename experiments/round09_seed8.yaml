@@ -2,9 +2,8 @@ name: round09_seed8
 title: "Round 9: standardised truth inputs (BC weight 10, no BatchNorm), seed-8 bins"
 # Round 9 as its job list ran it: round 8 with the truth inputs standardised by the prefill's
 # mean and std, 30k updates, two seeds, 600 paired test bins of seed 7, then 600 of seed 8
-# (round09_seed8).
-# The same runs as round09 (the same keys: run both under one --root and they train once),
-# evaluated on 600 more paired bins, of seed 8.
+# (round09_seed8) and 600 of seed 9 (round09_seed9); round 8's runs beside them on the same
+# bins (the same keys as round08's: under one --root they train once).
 # The learning study's setting (rounds 2-16): the v1 world, a cpu-preset dataset of 1,000
 # scripted train-object episodes (the SRL data and every RL run's replay prefill) and 100
 # test-object episodes for the SRL probes; one robot per RL run, driven inline with its
@@ -24,6 +23,7 @@ rl: {robots: 1, learner_threads: 1, warmup: 2000, updates_per_transition: 2.0,
 levels: [L3]
 seeds: [0, 1]
 models:
+  - {label: truth_bc10nobn, model: truth, rl: {truth_standardize: false}}
   - {label: truth_bc10nobnstd, model: truth}
 
 
