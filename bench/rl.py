@@ -1,6 +1,6 @@
-"""RL throughput: learner updates/s at the preset's batch (256 but tiny's 32), and a robot step split into its parts.
+"""RL throughput: learner updates/s, and a robot step split into its parts.
 
-**Learner**: fills a replay with random latent transitions (256-d latents, the task's
+**Learner** (at the preset's batch, 256 but tiny's 32, unless ``--batch``): fills a replay with random latent transitions (256-d latents, the task's
 dims), runs a few warm-up updates, then times ``updates`` updates per algorithm — batch
 sampling included, since the learner pays for it too.
 
