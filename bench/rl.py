@@ -1,8 +1,9 @@
 """RL throughput: learner updates/s, and a robot step split into its parts.
 
-**Learner** (at the preset's batch, 256 but tiny's 32, unless ``--batch``): fills a replay with random latent transitions (256-d latents, the task's
-dims), runs a few warm-up updates, then times ``updates`` updates per algorithm — batch
-sampling included, since the learner pays for it too.
+**Learner** (at the preset's batch, 256 but tiny's 32, unless ``--batch``): fills a replay
+with random latent transitions (256-d latents, the task's dims), runs a few warm-up
+updates, then times ``updates`` updates per algorithm — batch sampling included, since
+the learner pays for it too.
 
 **Robot** (``--robot-steps N``, 0 to skip): one :class:`~graspsrl.rl.loop.robots.RLRobot` in the
 world of ``--world-preset`` plays scripted episodes (learner step 0: every episode is
