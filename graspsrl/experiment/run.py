@@ -69,8 +69,10 @@ def ensure_srl(plan: Plan, cell: Cell, say: Callable[[str], None]) -> Path | Non
         resume = (c.srl_dir / "config.json").is_file()
         srl_train(c.srl, c.data_dir, c.srl_dir, resume=resume)
         mark_done(c.srl_dir, to_dict(c.srl), c.srl.seed)
-    probe_data = plan.data_dir(plan.probe_config()) if c.probe_files else None
-    for fit, path in zip(plan.probe().get("fit", ()), c.probe_files, strict=True):
+    if not c.probe_files:
+        return c.srl_dir
+    probe_data = plan.data_dir(plan.probe_config())
+    for fit, path in zip(plan.probe()["fit"], c.probe_files, strict=True):
         if not path.is_file():
             say(f"{cell.id}: srl eval on {probe_data} (probes fit on {fit})")
             got = srl_evaluate(

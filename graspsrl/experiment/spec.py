@@ -237,8 +237,11 @@ def _model(entry: Any, path: Path) -> Model:
         rl=dict(entry.get("rl") or {}),
         levels=None if levels is None else tuple(str(lv) for lv in levels),
         train=str(entry.get("train", "rl")),
-        settings={k: entry[k] for k in ("seeds", "eval_episodes", "eval_seed",
-                                        "eval_bin_trials", "extends") if k in entry},  # fmt: skip
+        settings={
+            k: entry[k]
+            for k in ("seeds", "eval_episodes", "eval_seed", "eval_bin_trials", "extends")
+            if k in entry
+        },  # fmt: skip
         scales=scales,
     )
 

@@ -81,7 +81,7 @@ class NetSpec:
         require(self.sae_kernel in (3, 4), "sae_kernel must be 3 or 4")
 
 
-Widths = tuple[int, ...]
+Widths = tuple[int, int, int, int, int]
 #: Each preset's (stem, widths, enc_repeats, dec_widths, dec_repeats) of :class:`NetSpec`.
 _NET_SPECS: dict[str, tuple[int, Widths, Widths, Widths, Widths]] = {
     "paper": (16, (32, 64, 128, 256, 512), (1, 2, 8, 8, 4), (512, 256, 128, 64, 32),
