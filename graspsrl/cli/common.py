@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -18,11 +19,26 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-console = Console(stderr=True)
+
+def _console() -> Console:
+    """Rich's console on stderr. Piped (not a terminal), it neither wraps nor cuts: tables
+    keep their natural width (rich would squeeze them into 80 columns: "418.…")."""
+    probe = Console(stderr=True)
+    return probe if probe.is_terminal else Console(stderr=True, width=10_000, soft_wrap=True)
+
+
+console = _console()
+
+SET_HELP = (
+    "KEY=VALUE override of one config field, after --config and before the flags; dotted "
+    "keys reach sections (world.gripper_force=12). Repeatable."
+)
+"""Help of ``--set``, taken wherever ``--config`` is."""
 
 
 def progress(transient: bool = False) -> Progress:
-    """A rich progress bar (on stderr) with count, rate text, elapsed and ETA."""
+    """A rich progress bar (on stderr) with count, rate text, elapsed and ETA; shown only on
+    a terminal (piped or redirected, it prints nothing)."""
     return Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -32,6 +48,7 @@ def progress(transient: bool = False) -> Progress:
         TimeRemainingColumn(),
         console=console,
         transient=transient,
+        disable=not console.is_terminal,
     )
 
 
@@ -46,6 +63,19 @@ def episode_task(bar: Progress, label: str, episodes: int) -> Callable[[int, boo
         bar.update(task, advance=1, info=f"success {wins['n']}/{index + 1}")
 
     return on_episode
+
+
+@contextlib.contextmanager
+def counting(label: str, info: str = "") -> Iterator[Callable[[int, int], None]]:
+    """A transient progress bar for whole-dataset work; yields ``on_progress(done, total)``
+    for the library call's callback (nothing is drawn off a terminal)."""
+    with progress(transient=True) as bar:
+        task = bar.add_task(label, total=None, info=info)
+
+        def on_progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=max(total, 1))
+
+        yield on_progress
 
 
 def print_json(data: Any) -> None:

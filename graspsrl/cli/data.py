@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import console, print_json, progress, write_png
+from graspsrl.cli.common import SET_HELP, console, counting, print_json, progress, write_png
 
 
 def collect_cmd(
@@ -20,6 +20,7 @@ def collect_cmd(
     seed: int = typer.Option(None, "--seed", help="Root seed."),
     preset: str = typer.Option("tiny", "--preset", help="tiny, cpu or paper."),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
+    sets: list[str] = typer.Option(None, "--set", help=SET_HELP),
     resume: bool = typer.Option(False, "--resume", help="Continue an existing dataset."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing dataset."),
     backend: str = typer.Option(None, "--backend", help="process (default), inline or ray."),
@@ -59,6 +60,7 @@ def collect_cmd(
             "policy": policy,
             "noise": noise,
         },
+        sets,
     )
     if split is not None:
         cfg = dataclasses.replace(cfg, world=replace(cfg.world, {"split": split}))
@@ -154,7 +156,8 @@ def validate_cmd(
     """Read every committed chunk; exit 1 listing each problem."""
     from graspsrl.datasets.validate import validate
 
-    report = validate(data)
+    with counting("validate") as on_episode:
+        report = validate(data, on_episode=on_episode)
     if json_out:
         print_json(report)
     elif report["ok"]:

@@ -1,21 +1,18 @@
-"""``graspsrl export lerobot|hdf5`` and ``graspsrl view``: share and look at episodes."""
+"""``graspsrl export lerobot|hdf5|minari`` and ``graspsrl view``: share and look at episodes."""
 
 from __future__ import annotations
 
 import contextlib
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
-from typing import TypeVar
 
 import typer
 
-from graspsrl.cli.common import console, progress
-
-T = TypeVar("T")
+from graspsrl.cli.common import console, counting
 
 export_app = typer.Typer(
-    help="Write episodes in formats other tools read: LeRobot, robomimic HDF5.",
+    help="Write episodes in formats other tools read: LeRobot, robomimic HDF5, Minari.",
     no_args_is_help=True,
 )
 
@@ -36,25 +33,6 @@ def _subset(src: str, episodes: str | None, success_only: bool) -> Iterator[str]
         out = Path(tmp) / "subset"
         merge([url], out, episodes=rng, success_only=success_only)
         yield str(out)
-
-
-def _exporting(
-    label: str,
-    info: str,
-    src: str,
-    selection: tuple[str | None, bool],
-    export: Callable[[str, Callable[[int, int], None]], T],
-) -> T:
-    """Run ``export(chosen, on_episode)`` on ``src`` (or the subset ``selection`` =
-    (``--episodes``, ``--success-only``) picks) under a progress bar of episodes."""
-    with progress(transient=True) as bar:
-        task = bar.add_task(label, total=None, info=info)
-
-        def on_episode(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        with _subset(src, *selection) as chosen:
-            return export(chosen, on_episode)
 
 
 _EPISODES_HELP = "LO:HI: export only these episodes (e.g. 0:100)."
@@ -96,10 +74,11 @@ def lerobot_cmd(
         vcodec=vcodec,
         terminal_frame=terminal_frame,
     )
-    r = _exporting(
-        "export lerobot", "video" if video else "images", src, (episodes, success_only),
-        lambda chosen, on_episode: export_lerobot(cfg, chosen, out, on_episode=on_episode),
-    )  # fmt: skip
+    with (
+        counting("export lerobot", "images" if not video else "video") as on_episode,
+        _subset(src, episodes, success_only) as chosen,
+    ):
+        r = export_lerobot(cfg, chosen, out, on_episode=on_episode)
     rate = r.frames / r.seconds if r.seconds > 0 else 0.0
     console.print(
         f"[green]exported[/] {r.episodes} episodes, {r.frames} frames ({rate:.1f} frames/s) "
@@ -126,10 +105,11 @@ def hdf5_cmd(
         compression=compression,
         valid_fraction=valid_fraction,
     )
-    r = _exporting(
-        "export hdf5", cfg.compression, data, (episodes, success_only),
-        lambda chosen, on_episode: export_hdf5(cfg, chosen, out, on_episode=on_episode),
-    )  # fmt: skip
+    with (
+        counting("export hdf5", cfg.compression) as on_episode,
+        _subset(data, episodes, success_only) as chosen,
+    ):
+        r = export_hdf5(cfg, chosen, out, on_episode=on_episode)
     rate = r.samples / r.seconds if r.seconds > 0 else 0.0
     console.print(
         f"[green]exported[/] {r.demos} demos, {r.samples} samples ({rate:.1f} samples/s), "
@@ -138,19 +118,100 @@ def hdf5_cmd(
     console.print(f"obs keys: {', '.join(r.keys)}; train {len(r.train)}, valid {len(r.valid)}")
 
 
+@export_app.command("minari")
+def minari_cmd(
+    data: str = typer.Argument(..., help="Dataset path/URL, or an RL run directory."),
+    out: str = typer.Option(
+        ..., "--out", "-o", help="Minari dataset id to create, (namespace/)name-vN."
+    ),
+    root: Path = typer.Option(
+        None, "--root", help="Minari datasets directory (default: $MINARI_DATASETS_PATH)."
+    ),
+    data_format: str = typer.Option("hdf5", "--data-format", help="hdf5 or arrow."),
+    author: str = typer.Option(None, "--author", help="Author recorded in the dataset."),
+    author_email: str = typer.Option(None, "--author-email", help="Author's contact."),
+    code_permalink: str = typer.Option(None, "--code-permalink", help="Link to the code."),
+    episodes: str = typer.Option(None, "--episodes", help=_EPISODES_HELP),
+    success_only: bool = typer.Option(False, "--success-only", help=_SUCCESS_HELP),
+) -> None:
+    """Export as a Minari dataset (offline RL: torchrl, tianshou, d3rlpy read it)."""
+    from graspsrl.datasets.export_minari import MinariExportConfig, export_minari
+
+    cfg = MinariExportConfig(
+        dataset_id=out,
+        root=None if root is None else str(root),
+        data_format=data_format,
+        author=author,
+        author_email=author_email,
+        code_permalink=code_permalink,
+    )
+    with (
+        counting("export minari", cfg.data_format) as on_episode,
+        _subset(data, episodes, success_only) as chosen,
+    ):
+        r = export_minari(cfg, chosen, on_episode=on_episode)
+    console.print(
+        f"[green]exported[/] {r.episodes} episodes, {r.steps} steps in {r.seconds:.1f} s "
+        f"→ {r.path}",
+        highlight=False,
+    )
+    if r.unknown_terminations:
+        console.print(
+            f"note: {r.unknown_terminations} episodes (format < 1.4) ran max_steps without a "
+            "stop or a success: exported as truncations (a last-step collision is not stored)"
+        )
+    env = "" if root is None else f"MINARI_DATASETS_PATH={root.resolve()} "
+    console.print(f'open: {env}python -c "import minari; minari.load_dataset({r.dataset_id!r})"')
+
+
 def view_cmd(
     data: str = typer.Argument(..., help="Dataset path/URL, or an RL run directory."),
     episode: int = typer.Option(0, "--episode", "-e", help="Episode index."),
-    out: Path = typer.Option(..., "--out", "-o", help="Output .mp4, .gif or .png (contact sheet)."),
-    levels: str = typer.Option(None, "--levels", help="Levels drawn beside the scene, e.g. L3."),
+    out: Path = typer.Option(
+        None, "--out", "-o", help="Output .mp4, .gif or .png (contact sheet); not with --rerun."
+    ),
+    levels: str = typer.Option(
+        None, "--levels", help="Levels drawn beside the scene, e.g. L3 (--rerun: all made)."
+    ),
     fps: int = typer.Option(2, "--fps", help="Video frames per second."),
+    rerun: bool = typer.Option(
+        False, "--rerun", help="Log the episode to the rerun viewer (lossless, every array)."
+    ),
+    save: Path = typer.Option(None, "--save", help="With --rerun: write this .rrd file."),
 ) -> None:
-    """Draw one episode: mask overlaid, target outlined, action and reward per step."""
+    """Draw one episode: mask overlaid, target outlined, action and reward per step; or,
+    with --rerun, log it to rerun (viewer on a display, else an .rrd file)."""
+    from graspsrl.errors import ConfigError
+
+    if rerun:
+        if out is not None:
+            raise ConfigError("--out draws a video or sheet; with --rerun use --save FILE.rrd")
+        from graspsrl.datasets.view_rerun import RerunViewConfig, view_rerun
+
+        cfg = RerunViewConfig(
+            episode=episode,
+            levels=_levels(levels) or None,
+            save=None if save is None else str(save),
+        )
+        r = view_rerun(cfg, data)
+        where = "the rerun viewer" if r.out is None else str(r.out)
+        console.print(
+            f"[green]episode {r.episode}[/]: {r.frames} frames, {len(r.entities)} entities "
+            f"→ {where}",
+            highlight=False,
+        )
+        if r.open_command is not None:
+            console.print(f"open: {r.open_command}", highlight=False)
+        return
+    if save is not None:
+        raise ConfigError("--save writes an .rrd file: it needs --rerun")
+    if out is None:
+        raise ConfigError("view needs --out FILE (.mp4, .gif or .png) or --rerun")
     from graspsrl.datasets.view import ViewConfig, write_view
 
-    r = write_view(ViewConfig(episode=episode, levels=_levels(levels), fps=fps), data, out)
+    r2 = write_view(ViewConfig(episode=episode, levels=_levels(levels), fps=fps), data, out)
     console.print(
-        f"[green]episode {r.episode}[/]: {r.panels} frames, {r.width}×{r.height} → {r.out}"
+        f"[green]episode {r2.episode}[/]: {r2.panels} frames, {r2.width}×{r2.height} → {r2.out}"
     )
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import episode_task, print_json, progress
+from graspsrl.cli.common import SET_HELP, episode_task, print_json, progress
 
 
 def rollout_cmd(
@@ -27,8 +27,9 @@ def rollout_cmd(
     ),
     episodes: int = typer.Option(100, "--episodes", "-n", help="Episodes to play."),
     split: str = typer.Option(None, "--split", help="Object set: train or test."),
-    preset: str = typer.Option("paper", "--preset", help="World preset: tiny, cpu or paper."),
+    preset: str = typer.Option("tiny", "--preset", help="World preset: tiny, cpu or paper."),
     config: Path = typer.Option(None, "--config", help="YAML/JSON file overriding the preset."),
+    sets: list[str] = typer.Option(None, "--set", help=SET_HELP + " Keys: world.FIELD."),
     seed: int = typer.Option(0, "--seed", help="Seed of the world and of the policy."),
     paired: bool = typer.Option(
         False,
@@ -45,7 +46,7 @@ def rollout_cmd(
     (--preset/--config then only choose nothing but --split).
     """
     from graspsrl.collect.config import world_config
-    from graspsrl.config import resolve
+    from graspsrl.config import parse_sets, replace, resolve, take_section
     from graspsrl.errors import ConfigError
     from graspsrl.rl.use.evaluate import (
         BASELINE_POLICIES,
@@ -60,8 +61,12 @@ def rollout_cmd(
     builtin = BASELINE_POLICIES
     if noise is not None and policy not in builtin:
         raise ConfigError("--noise applies to a world policy (scripted, scripted-clean, expert)")
+    world_sets, rest = take_section(parse_sets(sets), "world")
+    if rest:
+        raise ConfigError(f"rollout takes --set world.FIELD=VALUE only, got {', '.join(rest)}")
     if policy in builtin:
-        cfg = resolve(world_config, preset, config, {"split": split})
+        cfg = replace(resolve(world_config, preset, config), world_sets, prefix="world.")
+        cfg = replace(cfg, {"split": split} if split is not None else {})
         act, observe = baseline_acting(policy, seed, noise)
         label = policy
     else:
@@ -74,7 +79,8 @@ def rollout_cmd(
                 f"unknown policy {policy!r}: not {', '.join(builtin)} nor an RL run directory"
             )
         loaded = load_policy(policy)
-        cfg = dataclasses.replace(loaded.spec.world, split=split or "test")
+        cfg = replace(loaded.spec.world, world_sets, prefix="world.")
+        cfg = dataclasses.replace(cfg, split=split or "test")
 
         def act(o, i, latent, state):  # type: ignore[no-untyped-def]
             return loaded.actor.act(latent, state, noise=False)

@@ -1,4 +1,4 @@
-"""``graspsrl card``, ``pack``, ``unpack``, ``merge``, ``push``: sharing a dataset."""
+"""``graspsrl card``, ``pack``, ``unpack``, ``merge``, ``push``, ``pull``: sharing a dataset."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from graspsrl.cli.common import console, print_json
+from graspsrl.cli.common import console, counting, print_json
 
 
 def card_cmd(
@@ -28,7 +28,8 @@ def pack_cmd(
     """Write the dataset as one zip (read in place by open_dataset) plus OUT.zip.sha256."""
     from graspsrl.datasets.pack import pack
 
-    r = pack(data, out, overwrite=overwrite)
+    with counting("pack") as on_file:
+        r = pack(data, out, overwrite=overwrite, on_file=on_file)
     console.print(
         f"[green]packed[/] {r.files} files, {r.bytes / 2**20:.2f} MiB "
         f"({r.bytes / max(r.source_bytes, 1):.3f}× the directory) in {r.seconds:.1f} s → {r.out}"
@@ -43,7 +44,9 @@ def unpack_cmd(
     """Extract a pack into a dataset directory (checked against PACK.sha256 if present)."""
     from graspsrl.datasets.pack import unpack
 
-    console.print(f"[green]unpacked[/] → {unpack(pack, out)}")
+    with counting("unpack") as on_file:
+        path = unpack(pack, out, on_file=on_file)
+    console.print(f"[green]unpacked[/] → {path}")
 
 
 def merge_cmd(
@@ -56,7 +59,9 @@ def merge_cmd(
     """Combine datasets of one world config, schema and level params (shards copied whole)."""
     from graspsrl.datasets.merge import merge, parse_range
 
-    r = merge(sources, out, episodes=parse_range(episodes), success_only=success_only)
+    with counting("merge") as on_shard:
+        r = merge(sources, out, episodes=parse_range(episodes), success_only=success_only,
+                  on_shard=on_shard)  # fmt: skip
     if json_out:
         print_json({**r.__dict__, "out": str(r.out), "levels": list(r.levels),
                     "dropped_levels": list(r.dropped_levels)})  # fmt: skip
@@ -76,12 +81,18 @@ def push_cmd(
     pack: bool = typer.Option(False, "--pack", help="Upload one .zip (+ .sha256, card)."),
     dry_run: bool = typer.Option(False, "--dry-run", help="List what would be uploaded."),
     private: bool = typer.Option(False, "--private", help="Create the repo private."),
+    fmt: str = typer.Option(
+        "zarr",
+        "--format",
+        help="zarr (the store; opens in place with hf://) or lerobot (a lossless LeRobot "
+        "export, pushed the LeRobot way: the Hub's viewer shows it).",
+    ),
     json_out: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
 ) -> None:
     """Upload to the Hugging Face Hub (upload_folder / upload_file), card included."""
     from graspsrl.datasets.hub import push
 
-    plan = push(data, repo_id, pack=pack, dry_run=dry_run, private=private)
+    plan = push(data, repo_id, pack=pack, dry_run=dry_run, private=private, fmt=fmt)
     if json_out:
         print_json({"repo_id": plan.repo_id, "mode": plan.mode, "uploaded": plan.uploaded,
                     "bytes": plan.bytes, "files": [list(f) for f in plan.files]})  # fmt: skip
@@ -97,9 +108,26 @@ def push_cmd(
     )
 
 
+def pull_cmd(
+    repo_id: str = typer.Argument(..., help="Hugging Face dataset repo, user/name."),
+    out: Path = typer.Option(None, "--out", "-o", help="Directory to create (default: ./name)."),
+    revision: str = typer.Option(None, "--revision", help="Branch, tag or commit."),
+) -> None:
+    """Download a pushed dataset (store or pack) into a local dataset directory."""
+    from graspsrl.datasets.hub import pull
+
+    r = pull(repo_id, out if out is not None else Path(repo_id.split("/")[-1]), revision=revision)
+    console.print(
+        f"[green]pulled[/] {r.repo_id} ({r.mode}): {r.episodes} episodes, {r.frames} frames "
+        f"→ {r.out}",
+        highlight=False,
+    )
+
+
 def register(app: typer.Typer) -> None:
     app.command("card")(card_cmd)
     app.command("pack")(pack_cmd)
     app.command("unpack")(unpack_cmd)
     app.command("merge")(merge_cmd)
     app.command("push")(push_cmd)
+    app.command("pull")(pull_cmd)

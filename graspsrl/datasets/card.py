@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from graspsrl.core.lock import writer_locked
 from graspsrl.datasets import schema
 from graspsrl.datasets.reader import GraspDataset, open_dataset
 from graspsrl.errors import DatasetError
@@ -31,6 +32,7 @@ UNITS: dict[str, str] = {
     "action": "(x, y, z, yaw, gripper, terminate) in [-1, 1]; zero on an episode's last frame",
     "reward": "r_t of the step taken from frame t (0 on the last frame)",
     "done": "the step taken from frame t ended the episode (True on the last frame)",
+    "terminated": "... in a terminal state: stop, success or collision (else a timeout)",
     "target": "target body id",
     "truth/gripper_pose": "(x, y, z [m], yaw [rad]); evaluation only, never a model input",
     "truth/target_pose": "(x, y, z [m], qx, qy, qz, qw); evaluation only",
@@ -251,6 +253,7 @@ def render_card(ds: GraspDataset) -> str:
     return "\n".join(lines)
 
 
+@writer_locked("data")
 def write_card(data: str | Path, *, license: str | None = None) -> Path:
     """Write ``README.md`` and ``sheet.png`` into local dataset ``data``; returns the card.
 

@@ -30,16 +30,44 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
+from graspsrl.datasets.schema import EpisodeRecord
 from graspsrl.errors import ConfigError, DatasetError
 
-if TYPE_CHECKING:
-    from graspsrl.datasets.reader import EpisodeRecord, GraspDataset
+
+class Readable(Protocol):
+    """What a :class:`SlabReader` reads: a :class:`graspsrl.datasets.reader.GraspDataset`,
+    named by its shape so that this module never imports the reader (which imports it)."""
+
+    url: str
+    episodes: list[EpisodeRecord]
+    root: Any
+    _shards: dict[str, Any]
+
+    @property
+    def slot_frames(self) -> int: ...
+
 
 ENGINES = ("auto", "tensorstore", "zarrs", "zarr")
+FORK_NOTE = "zarr-python (fallback: TensorStore cannot run in a process forked after it ran)"
+
+_tensorstore_pid: int | None = None
+"""The process that started TensorStore's threads (set by the first reader that uses it).
+TensorStore aborts a process forked after that ("fork() use detected"), so a reader made in
+such a child (a DataLoader worker under the ``fork`` start method) reads with zarr-python,
+which resets its own event loop after a fork."""
+
+
+def forked_after_tensorstore() -> bool:
+    """Whether this process is a fork of one that ran TensorStore (which cannot run here)."""
+    import os
+
+    return _tensorstore_pid is not None and _tensorstore_pid != os.getpid()
+
+
 SMALL = ("state", "action", "reward", "done", "truth/gripper_pose", "truth/target_pose")
 """The per-frame vectors a torch item carries, read once per shard."""
 
@@ -73,6 +101,8 @@ def pick_engine(url: str, engine: str = "auto") -> tuple[str, str]:
     if engine not in ENGINES:
         raise ConfigError(f"unknown read engine {engine!r}; known: {', '.join(ENGINES)}")
     readable = tensorstore_kvstore(url, "") is not None
+    if engine in ("auto", "tensorstore") and forked_after_tensorstore():
+        return "zarr", FORK_NOTE
     if engine == "auto":
         if readable and _has("tensorstore"):
             return "tensorstore", "tensorstore"
@@ -108,7 +138,7 @@ def _has(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
 
-def committed_rows(ds: GraspDataset, episodes: Iterable[EpisodeRecord]) -> np.ndarray:
+def committed_rows(ds: Readable, episodes: Iterable[EpisodeRecord]) -> np.ndarray:
     """Shard rows (int64) of the episodes' committed frames, in the given order."""
     s = ds.slot_frames
     parts = [ep.slot * s + np.arange(ep.length + 1, dtype=np.int64) for ep in episodes]
@@ -118,7 +148,7 @@ def committed_rows(ds: GraspDataset, episodes: Iterable[EpisodeRecord]) -> np.nd
 class SlabReader:
     """Reads row sets of one dataset's arrays; one instance per process (not picklable)."""
 
-    def __init__(self, ds: GraspDataset, engine: str = "auto", threads: int | None = None) -> None:
+    def __init__(self, ds: Readable, engine: str = "auto", threads: int | None = None) -> None:
         """``threads``: TensorStore's decode threads (its ``data_copy_concurrency``; default
         one per core). Several reader processes on one machine should split the cores."""
         self.ds = ds
@@ -138,8 +168,13 @@ class SlabReader:
     def _context(self) -> Any:
         """One TensorStore context per reader: its thread pools and cache are shared by
         every array it opens."""
+        import os
+
         import tensorstore as ts
 
+        global _tensorstore_pid
+        if _tensorstore_pid is None:
+            _tensorstore_pid = os.getpid()
         if self._ctx is None:
             spec = (
                 {} if self.threads is None else {"data_copy_concurrency": {"limit": self.threads}}
@@ -155,7 +190,12 @@ class SlabReader:
             if self.engine == "tensorstore":
                 import tensorstore as ts
 
-                spec = {"driver": "zarr3", "kvstore": tensorstore_kvstore(self.ds.url, path)}
+                spec: dict[str, Any] = {
+                    "driver": "zarr3",
+                    "kvstore": tensorstore_kvstore(self.ds.url, path),
+                }
+                if path in getattr(self.ds.root.store, "checksummed", ()):
+                    spec["fill_missing_data_reads"] = False  # 1.5: a missing chunk is damage
                 return ts.open(spec, read=True, open=True, context=self._context()).result()
             if self.engine == "zarrs":
                 import zarr

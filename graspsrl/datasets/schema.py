@@ -1,4 +1,4 @@
-"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.3``.
+"""The on-disk layout of a graspsrl dataset (Zarr v3), format ``graspsrl.dataset/1.5``.
 
 ```
 DATA/                                   root group; attrs["graspsrl"] = DatasetMeta (JSON)
@@ -14,6 +14,7 @@ DATA/                                   root group; attrs["graspsrl"] = DatasetM
         ├── action     (N,6)  float32   (x, y, z, yaw, gripper, terminate) in [-1, 1]
         ├── reward     (N,)   float32   r_t of the step taken from frame t
         ├── done       (N,)   bool      the step taken from frame t ended the episode
+        ├── terminated (N,)   bool      ... and ended it in a terminal state      since 1.4
         ├── target     (N,)   int32     target body id
         ├── truth/gripper_pose (N,4) float32  (x, y, z [m], yaw [rad])   evaluation only
         ├── truth/target_pose  (N,7) float32  (x, y, z, qx, qy, qz, qw)   evaluation only
@@ -57,16 +58,27 @@ only and are format 1.0.
   as robomimic ships proficient and multi-operator tiers), and the root's ``world_version``
   (the named world the episodes were played in, also in ``config.world``). An older dataset's
   episodes read as its collection policy (``scripted``) and its world as ``v1``.
+- 1.4: ``terminated``, so that terminations and truncations are told apart (Gymnasium's
+  ``terminated`` / ``truncated``, Minari's ``terminations`` / ``truncations``): the step
+  ended the episode by the policy's stop (``e > 0.5``), a success, or a collision; a
+  ``done`` step that is not ``terminated`` ran out of time (step ``max_steps``). The
+  terminal frame ``x_T`` (``done`` True) repeats the last step's value. Older datasets
+  derive it where their data allow (:func:`derive_terminated`).
+- 1.5: every array (frames, episode table, levels) ends its codec chain with zarr v3's
+  ``crc32c``, so each stored chunk carries a checksum and a flipped or torn chunk is an
+  error, never other numbers; every chunk of a written slot is stored, empty ones too
+  (``write_empty_chunks``), so a missing chunk object is damage. Older datasets are read
+  as before; ``validate`` says what it cannot check in them (:data:`CHUNK_CHECKSUMS`).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 SCHEMA_VERSION = 1
 """The format's major version (the root attrs' ``schema_version``, kept for 1.0 readers)."""
 FORMAT_NAME = "graspsrl.dataset"
-FORMAT_VERSION = (1, 3)
+FORMAT_VERSION = (1, 5)
 FORMAT = f"{FORMAT_NAME}/{FORMAT_VERSION[0]}.{FORMAT_VERSION[1]}"
 META_KEY = "graspsrl"
 SHARD_KEY = "graspsrl_shard"
@@ -78,11 +90,16 @@ CARD = "README.md"
 SHEET = "sheet.png"
 
 # Frame arrays: name -> (dtype, trailing shape builder, dimension names)
-FRAME_ARRAYS = ("rgb", "mask", "state", "action", "reward", "done", "target")
+FRAME_ARRAYS = ("rgb", "mask", "state", "action", "reward", "done", "terminated", "target")
 TRUTH_ARRAYS = ("truth/gripper_pose", "truth/target_pose", "truth/grasped", "truth/held_id")
 EPISODE_FIELDS = ("length", "success", "target", "seed", "checksum")
 ALL_FRAME_ARRAYS = FRAME_ARRAYS + TRUTH_ARRAYS
-ADDED_IN: dict[str, tuple[int, int]] = {"truth/held_id": (1, 1)}
+HELD_ID_SINCE = (1, 1)
+TERMINATED_SINCE = (1, 4)
+ADDED_IN: dict[str, tuple[int, int]] = {
+    "truth/held_id": HELD_ID_SINCE,
+    "terminated": TERMINATED_SINCE,
+}
 """Frame arrays that a minor version added, with that version (absent from older ones)."""
 EPISODE_ADDED_IN: dict[str, tuple[int, int]] = {"policy": (1, 3)}
 """Episode-table columns that a minor version added (``episodes/<name>``)."""
@@ -90,6 +107,25 @@ POLICIES_KEY = "policies"
 """Root-meta key of the list of policies (``{"name", "noise"}``) episodes index, since 1.3."""
 DEFAULT_POLICIES = [{"name": "scripted", "noise": 0.05}]
 """What an older dataset's episodes were played by (collection was scripted only)."""
+
+
+class EpisodeRecord(NamedTuple):
+    """One committed episode: a row of a shard's episode table, as a reader lists it.
+    ``start`` is the global index of its first frame."""
+
+    index: int  # type: ignore[assignment]  # a field named like tuple.index, as in the schema
+    shard: str
+    start: int
+    length: int
+    success: bool
+    target: int
+    objects: tuple[int, ...]
+    seed: int
+    slot: int  # episode index within its shard (its frames live in slot·S ..)
+    checksum: int
+    policy: str = "scripted"  # the policy that played it (meta["policies"]; format 1.3)
+CHUNK_CHECKSUMS = (1, 5)
+"""The format version since which every chunk carries a crc32c and every chunk is stored."""
 
 
 def parse_format(meta: dict[str, Any], url: str) -> tuple[int, int]:
@@ -137,12 +173,31 @@ def frame_layout(
         "action": ("float32", (6,), ("frame", "action")),
         "reward": ("float32", (), ("frame",)),
         "done": ("bool", (), ("frame",)),
+        "terminated": ("bool", (), ("frame",)),
         "target": ("int32", (), ("frame",)),
         "truth/gripper_pose": ("float32", (4,), ("frame", "pose")),
         "truth/target_pose": ("float32", (7,), ("frame", "pose")),
         "truth/grasped": ("bool", (), ("frame",)),
         "truth/held_id": ("int32", (), ("frame",)),
     }
+
+
+def derive_terminated(action: Any, success: bool, length: int, max_steps: int) -> tuple[bool, bool]:
+    """``(terminated, known)`` of an episode stored before 1.4, from what it recorded.
+
+    ``action`` (L, 6) are its actions, ``length`` = L. The last step terminated when the
+    policy stopped (``action[L-1, 5] > 0.5``), when it succeeded, or when it ended before
+    ``max_steps`` (only a termination ends an episode early: a collision). An episode of
+    ``max_steps`` steps that neither stopped nor succeeded ran out of time *or* collided on
+    its last step, which no stored array tells apart: ``(False, False)``, read as a
+    truncation and reported as unknown.
+    """
+    if length < 1:
+        return True, True
+    stop = float(action[length - 1][5]) > 0.5
+    if stop or success or length < max_steps:
+        return True, True
+    return False, False
 
 
 def shard_name(worker: int) -> str:

@@ -37,8 +37,9 @@ from typing import Any
 
 import numpy as np
 import zarr
-from zarr.codecs import BloscCodec
+from zarr.codecs import BloscCodec, Crc32cCodec
 
+from graspsrl.core.lock import check_fence
 from graspsrl.datasets import schema, store
 from graspsrl.errors import DatasetError
 
@@ -67,10 +68,28 @@ class EpisodeData:
     seed: int
     held_id: np.ndarray | None = None  # (L+1,) int32 body the pads hold, -1 none (None: all -1)
     policy: int = 0  # index into the dataset's meta["policies"]: who played it (format 1.3)
+    terminated: np.ndarray | None = None
+    """(L,) bool: the step ended the episode in a terminal state (stop, success, collision);
+    None: derived from the actions and the success (:func:`schema.derive_terminated`)."""
 
     @property
     def length(self) -> int:
         return int(self.action.shape[0])
+
+    def terminated_steps(self, max_steps: int) -> np.ndarray:
+        """(L,) bool: ``terminated`` as given, or (None) True on the last step exactly when
+        :func:`schema.derive_terminated` finds a terminal end in an episode of a world of
+        ``max_steps`` steps."""
+        if self.terminated is not None:
+            term = np.asarray(self.terminated, bool).reshape(-1)
+            if term.shape != (self.length,) or bool(np.any(term & ~np.asarray(self.done))):
+                raise DatasetError("terminated must be (L,) bool and True only where done is")
+            return term
+        term = np.zeros(self.length, bool)
+        if self.length and bool(self.done[-1]):
+            end, _ = schema.derive_terminated(self.action, self.success, self.length, max_steps)
+            term[-1] = end
+        return term
 
     def frames(self, slot_frames: int) -> dict[str, np.ndarray]:
         """Per-array buffers of exactly ``slot_frames`` rows (zero padded past frame L)."""
@@ -78,6 +97,7 @@ class EpisodeData:
         if n > slot_frames:
             raise DatasetError(f"episode of {self.length} steps exceeds the slot of {slot_frames}")
         step_pad = np.zeros((1, 6), np.float32)
+        term = self.terminated_steps(slot_frames - 1)  # a slot holds max_steps + 1 frames
         rows = {
             "rgb": self.rgb,
             "mask": self.mask,
@@ -85,6 +105,7 @@ class EpisodeData:
             "action": np.concatenate([self.action, step_pad]),
             "reward": np.concatenate([self.reward, np.zeros(1, np.float32)]),
             "done": np.concatenate([self.done, np.ones(1, bool)]),
+            "terminated": np.concatenate([term, term[-1:] if self.length else np.ones(1, bool)]),
             "target": np.full(n, self.target, np.int32),
             "truth/gripper_pose": self.gripper_pose,
             "truth/target_pose": self.target_pose,
@@ -109,6 +130,17 @@ def episode_checksum(frames: dict[str, np.ndarray], n: int) -> int:
     for name in ("rgb", "mask", "action", "reward"):
         crc = zlib.crc32(np.ascontiguousarray(frames[name][:n]).tobytes(), crc)
     return crc
+
+
+ALL_CHUNKS: dict[str, Any] = {"write_empty_chunks": True}
+"""Runtime array config (``Array.with_config``, not stored) of every writer since format
+1.5: every chunk of a written slot is stored, empty ones too, so a missing chunk object is
+damage, never "all fill value" (see :mod:`~graspsrl.datasets.safety`)."""
+
+
+def checked(codec: Any) -> tuple[Any, Any]:
+    """``codec`` then zarr v3's ``crc32c``: each stored chunk carries its checksum (1.5)."""
+    return (codec, Crc32cCodec())
 
 
 def compressor(name: str, clevel: int) -> BloscCodec:
@@ -208,6 +240,7 @@ class ShardWriter:
 
     ``ShardWriter(path, worker=k, ...)`` creates the group (first use) or reopens it and
     continues after its last committed episode; rows past it (a killed run) are overwritten.
+    ``fence`` (:attr:`graspsrl.core.lock.Lock.fence`) is checked before each commit write.
     """
 
     def __init__(
@@ -221,8 +254,10 @@ class ShardWriter:
         max_objects: int,
         clevel: int = 5,
         seed: int = 0,
+        fence: dict[str, Any] | None = None,
     ) -> None:
         self.slot_frames = slot_frames
+        self.fence = fence  # the writer lock's token, checked before each commit
         self.max_objects = max_objects
         self.path = str(path)
         root = zarr.open_group(store.open_store(path), mode="r+")
@@ -258,10 +293,14 @@ class ShardWriter:
                 f"shard {name} predates format {schema.FORMAT} (no {', '.join(missing)}); "
                 "collect into a new dataset to add episodes"
             )
-        self._arrays = {k: schema.array(self.group, k) for k in schema.ALL_FRAME_ARRAYS}
+        self._arrays = {
+            k: schema.array(self.group, k).with_config(ALL_CHUNKS) for k in schema.ALL_FRAME_ARRAYS
+        }
         columns = [*schema.EPISODE_FIELDS, "objects"]
         columns += [k for k in schema.EPISODE_ADDED_IN if f"episodes/{k}" in self.group]
-        self._table = {k: schema.array(self.group, f"episodes/{k}") for k in columns}
+        self._table = {
+            k: schema.array(self.group, f"episodes/{k}").with_config(ALL_CHUNKS) for k in columns
+        }
         info = schema.attrs(self.group, schema.SHARD_KEY)
         self._bytes = info.get("bytes") or self._slot_bytes(range(self.committed))
         # The episode table, held here and written as whole chunks: never read back.
@@ -285,7 +324,9 @@ class ShardWriter:
                 dtype=dtype,
                 chunks=(1, *shape) if big else (s, *shape),
                 shards=(s, *shape) if big else None,
-                compressors=compressor(name, clevel) if big else BloscCodec(cname="zstd", clevel=3),
+                compressors=checked(
+                    compressor(name, clevel) if big else BloscCodec(cname="zstd", clevel=3)
+                ),
                 fill_value=0,
                 dimension_names=dims,
             )
@@ -303,6 +344,7 @@ class ShardWriter:
                 shape=(cap,),
                 dtype=dtype,
                 chunks=(256,),
+                compressors=checked(BloscCodec(cname="zstd", clevel=3)),
                 fill_value=0,
                 dimension_names=("episode",),
             )
@@ -311,6 +353,7 @@ class ShardWriter:
             shape=(cap, self.max_objects),
             dtype="int16",
             chunks=(256, self.max_objects),
+            compressors=checked(BloscCodec(cname="zstd", clevel=3)),
             fill_value=-1,
             dimension_names=("episode", "object"),
         )
@@ -369,5 +412,6 @@ class ShardWriter:
         info = schema.attrs(self.group, schema.SHARD_KEY)
         info["committed"] = self.committed
         info["bytes"] = self._bytes
+        check_fence(self.fence)  # a writer that lost its lock commits nothing
         self.group.attrs[schema.SHARD_KEY] = info  # the commit record: one atomic file write
         return e

@@ -17,6 +17,7 @@ from typing import Any
 
 from graspsrl.config import to_dict
 from graspsrl.core.files import write_json_atomic
+from graspsrl.core.lock import writer_locked
 from graspsrl.errors import ConfigError
 from graspsrl.experiment.plan import Plan, done_marker, load_experiment, mark_done
 from graspsrl.experiment.spec import BASELINE_MODELS, BASELINES, Cell
@@ -174,6 +175,7 @@ def run_baselines(
     return out
 
 
+@writer_locked("root")
 def run_experiment(
     name: str | Path,
     *,

@@ -9,9 +9,9 @@ The directory's files are listed in :mod:`graspsrl.rl.run` (``config.json`` is t
                               "latest_eval": [per robot], "elapsed_s", "learner_threads",
                               "prefill"}
 
-A checkpoint is written into ``checkpoint.tmp/`` and swapped in whole
-(:func:`graspsrl.core.files.swap_dir`). Resuming keeps the saved run (a larger ``steps``
-extends it; ``device`` and the backend are the caller's).
+A checkpoint is written into ``checkpoint.tmp/``, flushed and swapped in whole
+(:func:`graspsrl.core.checkpoint.commit_dir`). Resuming keeps the saved run (a larger
+``steps`` extends it; ``device`` and the backend are the caller's).
 """
 
 from __future__ import annotations
@@ -23,8 +23,9 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from graspsrl.config import to_dict
+from graspsrl.core.checkpoint import commit_dir
 from graspsrl.core.device import resolve_device
-from graspsrl.core.files import recover_swap, swap_dir, trim_jsonl, write_json_atomic
+from graspsrl.core.files import recover_swap, trim_jsonl, write_json_atomic
 from graspsrl.datasets import open_dataset
 from graspsrl.errors import ArtifactError
 from graspsrl.rl.agent.encoders import save_random_encoder
@@ -121,4 +122,4 @@ def write_checkpoint(
     learner.save(tmp)
     replay.save_segments(tmp / REPLAY_DIR, previous=final / REPLAY_DIR)
     write_json_atomic(tmp / STATE_FILE, state)
-    swap_dir(tmp, final)
+    commit_dir(tmp, final)  # flushed, then swapped in whole

@@ -32,7 +32,6 @@ which the bins' interval leaves out (two training seeds of one configuration can
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -107,13 +106,9 @@ def by_run(
     """The two-level bootstrap and Welch's test over runs; ``ma``/``mb``: (runs, bins)."""
     from scipy import stats
 
-    n = ma.shape[1]
-    diffs = np.empty(resamples)
-    for r in range(resamples):
-        ra = rng.integers(0, len(ma), len(ma))
-        rb = rng.integers(0, len(mb), len(mb))
-        bins = rng.integers(0, n, n)
-        diffs[r] = ma[ra][:, bins].mean() - mb[rb][:, bins].mean()
+    from graspsrl.core.stats import two_level_bootstrap
+
+    diffs = two_level_bootstrap(ma, mb, resamples=resamples, rng=rng)
     lo, hi = np.quantile(diffs, [0.025, 0.975])
     out: dict[str, object] = {
         "run_rates": {"a": ma.mean(1).round(4).tolist(), "b": mb.mean(1).round(4).tolist()},
@@ -133,13 +128,10 @@ def by_run(
 
 
 def mcnemar_p(b: int, c: int) -> float:
-    """Exact two-sided McNemar p-value for ``b`` and ``c`` discordant pairs."""
-    n = b + c
-    if n == 0:
-        return 1.0
-    k = min(b, c)
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n
-    return min(1.0, 2.0 * tail)
+    """Exact two-sided McNemar p-value for ``b`` and ``c`` discordant pairs (statsmodels)."""
+    from graspsrl.core.stats import mcnemar_exact
+
+    return mcnemar_exact(b, c)
 
 
 def compare(
@@ -165,10 +157,10 @@ def compare(
     wa = np.array([side_a[k] for k in common])
     wb = np.array([side_b[k] for k in common])
     n = len(common)
+    from graspsrl.core.stats import paired_difference_ci
+
     rng = np.random.default_rng(seed)
-    idx = rng.integers(0, n, size=(resamples, n))
-    diffs = wa[idx].mean(axis=1) - wb[idx].mean(axis=1)
-    lo, hi = np.quantile(diffs, [0.025, 0.975])
+    lo, hi, diffs = paired_difference_ci(wa, wb, resamples=resamples, seed=seed)
     out: dict[str, Any] = {
         "bins": int(n),
         "a": list(a),
