@@ -67,6 +67,7 @@ def ensure_srl(plan: Plan, cell: Cell, say: Callable[[str], None]) -> Path | Non
         return None
     if not done_marker(c.srl_dir):
         say(f"{cell.id}: srl train {c.srl.model} on {cell.level}")
+        c.srl_dir.parent.mkdir(parents=True, exist_ok=True)  # its lock sits beside it
         resume = (c.srl_dir / "config.json").is_file()
         srl_train(c.srl, c.data_dir, c.srl_dir, resume=resume)
         mark_done(c.srl_dir, to_dict(c.srl), c.srl.seed)
@@ -104,6 +105,7 @@ def _train_rl(plan: Plan, cell: Cell, rl: Any, out: Path, backend: str) -> None:
         coord_conv=c.coord_conv,
         backend=Backend(plan.exp.rl_backend if backend == "process" else "inline"),
     )
+    out.parent.mkdir(parents=True, exist_ok=True)  # its lock sits beside it
     rl_train(run, out, resume=(out / "config.json").is_file())
     mark_done(out, to_dict(rl), rl.seed, cell=cell.id)
 
