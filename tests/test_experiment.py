@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from graspsrl.errors import ConfigError
-from graspsrl.experiment import Plan, cell_states, load_experiment, plan_table
+from graspsrl.experiment import Plan, cell_states, load_experiment, plan_table, read_costs
+from graspsrl.experiment.run import ensure_data
 
 PANELS = ("fig_a", "fig_b", "fig_c", "fig_d", "fig_e", "fig_f", "baselines")
 
@@ -27,7 +28,7 @@ def tiny_panel_data(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("panel-data")
     plan = Plan(load_experiment("fig_c"), "tiny", root)
     assert plan.data_dir() == Plan(load_experiment("fig_f"), "tiny", root).data_dir()
-    plan.ensure_data(["L0", "L1", "L2", "L3"], 2, "process", lambda line: None)
+    ensure_data(plan, ["L0", "L1", "L2", "L3"], 2, "process", lambda line: None)
     return root / "data"
 
 
@@ -86,7 +87,7 @@ def test_dry_run_plans_every_panel_at_paper_scale(tmp_path):
     for name in PANELS:
         plan = plan_table(name, scale="paper", root=tmp_path)
         assert all(r["state"] == "pending" and r["cpu_h"] > 0 for r in plan["cells"])
-        assert plan["total_cpu_h"] > 0 and plan["total_gpu_h_assumed"] >= 0
+        assert plan["total_cpu_h"] > 0
     c = plan_table("fig_c", scale="paper", root=tmp_path)
     row = c["cells"][0]
     # 300k updates at 0.25 per transition = 1.2M robot steps at 0.12 s plus the eval share
@@ -94,22 +95,73 @@ def test_dry_run_plans_every_panel_at_paper_scale(tmp_path):
     assert "assumed" in json.dumps(c["assumptions"]).lower()
 
 
-def test_dry_run_prices_conv_training_variants_by_their_measured_update_cost(tmp_path):
-    """interleaved and pure train the conv every update: their learner hours come from
-    PIXEL_UPDATE_S (seconds per update at the cell's batch), not the latent learner's rate."""
-    from graspsrl.experiment import PIXEL_UPDATE_S, pixel_update_s
+def test_dry_run_reads_the_costs_file_and_names_each_unknown_cost_with_its_command(tmp_path):
+    """The costs are data (experiments/costs.json): at cpu scale every fig_c cost is measured;
+    at paper scale the SRL and learner rates of the paper networks are not, and the plan
+    leaves those hours out and says which command measures each. A costs file without the
+    env step leaves the robots' hours unknown as well."""
+    cpu = plan_table("fig_c", scale="cpu", root=tmp_path)
+    assert cpu["complete"] and cpu["unknown"] == [] and cpu["total_gpu_h_assumed"] > 0
+    paper = plan_table("fig_c", scale="paper", root=tmp_path)
+    assert not paper["complete"]
+    unknown = {u["cost"]: u["measure"] for u in paper["unknown"]}
+    assert set(unknown) == {"srl_samples_per_s[paper]", "rl_updates_per_s[paper]"}
+    assert unknown["rl_updates_per_s[paper]"].startswith("python bench/rl.py --preset paper")
+    row = paper["cells"][0]
+    assert row["srl_cpu_h"] is None and row["learner_cpu_h"] is None and not row["complete"]
+    assert row["cpu_h"] == pytest.approx(row["robots_cpu_h"] + row["eval_cpu_h"], abs=0.02)
 
+    table = read_costs()
+    del table["env_step_s"]
+    bare = tmp_path / "costs.json"
+    bare.write_text(json.dumps({"format": "graspsrl.experiment.costs/1", "costs": table}))
+    got = plan_table("fig_c", scale="cpu", root=tmp_path, costs_file=bare)
+    assert [u["cost"] for u in got["unknown"]] == ["env_step_s[cpu]"]
+    assert got["cells"][0]["robots_cpu_h"] is None and got["dataset"]["collect_cpu_h"] is None
+    r = subprocess.run([sys.executable, "-m", "graspsrl", "experiment", "run", "fig_c",
+                        "--scale", "paper", "--dry-run", "--root", str(tmp_path)],
+                       capture_output=True, text=True,
+                       env={**os.environ, "COLUMNS": "200"})  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    said = r.stdout + r.stderr
+    assert "unknown cost rl_updates_per_s[paper]: measure it with `python bench/rl.py" in said
+
+
+def test_a_bench_writes_its_figure_into_the_costs_file(tmp_path):
+    """``record_cost`` (each bench's ``--write-costs``) adds a dated entry the plan reads."""
+    from graspsrl.experiment import record_cost
+
+    path = tmp_path / "costs.json"
+    path.write_text(json.dumps({"format": "graspsrl.experiment.costs/1", "costs": read_costs()}))
+    entry = record_cost("rl_updates_per_s", "paper", 12.5, unit="updates/s",
+                        command="python bench/rl.py --preset paper", path=path)  # fmt: skip
+    assert entry["value"] == 12.5 and entry["measured"] and "cores" in entry["machine"]
+    plan = plan_table("fig_c", scale="paper", root=tmp_path, costs_file=path)
+    assert [u["cost"] for u in plan["unknown"]] == ["srl_samples_per_s[paper]"]
+    assert plan["cells"][0]["learner_cpu_h"] == pytest.approx(300_000 / 12.5 / 3600, abs=0.01)
+
+
+def test_dry_run_prices_conv_training_variants_by_their_measured_update_cost(tmp_path):
+    """interleaved and pure train the conv every update: their learner hours come from the
+    measured seconds per update at the cell's batch (pixel_update_s), not the latent
+    learner's rate; a batch not measured scales linearly from the nearest one."""
+    from graspsrl.experiment.costs import Costs
+
+    pixel = read_costs()["pixel_update_s"]
     plan = plan_table("fig_f", scale="cpu", root=tmp_path)
     rows = {r["cell"]: r for r in plan["cells"]}
     frozen, pure = rows["fm_ae/L3/d4pg/frozen/s0"], rows["fm_ae/L3/d4pg/pure/s0"]
     inter = rows["fm_ae/L3/d4pg/interleaved/s0"]
     steps = 16000  # fig_f's cpu scale, batch 256 (the cpu RL preset)
     assert pure["learner_cpu_h"] == pytest.approx(
-        steps * PIXEL_UPDATE_S[("pure", "tiny")][256] / 3600, rel=0.01
+        steps * pixel["pure/tiny/256"]["value"] / 3600, rel=0.01
     )
     assert inter["learner_cpu_h"] > pure["learner_cpu_h"] > 100 * frozen["learner_cpu_h"]
-    assert pixel_update_s("pure", "tiny", 128)[0] == pytest.approx(0.404 * 4, rel=1e-6)
-    assert pixel_update_s("pure", "cpu", 32)[0] == pytest.approx(0.404 * 4, rel=1e-6)
+    costs = Costs(read_costs())
+    at32 = pixel["pure/tiny/32"]["value"]
+    assert costs.pixel_update_s("pure", "tiny", 128)[0] == pytest.approx(at32 * 4, rel=1e-6)
+    assert costs.pixel_update_s("pure", "cpu", 32)[0] is None
+    assert [u["cost"] for u in costs.unknown] == ["pixel_update_s[pure/cpu/32]"]
 
 
 def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path, tiny_panel_data):
@@ -180,3 +232,116 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parall
         assert (c.rl_dir / "config.json").stat().st_mtime_ns > srl_done  # RL after the SRL
     states = dict(cell_states("fig_f", scale="tiny", root=root, cells=cells.split(",")))
     assert set(states.values()) == {"done"}
+
+
+ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
+          "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
+          "round12", "round13", "round14", "round15", "round16")  # fmt: skip
+
+
+def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
+    """The rounds that scripts/learning_round* ran are experiment configs: each loads (every
+    cell resolves at every scale), and rounds that reuse another's runs share its artifacts
+    by key: round 15's L3 s0 is round 14's run, round 16 evaluates round 15's runs ten trials
+    a bin, and round 13 trains round 12's runs on from a copy at 16k updates."""
+    from graspsrl.experiment.spec import experiments_dir
+
+    assert {p.stem for p in experiments_dir().glob("round*.yaml")} == set(ROUNDS)
+    for name in ROUNDS:
+        exp = load_experiment(name)
+        assert exp.cells(scale="cpu") and exp.cells(scale="tiny")
+        assert plan_table(name, scale="cpu", root=tmp_path)["complete"]
+
+    def configs(name, cell):
+        exp = load_experiment(name)
+        return Plan(exp, "cpu", tmp_path).configs(exp.cells([cell], "cpu")[0])
+
+    r14, r15, r16 = (configs(n, "fm_aecpu/L3/d4pg/frozen/s0")
+                     for n in ("round14", "round15", "round16"))  # fmt: skip
+    assert r14.rl_dir == r15.rl_dir == r16.rl_dir and r15.eval_file != r16.eval_file
+    assert r16.protocol.bin_trials == 10 and r16.protocol.episodes == 600
+    assert r15.collect.world.world_version == "v1" and r15.rl.bc_weight == 10.0
+    assert r15.rl.robots == 1 and not r15.rl.batch_norm and r15.srl.network == "cpu"
+    r12 = configs("round12", "fm_aecpu/L3/d4pg/frozen/s0")
+    r12.rl_dir.mkdir(parents=True)  # round 12's run, done under its own label
+    r13 = configs("round13", "fm_aecpu_24k/L3/d4pg/frozen/s0")
+    assert r13.base_rl_dir == r12.rl_dir and r13.base_rl.steps == 16000 and r13.rl.steps == 24000
+    r5 = configs("round05", "fm_ae/L0/d4pg/frozen/s0")
+    assert r5.collect.world.gripper_force == 12.0 and r5.protocol.episodes == 100
+    assert configs("round05", "truth/L3/d4pg/frozen/s0").protocol.episodes == 300
+    assert configs("round01", "fm_ae/L3/d4pg/frozen/s0").collect.world.world_version == "legacy"
+
+
+def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("models:\n  - {model: fm_ae, rl_steps: 3}\n")
+    with pytest.raises(ConfigError, match="unknown key 'rl_steps'"):
+        load_experiment(bad)
+    bad.write_text("models: [truth]\nscales: {tiny: {rl: {steps: 20}, extends: 30}}\n")
+    with pytest.raises(ConfigError, match="extends .30. must be below steps"):
+        load_experiment(bad)
+
+
+ARMS = """\
+name: arms
+title: arms of a round
+levels: [L3]
+rl_backend: inline
+probe: {episodes: 3, seed: 1, fit: [own, train]}
+eval_bin_trials: 2
+models:
+  - {label: fm_ae, model: fm_ae, train: srl}
+  - {label: rand_cc, model: random, srl: {network: tiny, coord_conv: true}, rl: {n_step: 2}}
+  - {label: rand_long, model: random, srl: {network: tiny},
+     scales: {tiny: {rl: {steps: 30}, extends: 20}}}
+scales:
+  tiny:
+    seeds: [0]
+    dataset: {episodes: 8, workers: 2}
+    srl: {steps: 30}
+    rl: {steps: 20, warmup: 64}
+    eval_episodes: 4
+"""
+
+
+def test_a_rounds_capabilities_run_at_tiny_scale(tmp_path, tiny_panel_data):
+    """Arms with their own settings, an SRL-only arm probed on a held-out dataset (the probes
+    fit on its own split and on the train set), a random coord_conv encoder, a run trained on
+    from a copy of a shorter one (extends), inline robots and two trials per bin."""
+    root = _with_data(tmp_path / "exp", tiny_panel_data)
+    spec = tmp_path / "arms.yaml"
+    spec.write_text(ARMS)
+    r = subprocess.run([sys.executable, "-m", "graspsrl", "experiment", "run", str(spec),
+                        "--scale", "tiny", "--root", str(root)],
+                       capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    exp = load_experiment(spec)
+    plan = Plan(exp, "tiny", root)
+    srl_only, cc, long = (plan.configs(c) for c in exp.cells(scale="tiny"))
+    assert [json.loads(f.read_text())["fit"] for f in srl_only.probe_files] == ["own", "train"]
+    assert all("probe_r2_target" in json.loads(f.read_text()) for f in srl_only.probe_files)
+    assert not srl_only.rl_dir.exists()
+    run = json.loads((cc.rl_dir / "config.json").read_text())
+    assert run["encoder"]["coord_conv"] and run["rl"]["n_step"] == 2
+    assert run["backend"]["name"] == "inline"
+    base = json.loads((long.base_rl_dir / "config.json").read_text())
+    longer = json.loads((long.rl_dir / "config.json").read_text())
+    assert base["rl"]["steps"] == 20 and longer["rl"]["steps"] == 30
+    state = json.loads((long.rl_dir / "checkpoint" / "state.json").read_text())
+    assert state["step"] == 30 and state["generation"] == 1  # resumed from the copy
+    base_state = json.loads((long.base_rl_dir / "checkpoint" / "state.json").read_text())
+    assert base_state["step"] == 20  # the shorter run stays as it was
+    for c in (cc, long):
+        got = json.loads(c.eval_file.read_text())
+        assert got["bin_trials"] == 2 and got["episodes"] == 4
+    assert json.loads(plan.baseline_file("expert").read_text())["bin_trials"] == 2
+    states = dict(cell_states(spec, scale="tiny", root=root))
+    assert set(states.values()) == {"done"}
+
+    png = tmp_path / "arms.png"
+    from graspsrl.experiment import report
+
+    res = report(spec, png, scale="tiny", root=root)
+    md = Path(res["markdown"]).read_text()
+    assert "SRL probes on held-out test-object episodes" in md
+    assert "| fm_ae/L3/d4pg/frozen/s0 | train |" in md
