@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import contextlib
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -33,6 +34,30 @@ def _subset(src: str, episodes: str | None, success_only: bool) -> Iterator[str]
         out = Path(tmp) / "subset"
         merge([url], out, episodes=rng, success_only=success_only)
         yield str(out)
+
+
+def _export(
+    label: str,
+    info: str,
+    src: str,
+    episodes: str | None,
+    success_only: bool,
+    run: Callable[[str, Callable[[int, int], None]], Any],
+) -> Any:
+    """``run(chosen_source, on_episode)`` under a progress bar, on the subset asked for."""
+    with counting(label, info) as on_episode, _subset(src, episodes, success_only) as chosen:
+        return run(chosen, on_episode)
+
+
+def _rate(n: int, seconds: float) -> float:
+    return n / seconds if seconds > 0 else 0.0
+
+
+def _done(summary: str, *notes: str) -> None:
+    """``exported SUMMARY`` in green, then each note on its own line."""
+    console.print(f"[green]exported[/] {summary}")
+    for note in notes:
+        console.print(note)
 
 
 _EPISODES_HELP = "LO:HI: export only these episodes (e.g. 0:100)."
@@ -74,17 +99,15 @@ def lerobot_cmd(
         vcodec=vcodec,
         terminal_frame=terminal_frame,
     )
-    with (
-        counting("export lerobot", "images" if not video else "video") as on_episode,
-        _subset(src, episodes, success_only) as chosen,
-    ):
-        r = export_lerobot(cfg, chosen, out, on_episode=on_episode)
-    rate = r.frames / r.seconds if r.seconds > 0 else 0.0
-    console.print(
-        f"[green]exported[/] {r.episodes} episodes, {r.frames} frames ({rate:.1f} frames/s) "
-        f"→ {r.out}  repo id {r.repo_id}, {r.fps} fps"
+    r = _export(
+        "export lerobot", "images" if not video else "video", src, episodes, success_only,
+        lambda chosen, tick: export_lerobot(cfg, chosen, out, on_episode=tick),
+    )  # fmt: skip
+    _done(
+        f"{r.episodes} episodes, {r.frames} frames ({_rate(r.frames, r.seconds):.1f} frames/s) "
+        f"→ {r.out}  repo id {r.repo_id}, {r.fps} fps",
+        f"open: LeRobotDataset({r.repo_id!r}, root={str(r.out)!r})",
     )
-    console.print(f"open: LeRobotDataset({r.repo_id!r}, root={str(r.out)!r})")
 
 
 @export_app.command("hdf5")
@@ -105,17 +128,15 @@ def hdf5_cmd(
         compression=compression,
         valid_fraction=valid_fraction,
     )
-    with (
-        counting("export hdf5", cfg.compression) as on_episode,
-        _subset(data, episodes, success_only) as chosen,
-    ):
-        r = export_hdf5(cfg, chosen, out, on_episode=on_episode)
-    rate = r.samples / r.seconds if r.seconds > 0 else 0.0
-    console.print(
-        f"[green]exported[/] {r.demos} demos, {r.samples} samples ({rate:.1f} samples/s), "
-        f"{r.bytes / 2**20:.1f} MiB → {r.out}"
+    r = _export(
+        "export hdf5", cfg.compression, data, episodes, success_only,
+        lambda chosen, tick: export_hdf5(cfg, chosen, out, on_episode=tick),
+    )  # fmt: skip
+    _done(
+        f"{r.demos} demos, {r.samples} samples ({_rate(r.samples, r.seconds):.1f} samples/s), "
+        f"{r.bytes / 2**20:.1f} MiB → {r.out}",
+        f"obs keys: {', '.join(r.keys)}; train {len(r.train)}, valid {len(r.valid)}",
     )
-    console.print(f"obs keys: {', '.join(r.keys)}; train {len(r.train)}, valid {len(r.valid)}")
 
 
 @export_app.command("minari")
@@ -145,11 +166,10 @@ def minari_cmd(
         author_email=author_email,
         code_permalink=code_permalink,
     )
-    with (
-        counting("export minari", cfg.data_format) as on_episode,
-        _subset(data, episodes, success_only) as chosen,
-    ):
-        r = export_minari(cfg, chosen, on_episode=on_episode)
+    r = _export(
+        "export minari", cfg.data_format, data, episodes, success_only,
+        lambda chosen, tick: export_minari(cfg, chosen, on_episode=tick),
+    )  # fmt: skip
     console.print(
         f"[green]exported[/] {r.episodes} episodes, {r.steps} steps in {r.seconds:.1f} s "
         f"→ {r.path}",

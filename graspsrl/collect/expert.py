@@ -185,8 +185,9 @@ def plan_grasp(gt: dict[str, Any]) -> GraspPlan:
     levels = grasp_levels(tpoints, table_z)
     others = [_world_points(client, int(b)) for b in gt["objects"] if int(b) != target]
     finger = FINGER_SIZE[2]
-    opening, thick, pad_w = robot.max_opening, FINGER_SIZE[1], robot.pad_width
+    thick = FINGER_SIZE[1]
     palm_half = np.array([max(PALM_SIZE[1], robot.stroke + 2 * thick + 0.016), PALM_SIZE[0]]) / 2
+    grip = _Gripper(robot.max_opening, thick, robot.pad_width, palm_half)
     best: tuple[tuple[float, float, float], GraspPlan] | None = None
     fallback: tuple[float, GraspPlan] | None = None
     for z_g in levels:
@@ -199,10 +200,10 @@ def plan_grasp(gt: dict[str, Any]) -> GraspPlan:
         )
         depth = min(top - z_g, 0.03)
         for yaw in np.linspace(-math.pi / 2, math.pi / 2, YAWS, endpoint=False):
-            axes, centre, clearance = _centred(t_part, float(yaw), opening)
+            axes, centre, clearance = _centred(t_part, float(yaw), grip.opening)
             position = np.array([centre[0], centre[1], z_g])
             if not _inside_workspace(centre, ws) or not _clear_of_walls(
-                centre, z_g, axes, opening, thick, pad_w, palm_half, 0.0
+                centre, z_g, axes, grip, 0.0
             ):
                 continue
             if fallback is None or clearance > fallback[0]:
@@ -212,10 +213,7 @@ def plan_grasp(gt: dict[str, Any]) -> GraspPlan:
             for margin in MARGINS:
                 if best is not None and (margin, depth, clearance) <= best[0]:
                     break
-                if _clear(
-                    centre, z_g, axes, opening, thick, pad_w, palm_half, margin,
-                    pads_parts, palm_parts,
-                ):  # fmt: skip
+                if _clear(centre, z_g, axes, grip, margin, pads_parts, palm_parts):
                     plan = GraspPlan(position, float(yaw), True, margin, clearance)
                     best = ((margin, depth, clearance), plan)
                     break
@@ -256,24 +254,33 @@ def _inside_workspace(centre: np.ndarray, ws: world.Workspace) -> bool:
     return bool(np.all(np.abs(centre - np.asarray(ws.center)) <= ws.half_extent))
 
 
+@dataclass(frozen=True)
+class _Gripper:
+    """The open gripper seen from above [m]: each pad's inner face at ``opening`` from the
+    centre line, ``thick`` deep along the closing axis and ``pad_w`` wide; the palm's half
+    sizes (2,) along (closing axis, pads)."""
+
+    opening: float
+    thick: float
+    pad_w: float
+    palm_half: np.ndarray
+
+    def pads(self, centre: np.ndarray, u: np.ndarray, margin: float) -> tuple[list, np.ndarray]:
+        """Both pads' rectangle centres (2,) and their half sizes (2,), grown by ``margin``."""
+        half = np.array([self.thick / 2 + margin, self.pad_w / 2 + margin])
+        return [centre + s * (self.opening + self.thick / 2) * u for s in (1.0, -1.0)], half
+
+
 def _clear_of_walls(
-    centre: np.ndarray,
-    z_g: float,
-    axes: np.ndarray,
-    opening: float,
-    thick: float,
-    pad_w: float,
-    palm_half: np.ndarray,
-    margin: float,
+    centre: np.ndarray, z_g: float, axes: np.ndarray, grip: _Gripper, margin: float
 ) -> bool:
     """Whether the open pads (and the palm, where it is below the walls' top) keep ``margin``
     [m], and at least :data:`WALL_MARGIN`, inside the bin's walls."""
     margin = max(margin, WALL_MARGIN)
-    u = axes[0]
-    pad_half = np.array([thick / 2 + margin, pad_w / 2 + margin])
-    rects = [(centre + s * (opening + thick / 2) * u, pad_half) for s in (1.0, -1.0)]
+    pads, pad_half = grip.pads(centre, axes[0], margin)
+    rects = [(c, pad_half) for c in pads]
     if z_g + FINGER_SIZE[2] < world.FLOOR_Z + world.BIN_WALL_HEIGHT + margin:
-        rects.append((centre, palm_half + margin))  # the palm is below the walls' top
+        rects.append((centre, grip.palm_half + margin))  # the palm is below the walls' top
     for rect_centre, half in rects:
         corners = _CORNERS * half @ axes + rect_centre
         if np.any(np.abs(corners - np.asarray(world.BIN_CENTER)) > world.BIN_INNER / 2):
@@ -285,24 +292,18 @@ def _clear(
     centre: np.ndarray,
     z_g: float,
     axes: np.ndarray,
-    opening: float,
-    thick: float,
-    pad_w: float,
-    palm_half: np.ndarray,
+    grip: _Gripper,
     margin: float,
     parts_pad: Parts,
     parts_palm: Parts,
 ) -> bool:
     """Whether both pad columns and the palm column are clear of neighbours and walls."""
-    if not _clear_of_walls(centre, z_g, axes, opening, thick, pad_w, palm_half, margin):
+    if not _clear_of_walls(centre, z_g, axes, grip, margin):
         return False
-    u = axes[0]
-    pad_half = np.array([thick / 2 + margin, pad_w / 2 + margin])
-    pads = [centre + s * (opening + thick / 2) * u for s in (1.0, -1.0)]
-    palm = palm_half + margin
+    pads, pad_half = grip.pads(centre, axes[0], margin)
     if any(parts_pad.any_overlap(c, axes, pad_half) for c in pads):
         return False
-    return not parts_palm.any_overlap(centre, axes, palm)
+    return not parts_palm.any_overlap(centre, axes, grip.palm_half + margin)
 
 
 class ExpertPolicy:
