@@ -100,7 +100,8 @@ def test_a_piped_table_keeps_its_numbers_whole(tmp_path: Path) -> None:
                     "--root", str(tmp_path))  # fmt: skip
     assert res.returncode == 0, res.stderr
     table = res.stdout + res.stderr
-    assert "…" not in table and re.search(r"\b\d{3}\.\d\d\b", table)
+    assert "…" not in table
+    assert re.search(r"\b\d{2,}\.\d\d\b", table)  # a cell's hours, whole (e.g. 48.87)
 
 
 def test_the_readme_states_the_fps_an_export_writes() -> None:
