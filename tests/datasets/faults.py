@@ -223,11 +223,7 @@ def _cases(
         code, err = run_cli(_resume(case, cfg))
         disk.disarm()
         problems = check_case(str(case), code, err, want) + resume_and_validate(str(case))
-        report["tried"] += 1
-        if problems:
-            report["failures"].append({"k": k, "problems": problems})
-        else:
-            report["survived"] += 1
+        tally(report, k, problems)
         shutil.rmtree(case.parent)
     return report
 
@@ -372,6 +368,15 @@ def faulty_s3(bucket: str, work: Path) -> Iterator[tuple[FaultyFront, Any]]:
         proc.wait(timeout=10)
 
 
+def tally(report: dict[str, Any], k: int, problems: list[str]) -> None:
+    """Count case ``k`` of a sweep: survived when it found no problem, else a failure."""
+    report["tried"] += 1
+    if problems:
+        report["failures"].append({"k": k, "problems": problems})
+    else:
+        report["survived"] += 1
+
+
 def s3_cases(work: Path, bucket: str) -> dict[str, Any]:
     """Every k over one episode's write requests on a dataset in moto (this process)."""
     import s3fs
@@ -397,11 +402,7 @@ def s3_cases(work: Path, bucket: str) -> dict[str, Any]:
             front.disarm()
             s3fs.S3FileSystem.clear_instance_cache()
             problems = check_case(url, code, err, want) + resume_and_validate(url)
-            report["tried"] += 1
-            if problems:
-                report["failures"].append({"k": k, "problems": problems})
-            else:
-                report["survived"] += 1
+            tally(report, k, problems)
     return report
 
 
@@ -463,11 +464,7 @@ def preprocess_cases(work: Path, disk: DiskFull) -> dict[str, Any]:
         checked = validate(str(case))
         if not checked["ok"] or set(made) != set(levels):
             problems.append(f"rerun: levels {made}, {checked['problems'][:3]}")
-        report["tried"] += 1
-        if problems:
-            report["failures"].append({"k": k, "problems": problems})
-        else:
-            report["survived"] += 1
+        tally(report, k, problems)
         shutil.rmtree(case.parent)
     return report
 
@@ -536,11 +533,7 @@ def checkpoint_cases(work: Path, disk: DiskFull) -> dict[str, Any]:
             got = (-1, 0.0, 0)
             failed += f" / unloadable: {exc}"
         ok = got == before if failed else got == after
-        report["tried"] += 1
-        if ok:
-            report["survived"] += 1
-        else:
-            report["failures"].append({"k": k, "problems": [failed or "no error", str(got)]})
+        tally(report, k, [] if ok else [failed or "no error", str(got)])
         shutil.rmtree(case)
     return report
 
