@@ -56,6 +56,13 @@ ROWS: dict[str, dict[str, object]] = {
     "n45-settled": {"num_objects": 45, "drop_mode": "settled"},
     "f60-mu1.2-spin0.05": {"gripper_force": 60.0, "finger_friction": 1.2,
                            "pad_spinning_friction": 0.05},
+    # second pass: a taller pile (the script closes blind at table level, under a target on
+    # top of it) and better-seen targets, on the widest gap so far
+    "stroke10-scale0.9-n55": {"stroke": 0.10, "object_scale": 0.9, "num_objects": 55},
+    "stroke10-scale0.9-n45-vis30": {"stroke": 0.10, "object_scale": 0.9, "num_objects": 45,
+                                    "target_min_pixels": 30},
+    "stroke10-scale1.0-n45": {"stroke": 0.10, "object_scale": 1.0, "num_objects": 45},
+    "n55-vis30": {"num_objects": 55, "target_min_pixels": 30},
 }  # fmt: skip
 
 
@@ -93,10 +100,12 @@ def _task(args: tuple[str, str, str, str, int]) -> str:
 OUT = "runs/world_calibration"
 
 
-def run(stage: str, rows: list[str], bins: int, workers: int) -> None:
+def run(
+    stage: str, rows: list[str], bins: int, workers: int, policies: tuple[str, ...] = POLICIES
+) -> None:
     import signal
 
-    tasks = [(OUT, stage, r, pol, bins) for r in rows for pol in POLICIES]
+    tasks = [(OUT, stage, r, pol, bins) for r in rows for pol in policies]
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # the pool's workers go with it
     with mp.get_context("spawn").Pool(workers) as pool:
         for line in pool.imap_unordered(_task, tasks):
@@ -117,6 +126,7 @@ def summary(stage: str, row: str) -> dict[str, object] | None:
             return None
         recs = [json.loads(line) for line in path.open()]
         n = len(recs)
+        out["bins"] = min(n, int(out.get("bins", n)))  # type: ignore[call-overload]
         wins = sum(r["success"] for r in recs)
         classes = {c: sum(r["outcome"] == c for r in recs) for c in
                    ("empty", "other", "lost", "collision")}  # fmt: skip
@@ -128,8 +138,10 @@ def summary(stage: str, row: str) -> dict[str, object] | None:
 
 
 def report(stage: str) -> None:
-    print(f"| row ({stage}) | bins | expert | script σ 0.05 | noise-free script | reachable | "
-          "clearance a side (median) | expert fails e/o/l/c | script fails e/o/l/c |")
+    print(
+        f"| row ({stage}) | bins | expert | script σ 0.05 | noise-free script | reachable | "
+        "clearance a side (median) | expert fails e/o/l/c | script fails e/o/l/c |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for row in ROWS:
         s = summary(stage, row)
@@ -146,9 +158,11 @@ def report(stage: str) -> None:
             return "/".join(str(d[c]) for c in ("empty", "other", "lost", "collision"))
 
         changes = ", ".join(f"{k}={v}" for k, v in ROWS[row].items()) or "v2 defaults"
-        print(f"| {row}: {changes} | {s['expert']['n']} | {cell('expert')} | "  # type: ignore[index]
-              f"{cell('scripted')} | {cell('scripted-clean')} | {100 * s['reachable']:.0f} % | "
-              f"{s['clearance_cm']:.2f} cm | {fails('expert')} | {fails('scripted')} |")
+        print(
+            f"| {row}: {changes} | {s['bins']} | {cell('expert')} | "  # type: ignore[index]
+            f"{cell('scripted')} | {cell('scripted-clean')} | {100 * s['reachable']:.0f} % | "
+            f"{s['clearance_cm']:.2f} cm | {fails('expert')} | {fails('scripted')} |"
+        )
 
 
 def main() -> None:
@@ -161,6 +175,9 @@ def main() -> None:
     r.add_argument("--bins", type=int, default=60)
     r.add_argument("--workers", type=int, default=2)
     r.add_argument("--out", default=OUT)
+    r.add_argument(
+        "--policies", default=",".join(POLICIES), help="a subset of " + ",".join(POLICIES)
+    )
     q = sub.add_parser("report")
     q.add_argument("--stage", default="screen")
     q.add_argument("--out", default=OUT)
@@ -171,7 +188,10 @@ def main() -> None:
         unknown = [x for x in rows if x not in ROWS]
         if unknown:
             sys.exit(f"error: unknown rows {unknown}; known: {', '.join(ROWS)}")
-        run(args.stage, rows, args.bins, args.workers)
+        policies = tuple(args.policies.split(","))
+        if not set(policies) <= set(POLICIES):
+            sys.exit(f"error: unknown policies in {args.policies}; known: {', '.join(POLICIES)}")
+        run(args.stage, rows, args.bins, args.workers, policies)
     else:
         report(args.stage)
 

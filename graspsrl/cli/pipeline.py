@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
 from pathlib import Path
 
 import typer
@@ -10,6 +11,7 @@ from graspsrl.cli.common import console, print_json, progress
 
 
 def pipeline_cmd(
+    ctx: typer.Context,
     out: Path = typer.Option(..., "--out", help="Directory for every artifact."),
     preset: str = typer.Option("tiny", "--preset", help="tiny, cpu or paper."),
     model: str = typer.Option("fm_ae", "--model", help="SRL model."),
@@ -27,18 +29,9 @@ def pipeline_cmd(
     """Every stage end to end, small: the README's main job."""
     from graspsrl.pipeline import STAGES, PipelineConfig, run_pipeline
 
-    cfg = PipelineConfig(
-        preset=preset,
-        model=model,
-        level=level,
-        algo=algo,
-        episodes=episodes,
-        srl_steps=srl_steps,
-        rl_steps=rl_steps,
-        eval_episodes=eval_episodes,
-        workers=workers,
-        seed=seed,
-    )
+    # The command's options are PipelineConfig's fields by name (typer's context holds them).
+    names = {f.name for f in fields(PipelineConfig)}
+    cfg = PipelineConfig(**{k: v for k, v in ctx.params.items() if k in names})
     with progress() as bar:
         tasks = {s: bar.add_task(s, total=100, info="", start=False) for s in STAGES}
 

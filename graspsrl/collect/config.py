@@ -106,19 +106,23 @@ class WorldConfig:
     """The named world version these settings started from (:data:`WORLD_VERSIONS`). Stored in
     every artifact; a stored config without it is read as ``v1``."""
     lift_height: float = 0.15
-    """Success needs the gripper's tool point this high above the bin floor [m]."""
+    """Success needs the gripper's tool point this high above the bin floor [m] on the
+    episode's last step (the paper's "contains the target above a height")."""
     step_penalty: float = 0.05
-    """Subtracted from the reward at every step."""
+    """Subtracted from the reward at every step [reward units]."""
     success_reward: float = 1.0
     """Added to the reward of the episode's last step when it ends in success."""
     move_substeps: int = 48
-    """Physics substeps (1/240 s each) to move the arm to an action's target."""
+    """Physics substeps (1/240 s each, so 48 = 0.2 s of simulated time) to move the arm to an
+    action's target."""
     grip_substeps: int = 24
-    """Physics substeps after the move that let the fingers close (or settle)."""
+    """Physics substeps (1/240 s each: 0.1 s) after the move that let the fingers close (or
+    settle)."""
     waypoints: int = 4
     """IK waypoints on the straight line from the last target to the new one."""
     reset_substeps: int = 48
-    """Substeps at ``reset`` that let a released object fall back before the first frame."""
+    """Physics substeps (1/240 s each: 0.2 s) at ``reset`` that let a released object fall back
+    before the first frame."""
     solver_iterations: int = 10
     """Iterations of Bullet's constraint solver per substep (pybullet's default, 50, is the
     legacy world's). A substep costs ~0.6× as much with 10; the scripted success stays in the

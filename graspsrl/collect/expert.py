@@ -17,16 +17,18 @@ depth of 60 % of its vertical extent, clipped to 1.2–4 cm, never below table l
 Overlap is a separating-axis test of each body's part above the cut (its mesh vertices above the
 plane and the plane's crossings of every vertex pair, projected on the table) against the pad
 and palm rectangles, over :data:`AXES` directions. The margins tried are :data:`MARGINS`, largest
-first; the grasp feasible at the largest margin wins, ties going to the larger target clearance.
+first. Feasible grasps rank on their depth below the target's top up to :data:`GOOD_DEPTH`, then
+on the margin, then on the depth, then on the target's clearance (:func:`_key`).
 A target with no feasible grasp is *unreachable* from above (``plan.reachable`` is False); the
 expert then tries the grasp that fits the target best, neighbours ignored.
 
 **Acting.** Approach above the grasp at the start height (a retry: 15 cm above ``z_g``), open;
 descend straight to ``z_g``; close there; lift 6 cm; lift to the start height; terminate once
 the pads hold the target above the lift height. When a close or a lift comes up without the
-target (``info["held_id"]``), it opens, re-plans on the scene as it is now, and tries again while
-the episode lasts (T = 15). Actions are noise-free; ``noise_std`` σ adds zero-mean Gaussian noise
-in action units for noisier tiers (``--noise``). Each attempt's outcome is kept in
+target (``info["held_id"]``), it opens, re-plans on the scene as it is now, avoiding the grasps
+that failed (:func:`_tried`), and tries again while the episode lasts (T = 15). Actions are
+noise-free; ``noise_std`` σ adds zero-mean Gaussian noise in action units for noisier tiers
+(``--noise``). Each attempt's outcome is kept in
 ``attempts`` (``empty``, ``other``, ``lost``, ``held``), so a study can class the last one.
 """
 
@@ -159,6 +161,9 @@ MIN_DEPTH = 0.01
 """Least depth [m] of the pads below the target's top."""
 LEVEL_STEP = 0.005
 """Step [m] between the grasp heights tried, from the deepest up to the shallowest."""
+GOOD_DEPTH = 0.02
+"""Pad depth below the target's top [m] that a grasp is ranked on before its margin: a shallower
+close pinches the top edge, which is rounded or slanted on most shapes, and slips in the lift."""
 
 
 def grasp_height(target: np.ndarray, table_z: float) -> float:
@@ -169,13 +174,33 @@ def grasp_height(target: np.ndarray, table_z: float) -> float:
     return max(table_z, top - depth)
 
 
-def plan_grasp(gt: dict[str, Any]) -> GraspPlan:
+def _key(margin: float, depth: float, clearance: float) -> tuple[float, float, float, float]:
+    """A feasible grasp's rank (larger is better): depth up to :data:`GOOD_DEPTH`, then the
+    neighbours' margin, then the depth, then the target's clearance."""
+    return (round(min(depth, GOOD_DEPTH), 4), margin, round(depth, 4), clearance)
+
+
+def _tried(position: np.ndarray, yaw: float, avoid: tuple[GraspPlan, ...]) -> bool:
+    """Whether a grasp repeats a failed one: within 1 cm, 3 mm in height and 20° of yaw."""
+    for old in avoid:
+        dyaw = abs((yaw - old.yaw + math.pi / 2) % math.pi - math.pi / 2)
+        if (
+            np.linalg.norm(position[:2] - old.position[:2]) < 0.01
+            and abs(position[2] - old.position[2]) < 0.003
+            and dyaw < math.radians(20)
+        ):
+            return True
+    return False
+
+
+def plan_grasp(gt: dict[str, Any], avoid: tuple[GraspPlan, ...] = ()) -> GraspPlan:
     """The best top-down grasp of ``gt["target"]`` (see the module doc); ``gt`` is
     :meth:`ClutterGraspEnv.ground_truth`.
 
     Heights are tried from the deepest (:func:`grasp_height`) up to :data:`MIN_DEPTH` below the
     target's top in :data:`LEVEL_STEP` steps: a pad column blocked by a neighbour lower than the
-    target may still close higher up.
+    target may still close higher up. Grasps that repeat one in ``avoid`` (the attempts that
+    failed this episode) are taken only when nothing else is feasible.
     """
     client, robot, ws = gt["client"], gt["robot"], gt["workspace"]
     target = int(gt["target"])
@@ -188,7 +213,8 @@ def plan_grasp(gt: dict[str, Any]) -> GraspPlan:
     thick = FINGER_SIZE[1]
     palm_half = np.array([max(PALM_SIZE[1], robot.stroke + 2 * thick + 0.016), PALM_SIZE[0]]) / 2
     grip = _Gripper(robot.max_opening, thick, robot.pad_width, palm_half)
-    best: tuple[tuple[float, float, float], GraspPlan] | None = None
+    best: tuple[tuple[float, ...], GraspPlan] | None = None
+    repeat: tuple[tuple[float, ...], GraspPlan] | None = None
     fallback: tuple[float, GraspPlan] | None = None
     for z_g in levels:
         t_part = _part_above(tpoints, z_g)
@@ -210,15 +236,20 @@ def plan_grasp(gt: dict[str, Any]) -> GraspPlan:
                 fallback = (clearance, GraspPlan(position, float(yaw), False, 0.0, clearance))
             if clearance < TARGET_MARGIN:
                 continue
+            again = _tried(position, float(yaw), avoid)
+            floor = repeat if again else best
             for margin in MARGINS:
-                if best is not None and (margin, depth, clearance) <= best[0]:
+                key = _key(margin, depth, clearance)
+                if floor is not None and key <= floor[0]:
                     break
                 if _clear(centre, z_g, axes, grip, margin, pads_parts, palm_parts):
-                    plan = GraspPlan(position, float(yaw), True, margin, clearance)
-                    best = ((margin, depth, clearance), plan)
+                    found = (key, GraspPlan(position, float(yaw), True, margin, clearance))
+                    repeat, best = (found, best) if again else (repeat, found)
                     break
     if best is not None:
         return best[1]
+    if repeat is not None:
+        return repeat[1]
     return fallback[1] if fallback is not None else _straight_down(tpoints, levels[0], ws)
 
 
@@ -342,7 +373,7 @@ class ExpertPolicy:
             self.attempts.append("lost")
             phase = "retry"
         if phase in ("approach", "retry"):
-            self.plan = plan_grasp(gt)
+            self.plan = plan_grasp(gt, avoid=tuple(self.plans))
             self.plans.append(self.plan)
             z = high if phase == "approach" else min(high, self.plan.position[2] + RETRY_CLEARANCE)
             self._phase = "descend"

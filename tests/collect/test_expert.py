@@ -43,32 +43,52 @@ def test_expert_grasps_lone_objects_of_several_shapes_with_valid_actions():
     assert wins == 5
 
 
-def test_expert_plan_fits_the_target_and_clears_its_neighbours():
-    cfg = replace(world_config("tiny"), {"split": "test"})
-    env = ClutterGraspEnv(config=cfg)
+@pytest.fixture(scope="module")
+def bin_gt():
+    """The ground truth of the first paired test bin (v2, tiny preset)."""
+    env = ClutterGraspEnv(config=replace(world_config("tiny"), {"split": "test"}))
     try:
         env.reset(seed=bin_seed(7, 0))
-        gt = env.ground_truth()
-        plan = E.plan_grasp(gt)
-        assert plan.reachable and plan.margin >= E.MARGINS[-1]
-        assert plan.clearance >= E.TARGET_MARGIN
-        # The chosen height is between the deepest grasp and MIN_DEPTH below the target's top.
-        pts = E._world_points(gt["client"], gt["target"])
-        top = pts[:, 2].max()
-        assert E.grasp_height(pts, plan.position[2] - 1) <= plan.position[2] + 1e-9
-        assert plan.position[2] <= top - E.MIN_DEPTH + 1e-9
-        # Re-test the chosen pads against every neighbour at the chosen margin, by hand.
-        u = np.array([-math.sin(plan.yaw), math.cos(plan.yaw)])
-        v = np.array([math.cos(plan.yaw), math.sin(plan.yaw)])
-        axes = np.stack([u, v])
-        others = [E._world_points(gt["client"], b) for b in gt["objects"] if b != gt["target"]]
-        parts = E.Parts([E._part_above(q, plan.position[2]) for q in others])
-        half = np.array([0.006 + plan.margin, gt["robot"].pad_width / 2 + plan.margin])
-        for side in (1.0, -1.0):
-            centre = plan.position[:2] + side * (gt["robot"].max_opening + 0.006) * u
-            assert not parts.any_overlap(centre, axes, half)
+        yield env.ground_truth()
     finally:
         env.close()
+
+
+def test_expert_plan_fits_the_target_and_clears_its_neighbours(bin_gt):
+    plan = E.plan_grasp(bin_gt)
+    assert plan.reachable and plan.margin >= E.MARGINS[-1]
+    assert plan.clearance >= E.TARGET_MARGIN
+    # The chosen height is between the deepest grasp and MIN_DEPTH below the target's top.
+    pts = E._world_points(bin_gt["client"], bin_gt["target"])
+    top = pts[:, 2].max()
+    assert E.grasp_height(pts, plan.position[2] - 1) <= plan.position[2] + 1e-9
+    assert plan.position[2] <= top - E.MIN_DEPTH + 1e-9
+    # Re-test the chosen pads against every neighbour at the chosen margin, by hand.
+    u = np.array([-math.sin(plan.yaw), math.cos(plan.yaw)])
+    v = np.array([math.cos(plan.yaw), math.sin(plan.yaw)])
+    axes = np.stack([u, v])
+    others = [
+        E._world_points(bin_gt["client"], b) for b in bin_gt["objects"] if b != bin_gt["target"]
+    ]
+    parts = E.Parts([E._part_above(q, plan.position[2]) for q in others])
+    half = np.array([0.006 + plan.margin, bin_gt["robot"].pad_width / 2 + plan.margin])
+    for side in (1.0, -1.0):
+        centre = plan.position[:2] + side * (bin_gt["robot"].max_opening + 0.006) * u
+        assert not parts.any_overlap(centre, axes, half)
+
+
+def test_a_retry_plans_a_different_grasp_and_depth_ranks_before_margin(bin_gt):
+    first = E.plan_grasp(bin_gt)
+    again = E.plan_grasp(bin_gt, avoid=(first,))
+    # The retry does not repeat the failed grasp: another point, height or yaw (≥ 20°).
+    assert not E._tried(again.position, again.yaw, (first,))
+    assert E._tried(first.position, first.yaw + math.pi, (first,))  # a half turn: the same
+    assert again.reachable
+    # Pads 2 cm deep at the smallest margin outrank 1 cm deep at the largest; past
+    # GOOD_DEPTH the margin decides, then the depth.
+    assert E._key(E.MARGINS[-1], 0.02, 0.01) > E._key(E.MARGINS[0], 0.01, 0.01)
+    assert E._key(E.MARGINS[0], 0.02, 0.01) > E._key(E.MARGINS[-1], 0.03, 0.01)
+    assert E._key(E.MARGINS[0], 0.03, 0.01) > E._key(E.MARGINS[0], 0.025, 0.02)
 
 
 def test_overlap_test_on_known_rectangles():
