@@ -21,13 +21,39 @@ from graspsrl.experiment.run import ensure_data
 PANELS = ("fig_a", "fig_b", "fig_c", "fig_d", "fig_e", "fig_f", "baselines")
 
 
+LIGHT = {"num_objects": 5}
+"""The world of the end-to-end runs below: the tiny scale's, with 5 objects a bin instead of
+v2's 35 (a bin's reset is most of an episode's cost). What they check (stages, kills,
+resumes, artifacts, reports) does not depend on how full the bin is."""
+
+
 @pytest.fixture(scope="module")
-def tiny_panel_data(tmp_path_factory) -> Path:
+def panels(tmp_path_factory) -> dict[str, Path]:
+    """fig_c and fig_f as spec files: each panel's own file, its tiny scale's dataset (so
+    every stage's world) in the :data:`LIGHT` world."""
+    import yaml
+
+    from graspsrl.experiment.spec import experiments_dir
+
+    out = tmp_path_factory.mktemp("panels")
+    specs = {}
+    for name in ("fig_c", "fig_f"):
+        raw = yaml.safe_load((experiments_dir() / f"{name}.yaml").read_text())
+        tiny = raw["scales"]["tiny"]
+        tiny["dataset"] = {**tiny.get("dataset", {}), "world": LIGHT}
+        specs[name] = out / f"{name}.yaml"
+        specs[name].write_text(yaml.safe_dump(raw, sort_keys=False))
+    return specs
+
+
+@pytest.fixture(scope="module")
+def tiny_panel_data(tmp_path_factory, panels) -> Path:
     """The tiny panels' shared dataset (every panel names the same one at tiny scale),
     collected and materialized once through the experiment's own ``ensure_data``."""
     root = tmp_path_factory.mktemp("panel-data")
-    plan = Plan(load_experiment("fig_c"), "tiny", root)
-    assert plan.data_dir() == Plan(load_experiment("fig_f"), "tiny", root).data_dir()
+    plan = Plan(load_experiment(panels["fig_c"]), "tiny", root)
+    assert plan.data_dir() == Plan(load_experiment(panels["fig_f"]), "tiny", root).data_dir()
+    assert plan.collect_config().world.num_objects == LIGHT["num_objects"]
     ensure_data(plan, ["L0", "L1", "L2", "L3"], 2, "process", lambda line: None)
     return root / "data"
 
@@ -164,15 +190,15 @@ def test_dry_run_prices_conv_training_variants_by_their_measured_update_cost(tmp
     assert [u["cost"] for u in costs.unknown] == ["pixel_update_s[pure/cpu/32]"]
 
 
-def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path, tiny_panel_data):
+def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path, panels, tiny_panel_data):
     """A cell killed in its RL stage (its SRL stage done) resumes on the rerun: the finished
     SRL stage is not redone, the cell ends done, and the report tells it from the cells
     never started. One cell: a kill between two cells is the same stage-level resume."""
     root = _with_data(tmp_path / "exp", tiny_panel_data)
     cells = "fm_ae/L3/d4pg/frozen/s0"
-    args = [sys.executable, "-m", "graspsrl", "experiment", "run", "fig_c", "--scale", "tiny",
-            "--cells", cells, "--root", str(root)]  # fmt: skip
-    exp = load_experiment("fig_c")
+    args = [sys.executable, "-m", "graspsrl", "experiment", "run", str(panels["fig_c"]),
+            "--scale", "tiny", "--cells", cells, "--root", str(root)]  # fmt: skip
+    exp = load_experiment(panels["fig_c"])
     plan = Plan(exp, "tiny", root)
     first = plan.configs(exp.cells([cells])[0])
     done = ".graspsrl-done.json"
@@ -194,14 +220,15 @@ def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path, tiny_panel_
     assert r.returncode == 0, r.stderr
     assert (first.srl_dir / done).stat().st_mtime_ns == stamp, "the SRL stage was redone"
     assert first.eval_file.is_file()
-    states = dict(cell_states("fig_c", scale="tiny", root=root, cells=[cells]))
+    states = dict(cell_states(panels["fig_c"], scale="tiny", root=root, cells=[cells]))
     assert states == {"fm_ae/L3/d4pg/frozen/s0": "done"}
     marker = json.loads((first.rl_dir / done).read_text())
     assert marker["config"]["level"] == "L3" and "torch" in marker["versions"]
 
     png = tmp_path / "fig_c.png"
-    r = subprocess.run([sys.executable, "-m", "graspsrl", "experiment", "report", "fig_c",
-                        "--scale", "tiny", "--root", str(root), "--out", str(png)],
+    r = subprocess.run([sys.executable, "-m", "graspsrl", "experiment", "report",
+                        str(panels["fig_c"]), "--scale", "tiny", "--root", str(root),
+                        "--out", str(png)],
                        capture_output=True, text=True, timeout=300)  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert png.stat().st_size > 10_000
@@ -211,18 +238,19 @@ def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path, tiny_panel_
 
 
 def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parallel(
-    tmp_path, tiny_panel_data
+    tmp_path, panels, tiny_panel_data
 ):
     """fig_f's frozen and pure cells of one seed stand on one SRL artifact: on a local Ray
     it is trained once (one done marker, written before either RL stage), then both cells
     run as parallel tasks and finish."""
     root = _with_data(tmp_path / "exp", tiny_panel_data)
     cells = "fm_ae/L3/d4pg/frozen/s0,fm_ae/L3/d4pg/pure/s0"
-    argv = [sys.executable, "-m", "graspsrl", "experiment", "run", "fig_f", "--scale", "tiny",
-            "--cells", cells, "--root", str(root), "--backend", "ray"]  # fmt: skip
+    argv = [sys.executable, "-m", "graspsrl", "experiment", "run", str(panels["fig_f"]),
+            "--scale", "tiny", "--cells", cells, "--root", str(root),
+            "--backend", "ray"]  # fmt: skip
     r = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    exp = load_experiment("fig_f")
+    exp = load_experiment(panels["fig_f"])
     plan = Plan(exp, "tiny", root)
     frozen, pure = (plan.configs(c) for c in exp.cells(cells.split(",")))
     assert frozen.srl_dir == pure.srl_dir and len(list((root / "srl").iterdir())) == 1
@@ -230,7 +258,7 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parall
     for c in (frozen, pure):
         assert c.eval_file.is_file()
         assert (c.rl_dir / "config.json").stat().st_mtime_ns > srl_done  # RL after the SRL
-    states = dict(cell_states("fig_f", scale="tiny", root=root, cells=cells.split(",")))
+    states = dict(cell_states(panels["fig_f"], scale="tiny", root=root, cells=cells.split(",")))
     assert set(states.values()) == {"done"}
 
 
@@ -297,7 +325,7 @@ models:
 scales:
   tiny:
     seeds: [0]
-    dataset: {episodes: 8, workers: 2}
+    dataset: {episodes: 8, workers: 2, world: {num_objects: 5}}
     srl: {steps: 30}
     rl: {steps: 20, warmup: 64}
     eval_episodes: 4
