@@ -216,6 +216,11 @@ def _existing_committed(path: str) -> tuple[dict[str, Any], dict[int, int]]:
 def resume_config(path: str | Path, requested: CollectConfig) -> CollectConfig:
     """The config to continue ``path`` with: the stored world/seed, the requested size."""
     meta, _ = _existing_committed(str(path))
+    return _resumed(path, meta, requested)
+
+
+def _resumed(path: str | Path, meta: dict[str, Any], requested: CollectConfig) -> CollectConfig:
+    """:func:`resume_config` from the dataset's root attrs ``meta``, already read."""
     stored = from_dict(CollectConfig, meta["config"])
     if to_dict(stored.world) != to_dict(requested.world) or stored.seed != requested.seed:
         raise DatasetError(
@@ -269,12 +274,13 @@ def _collect(
     if resume and store.exists(path):
         if not is_dataset(path):
             raise DatasetError(f"cannot resume {path}: it is not a graspsrl dataset")
-        cfg = resume_config(path, cfg)
+        meta, committed = _existing_committed(path)  # one read: we hold the writer lock
+        cfg = _resumed(path, meta, cfg)
     else:
         if store.exists(path) and not overwrite:
             create_dataset(path, {}, overwrite=False)  # raises the one-line "exists" error
         create_dataset(path, dataset_meta(cfg), overwrite=overwrite)
-    _, committed = _existing_committed(path)
+        _, committed = _existing_committed(path)
     before = sum(committed.values())
     quotas = plan_quotas(cfg.episodes, cfg.workers, committed)
     payloads: list[dict[str, Any]] = [

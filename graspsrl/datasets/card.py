@@ -274,7 +274,7 @@ def write_card(data: str | Path, *, license: str | None = None) -> Path:
     if ds.num_frames:
         from graspsrl.datasets.inspection import contact_sheet
 
-        sheet = contact_sheet(text, count=8, cols=4, tile=128)
+        sheet = contact_sheet(text, count=8, cols=4, tile=128, ds=ds)
         ok, png = cv2.imencode(".png", np.ascontiguousarray(sheet[..., ::-1]))
         if ok:
             store.write_bytes(text, schema.SHEET, png.tobytes())

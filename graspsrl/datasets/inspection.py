@@ -62,13 +62,17 @@ def summary(url: str) -> dict[str, Any]:
     }
 
 
-def contact_sheet(url: str, *, count: int = 16, cols: int = 4, tile: int = 180) -> np.ndarray:
-    """(rows·tile, cols·tile, 3) uint8: evenly spaced frames, mask overlaid, target outlined."""
+def contact_sheet(
+    url: str, *, count: int = 16, cols: int = 4, tile: int = 180, ds: GraspDataset | None = None
+) -> np.ndarray:
+    """(rows·tile, cols·tile, 3) uint8: evenly spaced frames, mask overlaid, target outlined.
+
+    ``ds``: ``url`` already opened (:func:`open_dataset`), not opened again."""
     import cv2
 
     from graspsrl.datasets.sheet import overlay_mask
 
-    ds = open_dataset(url)
+    ds = open_dataset(url) if ds is None else ds
     if ds.num_frames == 0:
         from graspsrl.errors import DatasetError
 
