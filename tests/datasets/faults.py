@@ -87,15 +87,30 @@ def committed_objects(url: str) -> dict[str, str]:
 
     ds = open_dataset(url)
     out: dict[str, str] = {}
+    keys = []
     for ep in ds.episodes:
         g = ds._shards[ep.shard]
-        for name in ds.frame_arrays:
-            key = schema.slot_key(schema.array(g, name), ep.slot)
-            data = ds.read_file(key)
-            out[key] = hashlib.sha256(data or b"").hexdigest()
+        keys += [schema.slot_key(schema.array(g, name), ep.slot) for name in ds.frame_arrays]
         row = (ep.length, ep.success, ep.target, ep.objects, ep.seed, ep.checksum)
         out[f"{ep.shard}/episodes/{ep.slot}"] = repr(row)
+    for key, data in zip(keys, read_files(ds, keys), strict=True):
+        out[key] = hashlib.sha256(data or b"").hexdigest()
     return out
+
+
+def read_files(ds: Any, keys: list[str]) -> list[bytes | None]:
+    """``ds.read_file`` of every key, read concurrently (one round trip on an object store
+    instead of one per object)."""
+    import asyncio
+
+    from zarr.core.buffer import default_buffer_prototype
+    from zarr.core.sync import sync
+
+    async def read_all() -> list[Any]:
+        proto = default_buffer_prototype()
+        return await asyncio.gather(*(ds.root.store.get(k, prototype=proto) for k in keys))
+
+    return [None if buf is None else buf.to_bytes() for buf in sync(read_all())]
 
 
 # -- local: the audit hook -------------------------------------------------------------------
@@ -267,6 +282,18 @@ class FaultyS3:
         self.armed = False
         self.prefix = ""
 
+    @staticmethod
+    def copy(bucket: str, src: str, dst: str) -> None:
+        """Every object of ``bucket`` under prefix ``src`` copied under ``dst`` by moto's own
+        CopyObject, in this process: what a client's copy does, less a request per object."""
+        from moto.core import DEFAULT_ACCOUNT_ID
+        from moto.s3.models import s3_backends
+
+        backend = s3_backends[DEFAULT_ACCOUNT_ID]["aws"]
+        objects = backend.get_bucket(bucket).keys
+        for name in [n for n in objects if n.startswith(src)]:
+            backend.copy_object(objects[name], bucket, dst + name[len(src) :])
+
     def wsgi(self, environ: dict[str, Any], start_response: Any) -> Any:
         from urllib.parse import parse_qs
 
@@ -276,6 +303,8 @@ class FaultyS3:
             if path == "/_fault/arm":
                 self.prefix, self.fail_at = query["prefix"][0], int(query["k"][0])
                 self.count, self.armed = 0, True
+            elif path == "/_fault/copy":
+                self.copy(query["bucket"][0], query["src"][0], query["dst"][0])
             else:
                 self.armed = False
             start_response("200 OK", [("Content-Type", "text/plain")])
@@ -324,6 +353,12 @@ class FaultyFront:
 
     def disarm(self) -> int:
         return self._call("/_fault/disarm")
+
+    def copy(self, bucket: str, src: str, dst: str) -> None:
+        """Copy the objects of ``s3://bucket/src/`` to ``s3://bucket/dst/`` on the server."""
+        from urllib.parse import quote
+
+        self._call(f"/_fault/copy?bucket={quote(bucket)}&src={quote(src)}/&dst={quote(dst)}/")
 
 
 @contextlib.contextmanager
@@ -387,7 +422,7 @@ def s3_cases(work: Path, bucket: str) -> dict[str, Any]:
         code, err = run_cli(["collect", base, "--config", cfg, "--episodes", str(BASE)])
         assert code == 0, err
         want = committed_objects(base)
-        fs.copy(f"{bucket}/base", f"{bucket}/probe", recursive=True)
+        front.copy(bucket, "base", "probe")
         front.arm(f"/{bucket}/", 0)
         code, err = run_cli(_resume(f"s3://{bucket}/probe", cfg))
         writes = front.disarm()
@@ -395,7 +430,7 @@ def s3_cases(work: Path, bucket: str) -> dict[str, Any]:
         report: dict[str, Any] = {"writes": writes, "tried": 0, "survived": 0, "failures": []}
         for k in range(1, writes + 1):
             url = f"s3://{bucket}/k{k:03d}/data"
-            fs.copy(f"{bucket}/base", f"{bucket}/k{k:03d}/data", recursive=True)
+            front.copy(bucket, "base", f"k{k:03d}/data")
             fs.invalidate_cache()
             front.arm(f"/{bucket}/k{k:03d}/", k)
             code, err = run_library(url)  # the CLI's rendering of it: the local sweep
