@@ -29,6 +29,9 @@ from graspsrl.rl.run import CHECKPOINT_DIR, CONFIG_FILE, REPLAY_DIR, STATE_FILE
 from graspsrl.rl.use.evaluate import bin_seed, evaluate, recording_dir
 
 WORLD = world_config("tiny")
+LIGHT = dataclasses.replace(WORLD, num_objects=5)
+"""The tiny world with 5 objects a bin instead of v2's 35 (a bin's reset is most of an
+episode's cost), for the runs that prefill nothing: what they check is the run, not the bin."""
 
 
 def small_config(**changes: object) -> RLConfig:
@@ -135,7 +138,7 @@ def test_random_baseline_run_trains_and_evaluates(tiny_dataset: str, tmp_path: P
     out = tmp_path / "random"
     train(
         new_run(
-            small_config(steps=20), "random", world=WORLD, network="tiny", backend=Backend("inline")
+            small_config(steps=20), "random", world=LIGHT, network="tiny", backend=Backend("inline")
         ),
         out,
     )
@@ -339,7 +342,7 @@ def test_paired_evaluation_gives_every_policy_the_same_bins(encoder_run: Path, t
     out = tmp_path / "run"
     train(
         new_run(
-            small_config(steps=16, warmup=16), encoder_run, world=WORLD, backend=Backend("inline")
+            small_config(steps=16, warmup=16), encoder_run, world=LIGHT, backend=Backend("inline")
         ),
         out,
     )
