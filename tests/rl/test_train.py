@@ -18,7 +18,9 @@ from graspsrl.rl.run import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE
 from graspsrl.rl.use.evaluate import evaluate
 from graspsrl.rl.use.plot import eval_curve, plot_runs
 
-WORLD = world_config("tiny")
+WORLD = dataclasses.replace(world_config("tiny"), num_objects=5)
+"""The tiny world with 5 objects a bin instead of v2's 35 (a bin's reset is most of an
+episode's cost): what these runs check is the loop, not the bin."""
 
 
 def small_config(**changes: object) -> RLConfig:
@@ -90,7 +92,9 @@ def test_resume_extends_the_run_without_duplicate_rows(
     run = tmp_path / "resumed"
     shutil.copytree(serial_run, run)
     result = train(
-        new_run(small_config(steps=60), encoder_run, backend=Backend("inline")), run, resume=True
+        new_run(small_config(steps=60), encoder_run, world=WORLD, backend=Backend("inline")),
+        run,
+        resume=True,
     )
     assert result.steps == 60
     state = json.loads((run / CHECKPOINT_DIR / STATE_FILE).read_text())
