@@ -152,7 +152,10 @@ def test_cli_train_with_robot_processes_then_eval_and_plot(
     run = tmp_path / "cli_run"
     config = tmp_path / "rl.json"
     config.write_text(json.dumps({"warmup": 16, "eval_every_attempts": 2, "eval_trials": 1}))
-    argv = ["rl", "train", "--encoder", str(encoder_run), "--level", "L3", "--algo", "ddpg"]
+    world = tmp_path / "world.json"
+    world.write_text(json.dumps({"num_objects": WORLD.num_objects}))
+    argv = ["rl", "train", "--encoder", str(encoder_run), "--level", "L3", "--algo", "ddpg",
+            "--world", str(world)]  # fmt: skip
     main([*argv, "--out", str(run), "--robots", "2", "--steps", "8", "--config", str(config)])
     saved = json.loads((run / "config.json").read_text())
     assert saved["rl"]["algo"] == "ddpg" and saved["rl"]["robots"] == 2
