@@ -26,7 +26,8 @@ def test_rl_train_writes_losses_q_rates_and_eval_intervals(tmp_path: Path) -> No
         eval_trials=1, checkpoint_every=10,
     )  # fmt: skip
     out = tmp_path / "run"
-    train(new_run(cfg, "truth", world=world_config("tiny"), backend=Backend("inline")), out)
+    world = dataclasses.replace(world_config("tiny"), num_objects=5)  # 35 cost a second a bin
+    train(new_run(cfg, "truth", world=world, backend=Backend("inline")), out)
     tags = set(_events(out).Tags()["scalars"])
     for tag in (
         "learner/critic_loss",
