@@ -287,15 +287,18 @@ class ShardWriter:
                 "bytes": {k: 0 for k in schema.ALL_FRAME_ARRAYS},
             }
         self.name = name
-        missing = [k for k in schema.ALL_FRAME_ARRAYS if k not in self.group]
+        self._arrays: dict[str, Any] = {}
+        missing: list[str] = []
+        for k in schema.ALL_FRAME_ARRAYS:  # one metadata read an array (a store round trip)
+            try:
+                self._arrays[k] = schema.array(self.group, k).with_config(ALL_CHUNKS)
+            except KeyError:
+                missing.append(k)
         if missing:
             raise DatasetError(
                 f"shard {name} predates format {schema.FORMAT} (no {', '.join(missing)}); "
                 "collect into a new dataset to add episodes"
             )
-        self._arrays = {
-            k: schema.array(self.group, k).with_config(ALL_CHUNKS) for k in schema.ALL_FRAME_ARRAYS
-        }
         columns = [*schema.EPISODE_FIELDS, "objects"]
         columns += [k for k in schema.EPISODE_ADDED_IN if f"episodes/{k}" in self.group]
         self._table = {
