@@ -17,20 +17,16 @@ import pytest
 from graspsrl.errors import ConfigError
 from graspsrl.experiment import Plan, cell_states, load_experiment, plan_table, read_costs
 from graspsrl.experiment.run import ensure_data
+from tests.worlds import LIGHT_OBJECTS, LIGHT_SECTION
 
 PANELS = ("fig_a", "fig_b", "fig_c", "fig_d", "fig_e", "fig_f", "baselines")
-
-
-LIGHT = {"num_objects": 5}
-"""The world of the end-to-end runs below: the tiny scale's, with 5 objects a bin instead of
-v2's 35 (a bin's reset is most of an episode's cost). What they check (stages, kills,
-resumes, artifacts, reports) does not depend on how full the bin is."""
 
 
 @pytest.fixture(scope="module")
 def panels(tmp_path_factory) -> dict[str, Path]:
     """fig_c and fig_f as spec files: each panel's own file, its tiny scale's dataset (so
-    every stage's world) in the :data:`LIGHT` world."""
+    every stage's world) in the light world (:mod:`tests.worlds`): what the end-to-end runs
+    check (stages, kills, resumes, artifacts, reports) does not depend on how full the bin is."""
     import yaml
 
     from graspsrl.experiment.spec import experiments_dir
@@ -40,7 +36,7 @@ def panels(tmp_path_factory) -> dict[str, Path]:
     for name in ("fig_c", "fig_f"):
         raw = yaml.safe_load((experiments_dir() / f"{name}.yaml").read_text())
         tiny = raw["scales"]["tiny"]
-        tiny["dataset"] = {**tiny.get("dataset", {}), "world": LIGHT}
+        tiny["dataset"] = {**tiny.get("dataset", {}), "world": dict(LIGHT_SECTION)}
         specs[name] = out / f"{name}.yaml"
         specs[name].write_text(yaml.safe_dump(raw, sort_keys=False))
     return specs
@@ -53,7 +49,7 @@ def tiny_panel_data(tmp_path_factory, panels) -> Path:
     root = tmp_path_factory.mktemp("panel-data")
     plan = Plan(load_experiment(panels["fig_c"]), "tiny", root)
     assert plan.data_dir() == Plan(load_experiment(panels["fig_f"]), "tiny", root).data_dir()
-    assert plan.collect_config().world.num_objects == LIGHT["num_objects"]
+    assert plan.collect_config().world.num_objects == LIGHT_OBJECTS
     ensure_data(plan, ["L0", "L1", "L2", "L3"], 2, "process", lambda line: None)
     return root / "data"
 
@@ -325,11 +321,11 @@ models:
 scales:
   tiny:
     seeds: [0]
-    dataset: {episodes: 8, workers: 2, world: {num_objects: 5}}
+    dataset: {episodes: 8, workers: 2, world: LIGHT_SECTION}
     srl: {steps: 30}
     rl: {steps: 20, warmup: 64}
     eval_episodes: 4
-"""
+""".replace("LIGHT_SECTION", json.dumps(LIGHT_SECTION))  # the panels' dataset (tiny_panel_data)
 
 
 def test_a_rounds_capabilities_run_at_tiny_scale(tmp_path, tiny_panel_data):

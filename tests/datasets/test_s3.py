@@ -18,10 +18,7 @@ import pytest
 
 from graspsrl.datasets import open_dataset
 from graspsrl.datasets.validate import validate
-
-LIGHT = ("--set", "world.num_objects=5")
-"""The tiny preset's world with 5 objects a bin instead of v2's 35 (a bin's reset is most of
-an episode's cost): what these tests check is the store, not the bin."""
+from tests.worlds import LIGHT_SET  # collect where the store is the point, not the bin
 
 
 def _cli(*args: str, env: dict[str, str] | None = None, timeout: float = 300):
@@ -47,7 +44,7 @@ def _all_objects(s3_server, url: str) -> dict[str, bytes]:
 
 def test_collect_to_s3_then_every_stage_reads_the_url(s3_server, tmp_path):
     url = _url(s3_server, "stages")
-    r = _cli("collect", url, "--episodes", "4", "--workers", "2", "--preset", "tiny", *LIGHT)
+    r = _cli("collect", url, "--episodes", "4", "--workers", "2", "--preset", "tiny", *LIGHT_SET)
     assert r.returncode == 0, r.stderr
     ds = open_dataset(url)
     assert len(ds.episodes) == 4 and sorted(ds.shards) == ["w000", "w001"]
@@ -98,7 +95,7 @@ def test_storage_options_flag_replaces_the_environment_and_is_never_echoed(s3_se
     opts = json.dumps(
         {"endpoint_url": s3_server["endpoint"], "key": "flag-key", "secret": "flag-SECRET"}
     )
-    r = _cli("collect", url, "--episodes", "2", "--workers", "1", "--preset", "tiny", *LIGHT,
+    r = _cli("collect", url, "--episodes", "2", "--workers", "1", "--preset", "tiny", *LIGHT_SET,
              "--storage-options", opts, env=env)  # fmt: skip
     assert r.returncode == 0, r.stderr
     r = _cli("--storage-options", opts, "inspect", url, "--json", env=env)
@@ -161,9 +158,9 @@ def test_missing_dataset_on_s3_and_existing_prefix_are_refused(s3_server):
     assert r.returncode != 0 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     s3_server["fs"].pipe_file(url[len("s3://") :] + "/notes.txt", b"not a dataset")
-    r = _cli("collect", url, "--episodes", "1", "--preset", "tiny", *LIGHT)
+    r = _cli("collect", url, "--episodes", "1", "--preset", "tiny", *LIGHT_SET)
     assert r.returncode != 0 and "already exists" in r.stderr
-    r = _cli("collect", url, "--episodes", "1", "--preset", "tiny", *LIGHT, "--overwrite")
+    r = _cli("collect", url, "--episodes", "1", "--preset", "tiny", *LIGHT_SET, "--overwrite")
     assert r.returncode == 0, r.stderr  # a prefix with no zarr.json is no dataset to protect
     assert len(open_dataset(url).episodes) == 1
 
@@ -173,10 +170,10 @@ def test_writer_never_reads_back_its_table(s3_server, chunk_rows):
     """The shard writer keeps the episode table in memory and PUTs whole chunks: after a
     resume it continues from the stored table, row for row."""
     url = _url(s3_server, "table")
-    r = _cli("collect", url, "--episodes", "2", "--workers", "1", "--preset", "tiny", *LIGHT)
+    r = _cli("collect", url, "--episodes", "2", "--workers", "1", "--preset", "tiny", *LIGHT_SET)
     assert r.returncode == 0, r.stderr
     first = [e.seed for e in open_dataset(url).episodes]
-    r = _cli("collect", url, "--episodes", "3", "--workers", "1", "--preset", "tiny", *LIGHT,
+    r = _cli("collect", url, "--episodes", "3", "--workers", "1", "--preset", "tiny", *LIGHT_SET,
              "--resume")  # fmt: skip
     assert r.returncode == 0, r.stderr
     eps = open_dataset(url).episodes

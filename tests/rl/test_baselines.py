@@ -27,11 +27,12 @@ from graspsrl.rl.agent.prefill import any_object_rewards, check_world, prefill_e
 from graspsrl.rl.config import learner_threads, success_rule
 from graspsrl.rl.run import CHECKPOINT_DIR, CONFIG_FILE, REPLAY_DIR, STATE_FILE
 from graspsrl.rl.use.evaluate import bin_seed, evaluate, recording_dir
+from tests.worlds import light_world
 
 WORLD = world_config("tiny")
-LIGHT = dataclasses.replace(WORLD, num_objects=5)
-"""The tiny world with 5 objects a bin instead of v2's 35 (a bin's reset is most of an
-episode's cost), for the runs that prefill nothing: what they check is the run, not the bin."""
+LIGHT = light_world(WORLD)
+"""The light world (:mod:`tests.worlds`), for the runs that prefill nothing: what they check
+is the run, not the bin."""
 
 
 def small_config(**changes: object) -> RLConfig:

@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from graspsrl.collect import world_config
 from graspsrl.core.tblog import TENSORBOARD_DIR, MetricsLog
 from graspsrl.errors import ConfigError
 from graspsrl.rl import Backend, new_run, rl_config, train
+from tests.worlds import light_world
 
 
 def _events(run: Path) -> EventAccumulator:
@@ -26,8 +26,7 @@ def test_rl_train_writes_losses_q_rates_and_eval_intervals(tmp_path: Path) -> No
         eval_trials=1, checkpoint_every=10,
     )  # fmt: skip
     out = tmp_path / "run"
-    world = dataclasses.replace(world_config("tiny"), num_objects=5)  # 35 cost a second a bin
-    train(new_run(cfg, "truth", world=world, backend=Backend("inline")), out)
+    train(new_run(cfg, "truth", world=light_world(), backend=Backend("inline")), out)
     tags = set(_events(out).Tags()["scalars"])
     for tag in (
         "learner/critic_loss",

@@ -11,16 +11,15 @@ import numpy as np
 import pytest
 
 from graspsrl.cli.main import main
-from graspsrl.collect import world_config
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl import Backend, Replay, RLConfig, new_run, rl_config, train
 from graspsrl.rl.run import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE
 from graspsrl.rl.use.evaluate import evaluate
 from graspsrl.rl.use.plot import eval_curve, plot_runs
+from tests.worlds import LIGHT_SET, light_world
 
-WORLD = dataclasses.replace(world_config("tiny"), num_objects=5)
-"""The tiny world with 5 objects a bin instead of v2's 35 (a bin's reset is most of an
-episode's cost): what these runs check is the loop, not the bin."""
+WORLD = light_world()
+"""The light world (:mod:`tests.worlds`): what these runs check is the loop, not the bin."""
 
 
 def small_config(**changes: object) -> RLConfig:
@@ -152,10 +151,8 @@ def test_cli_train_with_robot_processes_then_eval_and_plot(
     run = tmp_path / "cli_run"
     config = tmp_path / "rl.json"
     config.write_text(json.dumps({"warmup": 16, "eval_every_attempts": 2, "eval_trials": 1}))
-    world = tmp_path / "world.json"
-    world.write_text(json.dumps({"num_objects": WORLD.num_objects}))
     argv = ["rl", "train", "--encoder", str(encoder_run), "--level", "L3", "--algo", "ddpg",
-            "--world", str(world)]  # fmt: skip
+            *LIGHT_SET]  # fmt: skip
     main([*argv, "--out", str(run), "--robots", "2", "--steps", "8", "--config", str(config)])
     saved = json.loads((run / "config.json").read_text())
     assert saved["rl"]["algo"] == "ddpg" and saved["rl"]["robots"] == 2
