@@ -1,4 +1,5 @@
-"""RL fixtures: a frozen encoder from a short SRL run on the real tiny dataset."""
+"""RL fixtures: a frozen encoder from a short SRL run on the real tiny dataset; a prefill
+dataset collected in the light world."""
 
 from __future__ import annotations
 
@@ -31,3 +32,19 @@ def encoder_run(tiny_dataset: str, tmp_path_factory: pytest.TempPathFactory) -> 
     out = tmp_path_factory.mktemp("rl_encoder") / "srl"
     train(cfg, tiny_dataset, out)
     return out
+
+
+@pytest.fixture(scope="session")
+def light_dataset(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """Path of a real tiny dataset collected in the light world (:mod:`tests.worlds`): 8
+    scripted episodes, one shard (collected in this process), no levels. The prefill of the
+    truth runs that play that world: a prefill must match its run's world, and the shared
+    ``tiny_dataset`` is v2's 35 objects a bin."""
+    from graspsrl.collect.collector import collect, collect_config
+    from tests.worlds import light_world
+
+    path = tmp_path_factory.mktemp("light") / "data"
+    cfg = collect_config("tiny")
+    world = light_world(cfg.world)
+    collect(dataclasses.replace(cfg, world=world, workers=1, backend="inline"), path)
+    return str(path)

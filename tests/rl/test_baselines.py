@@ -27,12 +27,12 @@ from graspsrl.rl.agent.prefill import any_object_rewards, check_world, prefill_e
 from graspsrl.rl.config import learner_threads, success_rule
 from graspsrl.rl.run import CHECKPOINT_DIR, CONFIG_FILE, REPLAY_DIR, STATE_FILE
 from graspsrl.rl.use.evaluate import bin_seed, evaluate, recording_dir
-from tests.worlds import light_world
+from tests.worlds import LIGHT_OBJECTS, light_world
 
 WORLD = world_config("tiny")
 LIGHT = light_world(WORLD)
-"""The light world (:mod:`tests.worlds`), for the runs that prefill nothing: what they check
-is the run, not the bin."""
+"""The light world (:mod:`tests.worlds`) for the runs: what they check is the run, not the
+bin. Those that prefill take ``light_dataset``, collected in it."""
 
 
 def small_config(**changes: object) -> RLConfig:
@@ -160,15 +160,15 @@ def test_random_baseline_run_trains_and_evaluates(tiny_dataset: str, tmp_path: P
 
 
 @pytest.fixture(scope="module")
-def truth_prefill_run(tiny_dataset: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def truth_prefill_run(light_dataset: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("truth") / "run"
     cfg = small_config(steps=24, warmup=16)
-    train(new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline")), out)
+    train(new_run(cfg, "truth", world=LIGHT, prefill=light_dataset, backend=Backend("inline")), out)
     return out
 
 
-def test_prefill_counts_alignment_reward_and_done(truth_prefill_run: Path, tiny_dataset: str):
-    ds = open_dataset(tiny_dataset)
+def test_prefill_counts_alignment_reward_and_done(truth_prefill_run: Path, light_dataset: str):
+    ds = open_dataset(light_dataset)
     meta = json.loads((truth_prefill_run / CONFIG_FILE).read_text())
     record = meta["prefill"]
     total = sum(e.length for e in ds.episodes)
@@ -177,7 +177,7 @@ def test_prefill_counts_alignment_reward_and_done(truth_prefill_run: Path, tiny_
     assert record["successes"] == sum(e.success for e in ds.episodes)
     # The prefill is in the first checkpoint, row for row (robots append after it).
     desc = read_run(truth_prefill_run).encoder
-    episodes = list(prefill_episodes(ds, desc, "L3", WORLD, any_object=False))
+    episodes = list(prefill_episodes(ds, desc, "L3", LIGHT, any_object=False))
     arrays = Replay.load_any(truth_prefill_run / CHECKPOINT_DIR / REPLAY_DIR).arrays()
     lo = 0
     for ep, pe in zip(ds.episodes, episodes, strict=True):
@@ -224,7 +224,7 @@ def _untimed_rows(run: Path) -> list[dict]:
 
 
 def test_serial_run_is_reproducible_from_its_seed(
-    truth_prefill_run: Path, tiny_dataset: str, tmp_path: Path
+    truth_prefill_run: Path, light_dataset: str, tmp_path: Path
 ) -> None:
     """The serial backend is deterministic: the same config, seed, prefill and world give
     the same metrics rows and bit-identical learner weights on one machine."""
@@ -232,7 +232,7 @@ def test_serial_run_is_reproducible_from_its_seed(
 
     again = tmp_path / "again"
     cfg = small_config(steps=24, warmup=16)
-    run = new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline"))
+    run = new_run(cfg, "truth", world=LIGHT, prefill=light_dataset, backend=Backend("inline"))
     train(run, again)
     rows = _untimed_rows(again)
     assert rows == _untimed_rows(truth_prefill_run)
@@ -400,15 +400,15 @@ def test_world_file_overrides_the_preset_flat_or_as_a_collect_section(tmp_path: 
 
 
 def test_cli_train_takes_its_world_from_a_file_and_refuses_a_prefill_of_another(
-    tiny_dataset: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    light_dataset: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from graspsrl.cli.main import main
 
-    world = tmp_path / "world.yaml"
-    world.write_text("gripper_force: 12.0\n")
+    world = tmp_path / "world.yaml"  # the light world, but for the gripper
+    world.write_text(f"gripper_force: 12.0\nnum_objects: {LIGHT_OBJECTS}\n")
     base = ["rl", "train", "--encoder", "truth", "--level", "L3", "--world", str(world)]
     with pytest.raises(SystemExit) as exit_info:  # the dataset's gripper is the preset's 40 N
-        main([*base, "--out", str(tmp_path / "refused"), "--prefill", tiny_dataset])
+        main([*base, "--out", str(tmp_path / "refused"), "--prefill", light_dataset])
     assert exit_info.value.code != 0
     err = capsys.readouterr().err
     assert f"gripper_force = {WORLD.gripper_force}" in err and "--world" in err
@@ -485,14 +485,14 @@ def test_l0_prefill_relabels_and_target_successes_stay_successes(tiny_dataset: s
 def test_l0_rule_is_recorded_in_the_run_config(encoder_run: Path, tmp_path: Path) -> None:
     out = tmp_path / "l0"
     train(
-        new_run(small_config(steps=2, level="L0"), "truth", world=WORLD, backend=Backend("inline")),
+        new_run(small_config(steps=2, level="L0"), "truth", world=LIGHT, backend=Backend("inline")),
         out,
     )
     meta = json.loads((out / CONFIG_FILE).read_text())
     assert meta["rl"]["any_object_success"] is True
     assert meta["world"]["any_object_success"] is True
     with pytest.raises(ConfigError, match="trained on L3"):
-        train(new_run(small_config(level="L0"), encoder_run, world=WORLD), tmp_path / "bad")
+        train(new_run(small_config(level="L0"), encoder_run, world=LIGHT), tmp_path / "bad")
 
 
 # -- threads ------------------------------------------------------------------------------------
@@ -514,7 +514,7 @@ def test_train_sets_and_restores_the_learner_threads(tmp_path: Path) -> None:
         new_run(
             small_config(steps=2, learner_threads=1),
             "truth",
-            world=WORLD,
+            world=LIGHT,
             backend=Backend("inline"),
         ),
         out,
@@ -553,7 +553,7 @@ def test_n_step_targets_by_hand() -> None:
 
 
 def test_a_run_killed_before_its_first_checkpoint_prefills_on_resume(
-    tiny_dataset: str, tmp_path: Path
+    light_dataset: str, tmp_path: Path
 ) -> None:
     """The run directory exists (config.json written) but no checkpoint does, as after a
     kill during the prefill: resuming with the dataset fills the replay again, the same way
@@ -562,16 +562,16 @@ def test_a_run_killed_before_its_first_checkpoint_prefills_on_resume(
 
     out = tmp_path / "run"
     cfg = small_config(steps=20, warmup=16)
-    run = new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline"))
+    run = new_run(cfg, "truth", world=LIGHT, prefill=light_dataset, backend=Backend("inline"))
     open_run(run, out, resume=False)  # what train() does first
     assert (out / CONFIG_FILE).is_file() and not (out / CHECKPOINT_DIR).exists()
     train(
-        new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline")),
+        new_run(cfg, "truth", world=LIGHT, prefill=light_dataset, backend=Backend("inline")),
         out,
         resume=True,
     )
     record = json.loads((out / CONFIG_FILE).read_text())["prefill"]
-    ds = open_dataset(tiny_dataset)
+    ds = open_dataset(light_dataset)
     assert record["transitions"] == sum(e.length for e in ds.episodes)
     state = json.loads((out / CHECKPOINT_DIR / STATE_FILE).read_text())
     assert state["prefill"]["transitions"] == record["transitions"]
@@ -611,17 +611,17 @@ def test_truth_statistics_floor_and_standardize_by_hand() -> None:
 
 
 def test_standardized_truth_run_agrees_online_offline_and_in_eval(
-    tiny_dataset: str, tmp_path: Path
+    light_dataset: str, tmp_path: Path
 ) -> None:
     from graspsrl.rl import load_policy
     from graspsrl.rl.agent.encoders import make_observer, standardize
 
     out = tmp_path / "run"
     cfg = small_config(steps=4, warmup=16, truth_standardize=True)
-    train(new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline")), out)
+    train(new_run(cfg, "truth", world=LIGHT, prefill=light_dataset, backend=Backend("inline")), out)
     meta = json.loads((out / CONFIG_FILE).read_text())
     stats = meta["encoder"]["standardize"]
-    ds = open_dataset(tiny_dataset)
+    ds = open_dataset(light_dataset)
     names = ["state", "truth/gripper_pose", "truth/target_pose", "truth/held_id"]
     raw = np.concatenate(
         [encode_frames(None, ds.episode_arrays(e.index, names), "L3") for e in ds.episodes]
@@ -667,7 +667,7 @@ def test_truth_standardize_needs_truth_and_a_prefill(tiny_dataset: str, tmp_path
 
 
 def test_the_replay_marks_prefilled_rows_scripted_and_actor_rows_not(
-    tiny_dataset: str, tmp_path: Path
+    light_dataset: str, tmp_path: Path
 ) -> None:
     """With no online scripted episode (scripted_start = end = 0) the marks are exactly the
     prefill's rows, and a run cloning only them trains through to its last step."""
@@ -680,8 +680,8 @@ def test_the_replay_marks_prefilled_rows_scripted_and_actor_rows_not(
         scripted_start=0.0,
         scripted_end=0.0,
     )
-    train(new_run(cfg, "truth", world=WORLD, prefill=tiny_dataset, backend=Backend("inline")), out)
-    total = sum(e.length for e in open_dataset(tiny_dataset).episodes)
+    train(new_run(cfg, "truth", world=LIGHT, prefill=light_dataset, backend=Backend("inline")), out)
+    total = sum(e.length for e in open_dataset(light_dataset).episodes)
     replay = Replay.load_any(out / CHECKPOINT_DIR / REPLAY_DIR)
     assert replay.marks_known and replay.scripted_rows == total < len(replay)
     _, marks = replay.sample_marked(4096)
