@@ -12,11 +12,14 @@ import pytest
 
 import graspsrl  # noqa: F401 - registers the ids
 from graspsrl.cli.main import main
-from graspsrl.collect import ClutterGraspEnv, world_config
+from graspsrl.collect import ClutterGraspEnv
 from graspsrl.datasets import open_dataset
 from graspsrl.rl import Backend, load_policy, new_run, rl_config, train
+from tests.worlds import LIGHT_SET, light_world
 
-WORLD = world_config("tiny")
+WORLD = light_world()
+"""The light world (:mod:`tests.worlds`): what these tests check is the policy's plumbing,
+not the bin."""
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +35,8 @@ def truth_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_loaded_policy_acts_alike_on_raw_and_wrapped_observations(truth_run: Path) -> None:
     policy = load_policy(truth_run)
     assert policy.learner_step == 20
-    raw_env = ClutterGraspEnv(preset="tiny")
-    wrapped = gymnasium.make("graspsrl/ClutterGraspTruth-v0", preset="tiny")
+    raw_env = ClutterGraspEnv(config=WORLD)
+    wrapped = gymnasium.make("graspsrl/ClutterGraspTruth-v0", config=WORLD)
     try:
         obs, info = raw_env.reset(seed=4)
         wobs, winfo = wrapped.reset(seed=4)
@@ -59,7 +62,8 @@ def test_rollout_plays_a_run_and_records_it(truth_run: Path, tmp_path: Path, cap
 
 
 def test_rollout_random_and_unknown_policy(capsys) -> None:
-    main(["rollout", "--policy", "random", "--episodes", "1", "--preset", "tiny", "--json"])
+    main(["rollout", "--policy", "random", "--episodes", "1", "--preset", "tiny", *LIGHT_SET,
+          "--json"])  # fmt: skip
     assert json.loads(capsys.readouterr().out)["episodes"] == 1
     with pytest.raises(SystemExit) as err:
         main(["rollout", "--policy", "nonsense", "--episodes", "1", "--preset", "tiny"])
