@@ -37,6 +37,7 @@ from graspsrl.rl.agent.pixel import (
 )
 from graspsrl.rl.agent.variants import BUILDERS
 from graspsrl.rl.run import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE, encoder_spec
+from tests.worlds import LIGHT_SET, light_world
 
 C = 3  # L0/L1 images keep the synthetic unit tests cheap; the end-to-end runs use L3
 
@@ -309,7 +310,7 @@ def test_cli_trains_interleaved_then_resumes(encoder_run: Path, tmp_path: Path) 
     overrides = {"warmup": 8, "batch_size": 4, "eval_every_attempts": 2, "eval_trials": 1}
     config.write_text(json.dumps({**overrides, "log_every": 1, "checkpoint_every": 2}))
     argv = ["rl", "train", "--encoder", str(encoder_run), "--level", "L3", "--out", str(run)]
-    common = ["--variant", "interleaved", "--robots", "1", "--backend", "inline"]
+    common = ["--variant", "interleaved", "--robots", "1", "--backend", "inline", *LIGHT_SET]
     main([*argv, *common, "--steps", "2", "--config", str(config)])
 
     saved = json.loads((run / "config.json").read_text())
@@ -364,7 +365,7 @@ def test_pure_trains_without_an_srl_run_with_robot_processes(tmp_path: Path) -> 
         log_every=1,
         checkpoint_every=2,
     )
-    result = train(new_run(cfg, None, world=world_config("tiny")), tmp_path / "pure")
+    result = train(new_run(cfg, None, world=light_world()), tmp_path / "pure")
     assert result.steps == 2 and result.transitions >= 8
     saved = json.loads((tmp_path / "pure" / "config.json").read_text())
     assert saved["encoder"]["run"] is None
