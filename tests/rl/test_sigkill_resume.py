@@ -18,6 +18,7 @@ from pathlib import Path
 
 from graspsrl.rl import Replay
 from graspsrl.rl.run import CHECKPOINT_DIR, METRICS_FILE, REPLAY_DIR, STATE_FILE
+from tests.worlds import LIGHT_SET
 
 EVERY = 10
 STEPS = 60
@@ -28,7 +29,7 @@ def _train(out: Path, config: Path, *extra: str) -> subprocess.Popen[bytes]:
         sys.executable, "-m", "graspsrl", "rl", "train",
         "--encoder", "truth", "--level", "L1", "--algo", "ddpg", "--out", str(out),
         "--backend", "inline", "--robots", "1", "--steps", str(STEPS), "--config", str(config),
-        *extra,
+        *LIGHT_SET, *extra,
     ]  # fmt: skip
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
