@@ -26,6 +26,7 @@ from graspsrl.core.ray_backend import connect
 from graspsrl.datasets import open_dataset
 from graspsrl.datasets.validate import validate
 from tests.datasets.test_collect import _cli
+from tests.worlds import LIGHT_SET
 
 
 def _count(index: int, payload: dict[str, Any], outbox: Any, inbox: Any) -> None:
@@ -148,7 +149,8 @@ def test_killed_worker_is_reported_after_its_messages(local_ray: Any) -> None:
 def test_cli_collect_on_ray_writes_exactly_n_valid_episodes(local_ray: Any, tmp_path: Path):
     out = tmp_path / "c"
     address = local_ray.get_runtime_context().gcs_address  # the module's Ray, no second one
-    args = ["collect", str(out), "--episodes", "4", "--workers", "2", "--preset", "tiny"]
+    args = ["collect", str(out), "--episodes", "4", "--workers", "2", "--preset", "tiny",
+            *LIGHT_SET]  # fmt: skip
     done = _cli(*args, "--backend", "ray", "--address", address)
     assert done.returncode == 0, done.stderr
     ds = open_dataset(out)
@@ -186,7 +188,9 @@ def test_rl_robot_killed_is_restarted_and_the_run_finishes(local_ray: Any, tmp_p
 
     killer = threading.Thread(target=kill_robot_0, daemon=True)
     killer.start()
-    argv = ["rl", "train", "--encoder", "truth", "--level", "L3", "--algo", "ddpg"]
+    # the light world: the run still outlasts the restart (measured: the row ~1 s after the
+    # kill, the run ending 3.3 s after the row; 2 s and 7.7 s on a loaded machine)
+    argv = ["rl", "train", "--encoder", "truth", "--level", "L3", "--algo", "ddpg", *LIGHT_SET]
     main(
         [*argv, "--out", str(run), "--robots", "2", "--steps", "80"]
         + ["--config", str(config), "--backend", "ray"]
