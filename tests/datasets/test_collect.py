@@ -91,6 +91,8 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
     out = tmp_path / "d"
     n = 10
     rng = np.random.default_rng(0)
+    # v2's full bins: the collection must outlast the kills (with 5 objects a bin it had all
+    # 10 episodes before the second, and the third kill found no process)
     args = ["collect", str(out), "--episodes", str(n), "--workers", "2", "--preset", "tiny"]
     for _attempt in range(3):
         extra = ["--resume"] if out.exists() else []
