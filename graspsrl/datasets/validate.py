@@ -11,7 +11,6 @@ named with its episode; for older datasets a warning says what cannot be checked
 from __future__ import annotations
 
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -65,22 +64,13 @@ def _check_episode(
         return
     lo = e * slot
     frames: dict[str, np.ndarray] = {}
-    keys = [k for k in arrays if k != "_levels"]
-
-    def read(key: str) -> np.ndarray | BaseException:
+    for key, arr in arrays.items():
+        if key == "_levels":
+            continue
         try:
-            return np.asarray(arrays[key][lo : lo + length + 1])
+            frames[key] = np.asarray(arr[lo : lo + length + 1])
         except Exception as exc:  # noqa: BLE001 - corrupt chunk
-            return exc
-
-    # The arrays' reads at once: on an object store each is a round trip (zarr's sync API
-    # may be called from several threads; each call runs on its one event loop).
-    with ThreadPoolExecutor(max_workers=8) as pool:
-        for key, got in zip(keys, pool.map(read, keys), strict=True):
-            if isinstance(got, BaseException):
-                problems.append(f"{name}/{key} episode {e}: {_damage(got)}")
-            else:
-                frames[key] = got
+            problems.append(f"{name}/{key} episode {e}: {_damage(exc)}")
     _check_levels(name, e, lo, length, arrays, problems)
     checked = all(k in frames for k in ("rgb", "mask", "action", "reward"))
     if (
