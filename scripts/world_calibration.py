@@ -63,6 +63,12 @@ ROWS: dict[str, dict[str, object]] = {
                                     "target_min_pixels": 30},
     "stroke10-scale1.0-n45": {"stroke": 0.10, "object_scale": 1.0, "num_objects": 45},
     "n55-vis30": {"num_objects": 55, "target_min_pixels": 30},
+    # third pass: shapes that fit the stroke at some yaws only (the script's wrist is random)
+    "elongated-scale0.7": {"object_selection": "elongated", "object_scale": 0.7},
+    "elongated-scale0.7-n45": {"object_selection": "elongated", "object_scale": 0.7,
+                               "num_objects": 45},
+    "stroke10-elongated-scale0.8": {"stroke": 0.10, "object_selection": "elongated",
+                                    "object_scale": 0.8},
 }  # fmt: skip
 
 

@@ -35,7 +35,7 @@ RENDERERS = ("tiny", "egl")
 SPLITS = ("train", "test")
 
 DROP_MODES = ("tumbled", "settled")
-SELECTIONS = ("all", "fits")
+SELECTIONS = ("all", "fits", "elongated")
 
 LEGACY: dict[str, Any] = {"solver_iterations": 50, "renderer": "tiny"}
 """The simulation settings of the world before it was made faster (pybullet's defaults)."""
@@ -150,8 +150,10 @@ class WorldConfig:
     the URDFs give them (0.1 kg)."""
     object_selection: str = V2["object_selection"]
     """Which ``random_urdfs`` shapes may enter the split (before the seeded 200/100 cut):
-    ``all``, or ``fits`` (a shape whose narrowest horizontal width, lying on its thinnest axis
-    at ``object_scale``, leaves ≥ 1 cm a side inside ``stroke``)."""
+    ``all``; ``fits`` (a shape whose narrowest horizontal width, lying on its thinnest axis
+    at ``object_scale``, leaves ≥ 1 cm a side inside ``stroke``); or ``elongated`` (one that
+    fits so across its narrow axis, and whose widest horizontal width is wider than
+    ``stroke``: it can be grasped at some yaws only)."""
     drop_mode: str = V2["drop_mode"]
     """How objects are dropped into the bin: ``tumbled`` (a uniformly random orientation) or
     ``settled`` (lying on the thinnest principal axis at a random yaw)."""

@@ -227,16 +227,18 @@ def object_split(
     Returns ``{"train": [num_train names], "test": [num_test names]}``, names relative to
     ``pybullet_data`` (``random_urdfs/ddd/ddd.urdf``), disjoint. ``selection="fits"`` first
     keeps only the shapes that fit ``stroke`` at ``scale`` with ≥ 1 cm a side
-    (:func:`fits_stroke`), in the same seeded order; ``"all"`` keeps the permutation of v1.
+    (:func:`fits_stroke`), ``"elongated"`` only those that fit so at some yaws but not at
+    all (:func:`elongated`), in the same seeded order; ``"all"`` keeps the permutation of v1.
     """
     order = np.random.default_rng(seed).permutation(NUM_RANDOM_URDFS)
-    if selection == "fits":
+    if selection in ("fits", "elongated"):
+        keep = fits_stroke if selection == "fits" else elongated
         shapes = object_shapes()
-        order = np.array([i for i in order if fits_stroke(shapes[int(i)], scale, stroke)])
+        order = np.array([i for i in order if keep(shapes[int(i)], scale, stroke)])
         if len(order) < num_train + num_test:
             raise ConfigError(
-                f"object_selection fits keeps {len(order)} shapes at scale {scale} and stroke "
-                f"{stroke} m, fewer than the {num_train} + {num_test} the split needs"
+                f"object_selection {selection} keeps {len(order)} shapes at scale {scale} and "
+                f"stroke {stroke} m, fewer than the {num_train} + {num_test} the split needs"
             )
     names = [f"random_urdfs/{i:03d}/{i:03d}.urdf" for i in order]
     return {"train": names[:num_train], "test": names[num_train : num_train + num_test]}
@@ -250,6 +252,13 @@ FIT_CLEARANCE = 0.01
 def fits_stroke(shape: dict[str, object], scale: float, stroke: float) -> bool:
     """Whether a shape lying flat fits between the open pads with :data:`FIT_CLEARANCE` a side."""
     return float(shape["narrow"]) * scale + 2 * FIT_CLEARANCE <= stroke  # type: ignore[arg-type]
+
+
+def elongated(shape: dict[str, object], scale: float, stroke: float) -> bool:
+    """Whether a shape lying flat fits the stroke across its narrow axis (:func:`fits_stroke`)
+    but not across its widest: its widest horizontal width at ``scale`` exceeds ``stroke``."""
+    wide = float(shape["wide"]) * scale  # type: ignore[arg-type]
+    return fits_stroke(shape, scale, stroke) and wide > stroke
 
 
 def shape_of_mesh(vertices: np.ndarray) -> dict[str, object]:

@@ -102,3 +102,18 @@ def test_fits_selection_keeps_the_split_seeded():
         assert world.fits_stroke(shapes[int(name.split("/")[1])], 0.7, 0.085)
     with pytest.raises(ConfigError, match="fewer than"):
         world.object_split(0, selection="fits", scale=1.0, stroke=0.085)
+
+
+def test_elongated_selection_keeps_shapes_that_fit_at_some_yaws_only():
+    from graspsrl.collect import world
+
+    split = world.object_split(0, selection="elongated", scale=0.7, stroke=0.085)
+    assert split == world.object_split(0, selection="elongated", scale=0.7, stroke=0.085)
+    assert len(split["train"]) == 200 and len(split["test"]) == 100
+    shapes = world.object_shapes()
+    for name in split["train"] + split["test"]:
+        shape = shapes[int(name.split("/")[1])]
+        assert float(shape["narrow"]) * 0.7 + 0.02 <= 0.085 < float(shape["wide"]) * 0.7
+        assert world.fits_stroke(shape, 0.7, 0.085)
+    with pytest.raises(ConfigError, match="object_selection elongated keeps"):
+        world.object_split(0, selection="elongated", scale=1.0, stroke=0.085)
