@@ -69,6 +69,12 @@ ROWS: dict[str, dict[str, object]] = {
                                "num_objects": 45},
     "stroke10-elongated-scale0.8": {"stroke": 0.10, "object_selection": "elongated",
                                     "object_scale": 0.8},
+    # targets by the walls: the script's collisions are its fingers on a wall's top, beside a
+    # target within ~6 cm of it (v2 drops over the middle 32 cm only)
+    "margin0.02": {"drop_margin": 0.02},
+    "margin0.02-n45": {"drop_margin": 0.02, "num_objects": 45},
+    "margin0.02-elongated-scale0.7": {"drop_margin": 0.02, "object_selection": "elongated",
+                                      "object_scale": 0.7},
 }  # fmt: skip
 
 

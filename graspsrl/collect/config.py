@@ -50,6 +50,7 @@ V1: dict[str, Any] = {
     "object_scale": 1.0,
     "object_selection": "all",
     "drop_mode": "tumbled",
+    "drop_margin": 0.06,
     "num_objects": 20,
     "target_min_pixels": 0,
 }
@@ -65,6 +66,7 @@ V2: dict[str, Any] = {
     "object_scale": 0.8,
     "object_selection": "all",
     "drop_mode": "tumbled",
+    "drop_margin": 0.06,
     "num_objects": 35,
     "target_min_pixels": 10,
 }
@@ -157,6 +159,10 @@ class WorldConfig:
     drop_mode: str = V2["drop_mode"]
     """How objects are dropped into the bin: ``tumbled`` (a uniformly random orientation) or
     ``settled`` (lying on the thinnest principal axis at a random yaw)."""
+    drop_margin: float = V2["drop_margin"]
+    """Distance from each wall's inner face inside which no object is dropped [m]: drops are
+    uniform over the bin's 44 cm inside less this margin a side (0.06: over the middle 32 cm;
+    smaller margins leave more of the pile against the walls)."""
     target_min_pixels: int = V2["target_min_pixels"]
     """The target is drawn among the objects with at least this many pixels [px] in a 64×64
     ray-cast segmentation of the fixed camera (the same at every preset and renderer; 10 px
@@ -182,6 +188,10 @@ class WorldConfig:
             self.object_selection in SELECTIONS,
             f"object_selection must be one of {', '.join(SELECTIONS)}, "
             f"got {self.object_selection!r}",
+        )
+        require(
+            0.0 <= self.drop_margin <= 0.15,
+            f"drop_margin must be in 0..0.15 m, got {self.drop_margin}",
         )
         require(
             0.0 <= self.table_level <= 0.10,

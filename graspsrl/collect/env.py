@@ -280,6 +280,7 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
                 self.np_random,
                 self.config.object_scale,
                 self.config.drop_mode,
+                self.config.drop_margin,
             )
         self._go_home()
 

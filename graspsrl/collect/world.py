@@ -371,15 +371,17 @@ def spawn_objects(
     rng: np.random.Generator,
     scale: float = 1.0,
     drop_mode: str = "tumbled",
+    margin: float = 0.06,
 ) -> list[int]:
     """Drop ``names`` into the bin in batches at random poses; returns the body ids that stayed in.
 
     ``scale`` is pybullet's ``globalScaling`` of each URDF (``WorldConfig.object_scale``);
     ``drop_mode`` ``tumbled`` draws a uniformly random orientation, ``settled`` lays each object
-    on its thinnest principal axis at a random yaw. Objects that bounce out are removed again.
+    on its thinnest principal axis at a random yaw; ``margin`` [m] keeps the drop points that
+    far from the walls (``WorldConfig.drop_margin``). Objects that bounce out are removed again.
     """
     ids: list[int] = []
-    half = BIN_INNER / 2 - 0.06
+    half = drop_half_extent(margin)
     for start in range(0, len(names), DROP_BATCH):
         batch = names[start : start + DROP_BATCH]
         for k, name in enumerate(batch):
@@ -400,6 +402,11 @@ def spawn_objects(
     for _ in range(SETTLE_SUBSTEPS):
         p.stepSimulation(physicsClientId=client)
     return discard_outside(client, ids)
+
+
+def drop_half_extent(margin: float) -> float:
+    """Half-side [m] of the square, centred on the bin, that objects are dropped over."""
+    return BIN_INNER / 2 - margin
 
 
 def discard_outside(client: int, ids: list[int]) -> list[int]:

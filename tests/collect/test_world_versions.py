@@ -117,3 +117,32 @@ def test_elongated_selection_keeps_shapes_that_fit_at_some_yaws_only():
         assert world.fits_stroke(shape, 0.7, 0.085)
     with pytest.raises(ConfigError, match="object_selection elongated keeps"):
         world.object_split(0, selection="elongated", scale=1.0, stroke=0.085)
+
+
+def test_drop_margin_sets_how_close_to_the_walls_the_pile_is_dropped():
+    import numpy as np
+    import pybullet as p
+
+    from graspsrl.collect import world
+    from graspsrl.collect.config import WorldConfig
+
+    assert world.drop_half_extent(0.06) == pytest.approx(0.16)  # v2: the middle 32 cm
+    with pytest.raises(ConfigError, match="drop_margin must be in"):
+        WorldConfig(drop_margin=0.2)
+    names = world.object_split(0)["train"][:12]
+    spread = {}
+    for margin in (0.0, 0.15):
+        client = p.connect(p.DIRECT)
+        try:
+            p.setGravity(0, 0, -9.81, physicsClientId=client)
+            p.loadURDF(str(world.ASSETS / world.BIN_URDF), useFixedBase=True,
+                       physicsClientId=client)  # fmt: skip
+            rng = np.random.default_rng(3)
+            ids = world.spawn_objects(client, names, rng, 0.8, "tumbled", margin)
+            xy = np.array([p.getBasePositionAndOrientation(i, physicsClientId=client)[0][:2]
+                           for i in ids])  # fmt: skip
+            spread[margin] = float(np.abs(xy - np.asarray(world.BIN_CENTER)).max(axis=1).mean())
+        finally:
+            p.disconnect(client)
+    # drops over the whole inside land farther out, on average, than drops over its middle 14 cm
+    assert spread[0.0] > spread[0.15] + 0.03, spread
