@@ -72,6 +72,9 @@ ROWS: dict[str, dict[str, object]] = {
     # targets by the walls: the script's collisions are its fingers on a wall's top, beside a
     # target within ~6 cm of it (v2 drops over the middle 32 cm only)
     "margin0.02": {"drop_margin": 0.02},
+    # the widest gap with the grip that loses the fewest targets in the lift
+    "mu1.5-stroke10-scale0.9-n45": {"finger_friction": 1.5, "stroke": 0.10,
+                                    "object_scale": 0.9, "num_objects": 45},
     "margin0.02-n45": {"drop_margin": 0.02, "num_objects": 45},
     "margin0.02-elongated-scale0.7": {"drop_margin": 0.02, "object_selection": "elongated",
                                       "object_scale": 0.7},
