@@ -10,6 +10,7 @@ whether a clear top-down grasp of the target exists (the reachable share).
     python scripts/world_calibration.py run --stage screen --bins 60      # every row to 60
     python scripts/world_calibration.py run --stage confirm --rows a,b,c --bins 300
     python scripts/world_calibration.py report > table.md
+    python scripts/world_calibration.py frontier     # docs/world_frontier.png
 
 Results go to ``runs/world_calibration/<stage>/<row>.<policy>.jsonl``, one line per bin,
 appended as bins finish: a killed run resumes where it stopped. The table is in docs/world.md.
@@ -180,6 +181,41 @@ def report(stage: str) -> None:
         )
 
 
+def frontier(stage: str, out_png: str, min_bins: int) -> None:
+    """Every row's expert rate against its collected script's (Wilson 95 % bars), with the
+    issue's target box (expert ≥ 80 %, script 10–25 %) and its fallback (script ≤ 35 %)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 6))
+    ax.add_patch(plt.Rectangle((10, 80), 15, 20, color="tab:green", alpha=0.15, label="target"))
+    ax.add_patch(plt.Rectangle((25, 80), 10, 20, color="tab:olive", alpha=0.12, label="fallback"))
+    for row in ROWS:
+        s = summary(stage, row)
+        if s is None or int(s["bins"]) < min_bins:  # type: ignore[call-overload]
+            continue
+        e, c = s["expert"], s["scripted"]  # type: ignore[index]
+        x, y = 100 * c["rate"], 100 * e["rate"]
+        ax.errorbar(
+            x, y,
+            xerr=[[x - 100 * c["ci"][0]], [100 * c["ci"][1] - x]],
+            yerr=[[y - 100 * e["ci"][0]], [100 * e["ci"][1] - y]],
+            fmt="o", ms=4, lw=0.6, alpha=0.7, color="tab:blue",
+        )  # fmt: skip
+        ax.annotate(row, (x, y), fontsize=6, xytext=(3, 2), textcoords="offset points")
+    ax.set_xlim(0, 80)
+    ax.set_ylim(40, 100)
+    ax.set_xlabel("paper's script, σ 0.05: target success [%]")
+    ax.set_ylabel("privileged expert: target success [%]")
+    ax.set_title(f"The world's frontier ({stage}, rows with ≥ {min_bins} paired test bins)")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=130)
+    print(out_png)
+
+
 def main() -> None:
     global OUT
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -196,6 +232,11 @@ def main() -> None:
     q = sub.add_parser("report")
     q.add_argument("--stage", default="screen")
     q.add_argument("--out", default=OUT)
+    f = sub.add_parser("frontier", help="plot every row's expert against its script")
+    f.add_argument("--stage", default="screen")
+    f.add_argument("--out", default=OUT)
+    f.add_argument("--png", default="docs/world_frontier.png")
+    f.add_argument("--min-bins", type=int, default=60)
     args = ap.parse_args()
     OUT = args.out
     if args.cmd == "run":
@@ -207,6 +248,8 @@ def main() -> None:
         if not set(policies) <= set(POLICIES):
             sys.exit(f"error: unknown policies in {args.policies}; known: {', '.join(POLICIES)}")
         run(args.stage, rows, args.bins, args.workers, policies)
+    elif args.cmd == "frontier":
+        frontier(args.stage, args.png, args.min_bins)
     else:
         report(args.stage)
 
