@@ -13,7 +13,7 @@ from graspsrl.errors import ConfigError, DatasetError
 
 WORLD_FIELDS = ("table_level", "stroke", "pad_width", "pad_spinning_friction",
                 "finger_friction", "gripper_force", "object_scale", "object_selection",
-                "drop_mode", "num_objects", "target_min_pixels")  # fmt: skip
+                "drop_mode", "drop_margin", "num_objects", "target_min_pixels")  # fmt: skip
 
 
 def test_every_world_constant_is_a_documented_field():
