@@ -228,7 +228,7 @@ def object_split(
     ``pybullet_data`` (``random_urdfs/ddd/ddd.urdf``), disjoint. ``selection="fits"`` first
     keeps only the shapes that fit ``stroke`` at ``scale`` with ≥ 1 cm a side
     (:func:`fits_stroke`), ``"elongated"`` only those that fit so at some yaws but not at
-    all (:func:`elongated`), in the same seeded order; ``"all"`` keeps the permutation of v1.
+    every yaw (:func:`elongated`), in the same seeded order; ``"all"`` keeps the permutation of v1.
     """
     order = np.random.default_rng(seed).permutation(NUM_RANDOM_URDFS)
     if selection in ("fits", "elongated"):
