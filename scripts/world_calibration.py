@@ -79,6 +79,16 @@ ROWS: dict[str, dict[str, object]] = {
     "margin0.02-n45": {"drop_margin": 0.02, "num_objects": 45},
     "margin0.02-elongated-scale0.7": {"drop_margin": 0.02, "object_selection": "elongated",
                                       "object_scale": 0.7},
+    # a heap: drops over the middle of the bin only, so the visible targets lie on top of a
+    # tall pile that the script's blind descent to table level goes through
+    "margin0.10": {"drop_margin": 0.10},
+    "margin0.14": {"drop_margin": 0.14},
+    "margin0.10-n45": {"drop_margin": 0.10, "num_objects": 45},
+    "margin0.14-n25": {"drop_margin": 0.14, "num_objects": 25},
+    # the densest rows with the grip that loses the fewest targets in the lift
+    "mu1.5-n55": {"finger_friction": 1.5, "num_objects": 55},
+    "mu1.5-stroke10-scale0.9-n55": {"finger_friction": 1.5, "stroke": 0.10,
+                                    "object_scale": 0.9, "num_objects": 55},
 }  # fmt: skip
 
 

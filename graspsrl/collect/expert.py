@@ -7,7 +7,9 @@ space like any policy.
 **Planning** (:func:`plan_grasp`). The fingertips close at ``z_g``: the target's top less a
 depth of 60 % of its vertical extent, clipped to 1.2–4 cm, never below table level. For each of
 :data:`YAWS` wrist yaws, the tool point goes to the centre of the target's part above ``z_g``
-(its extent along the closing axis ``u`` and along the pads ``v``), and the grasp is kept when
+(its extent along the closing axis ``u`` and along the pads ``v``), or that centre moved along
+the pads by :data:`SHIFTS` (the pads still covering the part), always brought inside the
+action's reach (:func:`_candidates`); the grasp is kept when
 
 - the target's part above ``z_g`` fits between the open pads with ≥ :data:`TARGET_MARGIN` a side;
 - no neighbour's part above ``z_g`` overlaps either open pad's column (the pad's box grown by the
@@ -35,6 +37,7 @@ noise-free; ``noise_std`` σ adds zero-mean Gaussian noise in action units for n
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,6 +51,13 @@ YAWS = 24
 """Wrist yaws tried over [-π/2, π/2) (a parallel gripper is symmetric under a half turn)."""
 MARGINS = (0.015, 0.01, 0.006, 0.003)
 """Clearances [m] to neighbours and walls tried, largest first."""
+SHIFTS = (0.0, 0.007, -0.007, 0.014, -0.014)
+"""Moves [m] of the tool point along the pads, from the centre of the target's part, tried at
+each yaw: a pad column that a neighbour blocks may clear it a little to one side, and a target
+beside a wall is reached with the pads along the wall."""
+PAD_COVER = 0.012
+"""Least extent [m] of the target's part along the pads that they must still cover (all of it
+when the part is narrower)."""
 TARGET_MARGIN = 0.003
 """Least clearance [m] a side between the target's part above the cut and an open pad."""
 AXES = 18
@@ -56,6 +66,12 @@ LIFT_STEP = 0.06
 """First lift above the grasp height [m], after which the hold is checked."""
 RETRY_CLEARANCE = 0.15
 """Height above the grasp [m] from which a retry approaches."""
+CLEAR_STEPS = 11
+"""Steps a clearing takes through the target's first hold: approach the blocker, descend,
+close, lift, carry, let go (approaching the target), then the target's descend, close, check,
+raise and end. A clearing starts only while that many steps are left."""
+DROP_INSET = 0.03
+"""How far inside the workspace's corner a cleared neighbour is let go [m]."""
 WALL_MARGIN = 0.008
 """Least clearance [m] between the open pads (or a low palm) and the bin's walls, whatever the
 neighbours' margin: the arm tracks its targets to a few mm, and a touch of the wall ends the
@@ -140,15 +156,19 @@ class Parts:
         unit ``axes`` (2,2) rows u, v, half sizes ``half`` (2,))? Tested on the rectangle's axes
         and :data:`AXES` more directions (conservative: shapes separated only along an untested
         direction count as overlapping)."""
+        return bool(self.overlapping(centre, axes, half).any())
+
+    def overlapping(self, centre: np.ndarray, axes: np.ndarray, half: np.ndarray) -> np.ndarray:
+        """Per body (B,) bool: does its hull overlap the rectangle (as :meth:`any_overlap`)?"""
         if self.empty:
-            return False
+            return np.zeros(0, dtype=bool)
         dirs = np.concatenate([axes, _DIRS])  # (D, 2)
         proj = (self.points - centre) @ dirs.T  # (K, D)
         lo = np.minimum.reduceat(proj, self.starts, axis=0)  # (B, D)
         hi = np.maximum.reduceat(proj, self.starts, axis=0)
         rproj = (_CORNERS * half) @ axes @ dirs.T  # (4, D)
         separated = (lo > rproj.max(axis=0)) | (hi < rproj.min(axis=0))  # (B, D)
-        return bool((~separated.any(axis=1)).any())
+        return ~separated.any(axis=1)
 
 
 _DIRS = np.stack(
@@ -193,14 +213,17 @@ def _tried(position: np.ndarray, yaw: float, avoid: tuple[GraspPlan, ...]) -> bo
     return False
 
 
-def plan_grasp(gt: dict[str, Any], avoid: tuple[GraspPlan, ...] = ()) -> GraspPlan:
+def plan_grasp(
+    gt: dict[str, Any], avoid: tuple[GraspPlan, ...] = (), exclude: tuple[int, ...] = ()
+) -> GraspPlan:
     """The best top-down grasp of ``gt["target"]`` (see the module doc); ``gt`` is
     :meth:`ClutterGraspEnv.ground_truth`.
 
     Heights are tried from the deepest (:func:`grasp_height`) up to :data:`MIN_DEPTH` below the
     target's top in :data:`LEVEL_STEP` steps: a pad column blocked by a neighbour lower than the
     target may still close higher up. Grasps that repeat one in ``avoid`` (the attempts that
-    failed this episode) are taken only when nothing else is feasible.
+    failed this episode) are taken only when nothing else is feasible. Bodies in ``exclude``
+    (one the gripper carries away) are not neighbours.
     """
     client, robot, ws = gt["client"], gt["robot"], gt["workspace"]
     target = int(gt["target"])
@@ -208,11 +231,13 @@ def plan_grasp(gt: dict[str, Any], avoid: tuple[GraspPlan, ...] = ()) -> GraspPl
     tpoints = _world_points(client, target)
     top = float(tpoints[:, 2].max())
     levels = grasp_levels(tpoints, table_z)
-    others = [_world_points(client, int(b)) for b in gt["objects"] if int(b) != target]
+    others = [
+        _world_points(client, int(b))
+        for b in gt["objects"]
+        if int(b) != target and int(b) not in exclude
+    ]
     finger = FINGER_SIZE[2]
-    thick = FINGER_SIZE[1]
-    palm_half = np.array([max(PALM_SIZE[1], robot.stroke + 2 * thick + 0.016), PALM_SIZE[0]]) / 2
-    grip = _Gripper(robot.max_opening, thick, robot.pad_width, palm_half)
+    grip = _gripper(robot)
     best: tuple[tuple[float, ...], GraspPlan] | None = None
     repeat: tuple[tuple[float, ...], GraspPlan] | None = None
     fallback: tuple[float, GraspPlan] | None = None
@@ -225,25 +250,22 @@ def plan_grasp(gt: dict[str, Any], avoid: tuple[GraspPlan, ...] = ()) -> GraspPl
             [_part_above(q, z_g + finger) for q in others if q[:, 2].max() >= z_g + finger]
         )
         depth = min(top - z_g, 0.03)
-        for yaw in np.linspace(-math.pi / 2, math.pi / 2, YAWS, endpoint=False):
-            axes, centre, clearance = _centred(t_part, float(yaw), grip.opening)
+        for yaw, axes, centre, clearance in _candidates(t_part, grip, ws):
             position = np.array([centre[0], centre[1], z_g])
-            if not _inside_workspace(centre, ws) or not _clear_of_walls(
-                centre, z_g, axes, grip, 0.0
-            ):
+            if not _clear_of_walls(centre, z_g, axes, grip, 0.0):
                 continue
             if fallback is None or clearance > fallback[0]:
-                fallback = (clearance, GraspPlan(position, float(yaw), False, 0.0, clearance))
+                fallback = (clearance, GraspPlan(position, yaw, False, 0.0, clearance))
             if clearance < TARGET_MARGIN:
                 continue
-            again = _tried(position, float(yaw), avoid)
+            again = _tried(position, yaw, avoid)
             floor = repeat if again else best
             for margin in MARGINS:
                 key = _key(margin, depth, clearance)
                 if floor is not None and key <= floor[0]:
                     break
                 if _clear(centre, z_g, axes, grip, margin, pads_parts, palm_parts):
-                    found = (key, GraspPlan(position, float(yaw), True, margin, clearance))
+                    found = (key, GraspPlan(position, yaw, True, margin, clearance))
                     repeat, best = (found, best) if again else (repeat, found)
                     break
     if best is not None:
@@ -251,6 +273,63 @@ def plan_grasp(gt: dict[str, Any], avoid: tuple[GraspPlan, ...] = ()) -> GraspPl
     if repeat is not None:
         return repeat[1]
     return fallback[1] if fallback is not None else _straight_down(tpoints, levels[0], ws)
+
+
+def _gripper(robot: Any) -> _Gripper:
+    thick = FINGER_SIZE[1]
+    palm_half = np.array([max(PALM_SIZE[1], robot.stroke + 2 * thick + 0.016), PALM_SIZE[0]]) / 2
+    return _Gripper(robot.max_opening, thick, robot.pad_width, palm_half)
+
+
+def find_blocker(gt: dict[str, Any]) -> int | None:
+    """The one neighbour (a body id) whose removal would free a top-down grasp of the target,
+    or None. Over the same heights and tool points as :func:`plan_grasp`, a grasp that fits the
+    target and the walls is blocked by a single neighbour when only that body's part overlaps
+    the pad or palm columns at the smallest margin; the best such grasp (:func:`_key`) names it.
+    """
+    client, robot, ws = gt["client"], gt["robot"], gt["workspace"]
+    target = int(gt["target"])
+    tpoints = _world_points(client, target)
+    top = float(tpoints[:, 2].max())
+    ids = [int(b) for b in gt["objects"] if int(b) != target]
+    points = [_world_points(client, b) for b in ids]
+    grip, finger, margin = _gripper(robot), FINGER_SIZE[2], MARGINS[-1]
+    best: tuple[tuple[float, ...], int] | None = None
+    for z_g in grasp_levels(tpoints, world.FLOOR_Z + ws.z_low):
+        t_part = _part_above(tpoints, z_g)
+        if len(t_part) == 0:
+            continue
+        pad_ids, pad_parts = _parts_above(ids, points, z_g)
+        palm_ids, palm_parts = _parts_above(ids, points, z_g + finger)
+        depth = min(top - z_g, 0.03)
+        for _, axes, centre, clearance in _candidates(t_part, grip, ws):
+            if clearance < TARGET_MARGIN or not _clear_of_walls(centre, z_g, axes, grip, margin):
+                continue
+            key = _key(margin, depth, clearance)
+            if best is not None and key <= best[0]:
+                continue
+            pads, pad_half = grip.pads(centre, axes[0], margin)
+            hit = set(pad_ids[pad_parts.overlapping(pads[0], axes, pad_half)])
+            hit |= set(pad_ids[pad_parts.overlapping(pads[1], axes, pad_half)])
+            hit |= set(palm_ids[palm_parts.overlapping(centre, axes, grip.palm_half + margin)])
+            if len(hit) == 1:
+                best = (key, int(hit.pop()))
+    return None if best is None else best[1]
+
+
+def _parts_above(ids: list[int], points: list[np.ndarray], z: float) -> tuple[np.ndarray, Parts]:
+    """The bodies (ids (B,)) with a part above height ``z`` [m], and those parts."""
+    kept = [(b, _part_above(q, z)) for b, q in zip(ids, points, strict=True) if q[:, 2].max() >= z]
+    kept = [(b, q) for b, q in kept if len(q)]
+    return np.array([b for b, _ in kept], dtype=int), Parts([q for _, q in kept])
+
+
+def drop_point(target_xy: np.ndarray, ws: world.Workspace) -> np.ndarray:
+    """Where a cleared neighbour is let go (x, y) [m]: the workspace corner farthest from the
+    target, :data:`DROP_INSET` inside it."""
+    half = ws.half_extent - DROP_INSET
+    corners = np.asarray(ws.center) + half * _CORNERS
+    return corners[int(np.argmax(np.linalg.norm(corners - target_xy, axis=1)))]
 
 
 def grasp_levels(target: np.ndarray, table_z: float) -> list[float]:
@@ -281,8 +360,33 @@ def _centred(part: np.ndarray, yaw: float, opening: float) -> tuple[np.ndarray, 
     return np.stack([u, v]), centre, opening - 0.5 * float(pu.max() - pu.min())
 
 
-def _inside_workspace(centre: np.ndarray, ws: world.Workspace) -> bool:
-    return bool(np.all(np.abs(centre - np.asarray(ws.center)) <= ws.half_extent))
+def _candidates(
+    part: np.ndarray, grip: _Gripper, ws: world.Workspace
+) -> Iterator[tuple[float, np.ndarray, np.ndarray, float]]:
+    """The tool points tried for the target's part above the cut (K,2): for each of
+    :data:`YAWS` yaws, its centre between the pads, then that centre moved along the pads by
+    :data:`SHIFTS`; each is brought inside the workspace (the action's reach, 3 cm inside the
+    walls), and kept while the pads still cover :data:`PAD_COVER` of the part's extent along
+    them. Yields ``(yaw [rad], axes (2,2), centre (2,) [m], clearance a side [m])``; the
+    clearance is the room left between the part and the nearer open pad."""
+    lo = np.asarray(ws.center) - ws.half_extent
+    hi = np.asarray(ws.center) + ws.half_extent
+    for yaw in np.linspace(-math.pi / 2, math.pi / 2, YAWS, endpoint=False):
+        axes, centre, _ = _centred(part, float(yaw), grip.opening)
+        pu, pv = part @ axes[0], part @ axes[1]
+        cover = min(PAD_COVER, float(pv.max() - pv.min()))
+        seen: list[np.ndarray] = []
+        for shift in SHIFTS:
+            c = np.clip(centre + shift * axes[1], lo, hi)
+            if any(float(np.abs(c - q).max()) < 1e-4 for q in seen):
+                continue
+            seen.append(c)
+            cu, cv = float(c @ axes[0]), float(c @ axes[1])
+            overlap = min(pv.max(), cv + grip.pad_w / 2) - max(pv.min(), cv - grip.pad_w / 2)
+            if overlap < cover - 1e-9:
+                continue
+            clearance = grip.opening - float(np.abs(pu - cu).max())
+            yield float(yaw), axes, c, clearance
 
 
 @dataclass(frozen=True)
@@ -342,6 +446,12 @@ class ExpertPolicy:
 
     ``env`` is the :class:`~graspsrl.collect.env.ClutterGraspEnv` it acts in (read through
     ``ground_truth()``); ``noise_std`` σ in action units (0 = the noise-free expert).
+
+    **Clearing.** When the target has no clear top-down grasp (``reachable`` False) but a single
+    neighbour blocks one (:func:`find_blocker`), and that neighbour has a clear grasp itself,
+    the expert first picks the neighbour, lifts it to the start height, carries it to the
+    workspace corner farthest from the target (:func:`drop_point`) and lets it go there, then
+    grasps the target as usual: once per episode, while :data:`CLEAR_STEPS` steps are left.
     """
 
     def __init__(self, env: Any, seed: int | None = 0, *, noise_std: float = 0.0) -> None:
@@ -349,23 +459,35 @@ class ExpertPolicy:
         self.rng = np.random.default_rng(seed)
         self.noise_std = float(noise_std)
         self.plan: GraspPlan | None = None
+        self.first_plan: GraspPlan | None = None
+        """The target's plan at the episode's first step (the study's reachable share)."""
         self.plans: list[GraspPlan] = []
-        """The plans of this episode's attempts, in order."""
+        """The plans of this episode's attempts on the target, in order."""
         self.attempts: list[str] = []
         """Each finished attempt's outcome: ``empty``, ``other``, ``lost`` or ``held``."""
+        self.clearings: list[str] = []
+        """Each clearing's outcome: ``held`` (the neighbour was lifted), ``empty`` or ``other``."""
+        self._blocker = -1
         self._phase = "approach"
 
     def act(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
         step = int(info["step"])
         if step == 0:
             self._phase, self.plan, self.plans, self.attempts = "approach", None, [], []
+            self.first_plan, self.clearings, self._blocker = None, [], -1
         gt = self.env.ground_truth()
         held = int(info["held_id"])
         target = int(gt["target"])
         ws = gt["workspace"]
         high = world.FLOOR_Z + ws.z_high
-        last = step >= int(gt["config"].max_steps) - 1
+        max_steps = int(gt["config"].max_steps)
+        last = step >= max_steps - 1
         phase = self._phase
+        if phase.startswith("clear_"):
+            out = self._clear_act(phase, gt, held, high)
+            if isinstance(out, np.ndarray):
+                return out
+            phase = out
         if phase == "check" and held != target:
             self.attempts.append("empty" if held < 0 else "other")
             phase = "retry"
@@ -373,11 +495,7 @@ class ExpertPolicy:
             self.attempts.append("lost")
             phase = "retry"
         if phase in ("approach", "retry"):
-            self.plan = plan_grasp(gt, avoid=tuple(self.plans))
-            self.plans.append(self.plan)
-            z = high if phase == "approach" else min(high, self.plan.position[2] + RETRY_CLEARANCE)
-            self._phase = "descend"
-            return self._action(self.plan, z, closed=False)
+            return self._start(gt, phase, max_steps - step, high)
         plan = self.plan
         assert plan is not None
         z_g = float(plan.position[2])
@@ -397,9 +515,79 @@ class ExpertPolicy:
         self.attempts.append("held")
         return self._action(plan, high, closed=True, end=True)
 
+    def _start(self, gt: dict[str, Any], phase: str, steps_left: int, high: float) -> np.ndarray:
+        """An attempt's first step: plan (the target, or a neighbour to clear) and go above it."""
+        plan = plan_grasp(gt, avoid=tuple(self.plans))
+        if self.first_plan is None:
+            self.first_plan = plan
+        clearing = self._clearing(gt, plan, steps_left)
+        if clearing is not None:
+            self._blocker, plan = clearing
+            self._phase = "clear_descend"
+        else:
+            self.plans.append(plan)
+            self._phase = "descend"
+        self.plan = plan
+        z_g = float(plan.position[2])
+        z = high if phase == "approach" else min(high, z_g + RETRY_CLEARANCE)
+        return self._action(plan, z, closed=False)
+
+    def _clear_act(
+        self, phase: str, gt: dict[str, Any], held: int, high: float
+    ) -> np.ndarray | str:
+        """A clearing's step: its action, or the phase the target's grasp goes on from."""
+        plan, target, ws = self.plan, int(gt["target"]), gt["workspace"]
+        assert plan is not None
+        z_g = float(plan.position[2])
+        if phase == "clear_descend":
+            self._phase = "clear_close"
+            return self._action(plan, z_g, closed=False)
+        if phase == "clear_close":
+            self._phase = "clear_check"
+            return self._action(plan, z_g, closed=True)
+        if phase == "clear_check":
+            if held == target:  # the clearing's close took the target: hold on to it
+                return "check"
+            if held == self._blocker:  # lift it straight up
+                self._phase = "clear_carry"
+                return self._action(plan, high, closed=True)
+            self.clearings.append("empty" if held < 0 else "other")
+            return "retry"
+        if phase == "clear_carry":  # carry it over the corner farthest from the target
+            if held != self._blocker:
+                self.clearings.append("lost")
+                return "retry"
+            self._phase = "clear_drop"
+            target_xy = _world_points(gt["client"], target)[:, :2].mean(axis=0)
+            return self._action_at(drop_point(target_xy, ws), high, plan.yaw, closed=True)
+        # "clear_drop": let go there, and approach the target
+        self.clearings.append("held")
+        plan = plan_grasp(gt, avoid=tuple(self.plans), exclude=(self._blocker,))
+        self.plan = plan
+        self.plans.append(plan)
+        self._phase = "descend"
+        return self._action(plan, high, closed=False)
+
+    def _clearing(
+        self, gt: dict[str, Any], plan: GraspPlan, steps_left: int
+    ) -> tuple[int, GraspPlan] | None:
+        """The neighbour to clear first and its grasp, or None (see the class doc)."""
+        if plan.reachable or self.clearings or self._blocker >= 0 or steps_left < CLEAR_STEPS:
+            return None
+        blocker = find_blocker(gt)
+        if blocker is None:
+            return None
+        grasp = plan_grasp({**gt, "target": blocker})
+        return (blocker, grasp) if grasp.reachable else None
+
     def _action(self, plan: GraspPlan, z: float, *, closed: bool, end: bool = False) -> np.ndarray:
+        return self._action_at(plan.position[:2], z, plan.yaw, closed=closed, end=end)
+
+    def _action_at(
+        self, xy: np.ndarray, z: float, yaw: float, *, closed: bool, end: bool = False
+    ) -> np.ndarray:
         ws = self.env.workspace
-        xyzr = ws.to_action(np.array([plan.position[0], plan.position[1], z]), plan.yaw)
+        xyzr = ws.to_action(np.array([xy[0], xy[1], z]), yaw)
         a = np.array([*xyzr, -1.0 if closed else 1.0, 1.0 if end else -1.0])
         if self.noise_std > 0:
             a = a + self.rng.normal(0.0, self.noise_std, size=6)

@@ -78,7 +78,7 @@ def play_bins(
                     obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
                     infos.append(info)
                     done = terminated or truncated
-                plans = getattr(agent, "plans", None)
+                first = getattr(agent, "first_plan", None)  # the expert's, else None
                 records.append(
                     {
                         "bin": k,
@@ -87,8 +87,8 @@ def play_bins(
                         "success": bool(info["success"]),
                         "length": len(infos),
                         "target": int(info["target_id"]),
-                        "reachable": bool(plans[0].reachable) if plans else None,
-                        "clearance": float(plans[0].clearance) if plans else None,
+                        "reachable": bool(first.reachable) if first else None,
+                        "clearance": float(first.clearance) if first else None,
                     }
                 )
     finally:

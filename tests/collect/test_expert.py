@@ -11,6 +11,7 @@ import pytest
 
 from graspsrl.collect import ClutterGraspEnv, world_config
 from graspsrl.collect import expert as E
+from graspsrl.collect import world as W
 from graspsrl.collect.arm import PEDESTAL_HEIGHT, Robot
 from graspsrl.collect.policies import POLICIES, bin_seed, make_policy
 from graspsrl.collect.rollout import classify, play_bins
@@ -75,6 +76,73 @@ def test_expert_plan_fits_the_target_and_clears_its_neighbours(bin_gt):
     for side in (1.0, -1.0):
         centre = plan.position[:2] + side * (bin_gt["robot"].max_opening + 0.006) * u
         assert not parts.any_overlap(centre, axes, half)
+
+
+def test_a_target_beside_a_wall_beyond_the_actions_reach_is_grasped_along_the_wall():
+    """Bin 40 of the 55-object screen row: the target's centre lies beyond the workspace (the
+    action reaches 3 cm inside the walls). The planner moves the tool point along the pads, into
+    reach, with the pads along the wall; before, it went straight down at yaw 0 and hit it."""
+    cfg = replace(world_config("tiny"), {"split": "test", "num_objects": 55})
+    env = ClutterGraspEnv(config=cfg)
+    try:
+        obs, info = env.reset(seed=bin_seed(7, 40))
+        gt = env.ground_truth()
+        ws = gt["workspace"]
+        pts = E._world_points(gt["client"], gt["target"])[:, :2]
+        centre = (pts.min(axis=0) + pts.max(axis=0)) / 2  # its top view's box
+        assert np.abs(centre - np.asarray(ws.center)).max() > ws.half_extent  # out of reach
+        plan = E.plan_grasp(gt)
+        assert np.abs(plan.position[:2] - np.asarray(ws.center)).max() <= ws.half_extent + 1e-9
+        u = np.array([-math.sin(plan.yaw), math.cos(plan.yaw)])
+        wall = int(np.argmax(np.abs(centre - np.asarray(ws.center))))  # 0: an x wall, 1: a y wall
+        assert abs(u[wall]) < 0.3  # the fingers close along the wall, not towards it
+        grip = E._Gripper(gt["robot"].max_opening, 0.012, gt["robot"].pad_width, np.zeros(2))
+        assert E._clear_of_walls(plan.position[:2], 1.0, np.stack([u, u[::-1] * [1, -1]]), grip, 0)
+        agent = make_policy("expert", env, 0)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
+            done = terminated or truncated
+        assert not info["collision"] and info["success"]
+    finally:
+        env.close()
+
+
+def test_the_expert_clears_the_one_neighbour_that_blocks_a_buried_target():
+    """Bin 3 of the 55-object screen row: no clear top-down grasp of the target, one neighbour
+    blocks the best one. The expert lifts that neighbour, lets it go over the far corner, then
+    grasps the target."""
+    cfg = replace(world_config("tiny"), {"split": "test", "num_objects": 55})
+    env = ClutterGraspEnv(config=cfg)
+    try:
+        obs, info = env.reset(seed=bin_seed(7, 3))
+        gt = env.ground_truth()
+        assert not E.plan_grasp(gt).reachable
+        blocker = E.find_blocker(gt)
+        assert blocker is not None and blocker != gt["target"] and blocker in gt["objects"]
+        agent = make_policy("expert", env, 0)
+        done, steps = False, 0
+        while not done:
+            obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
+            done, steps = terminated or truncated, steps + 1
+        assert agent.clearings == ["held"] and agent.first_plan is not None
+        assert not agent.first_plan.reachable
+        assert info["success"] and not info["collision"] and steps <= cfg.max_steps
+        ws = gt["workspace"]
+        pos = np.asarray(p.getBasePositionAndOrientation(blocker, physicsClientId=env.client)[0])
+        target_xy = E._world_points(env.client, gt["target"])[:, :2].mean(axis=0)
+        corner = E.drop_point(target_xy, ws)
+        assert np.linalg.norm(pos[:2] - corner) < np.linalg.norm(pos[:2] - target_xy)
+    finally:
+        env.close()
+
+
+def test_drop_point_is_the_corner_farthest_from_the_target():
+    space = W.workspace(world_config("tiny").table_level)
+    cx, cy = space.center
+    h = space.half_extent - E.DROP_INSET
+    assert np.allclose(E.drop_point(np.array([cx + 0.1, cy + 0.05]), space), [cx - h, cy - h])
+    assert np.allclose(E.drop_point(np.array([cx - 0.1, cy + 0.05]), space), [cx + h, cy - h])
 
 
 def test_a_retry_plans_a_different_grasp_and_depth_ranks_before_margin(bin_gt):
