@@ -7,9 +7,9 @@ space like any policy.
 **Planning** (:func:`plan_grasp`). The fingertips close at ``z_g``: the target's top less a
 depth of 60 % of its vertical extent, clipped to 1.2–4 cm, never below table level. For each of
 :data:`YAWS` wrist yaws, the tool point goes to the centre of the target's part above ``z_g``
-(its extent along the closing axis ``u`` and along the pads ``v``), or that centre moved along
-the pads by :data:`SHIFTS` (the pads still covering the part), always brought inside the
-action's reach (:func:`_candidates`); the grasp is kept when
+(its extent along the closing axis ``u`` and along the pads ``v``); where that centre lies
+beyond the action's reach, to points moved along the pads by :data:`SHIFTS` and into reach
+(:func:`_candidates`). The grasp is kept when
 
 - the target's part above ``z_g`` fits between the open pads with ≥ :data:`TARGET_MARGIN` a side;
 - no neighbour's part above ``z_g`` overlaps either open pad's column (the pad's box grown by the
@@ -20,7 +20,8 @@ Overlap is a separating-axis test of each body's part above the cut (its mesh ve
 plane and the plane's crossings of every vertex pair, projected on the table) against the pad
 and palm rectangles, over :data:`AXES` directions. The margins tried are :data:`MARGINS`, largest
 first. Feasible grasps rank on their depth below the target's top up to :data:`GOOD_DEPTH`, then
-on the margin, then on the depth, then on the target's clearance (:func:`_key`).
+on a centred tool point, then on the margin, then on the depth, then on the target's clearance
+(:func:`_key`).
 A target with no feasible grasp is *unreachable* from above (``plan.reachable`` is False); the
 expert then tries the grasp that fits the target best, neighbours ignored.
 
@@ -53,8 +54,9 @@ MARGINS = (0.015, 0.01, 0.006, 0.003)
 """Clearances [m] to neighbours and walls tried, largest first."""
 SHIFTS = (0.0, 0.007, -0.007, 0.014, -0.014)
 """Moves [m] of the tool point along the pads, from the centre of the target's part, tried at
-each yaw: a pad column that a neighbour blocks may clear it a little to one side, and a target
-beside a wall is reached with the pads along the wall."""
+a yaw whose centre lies beyond the action's reach (a target beside a wall). Moving the tool
+point where the centre is within reach was tried and not kept: on v2's first 90 bins the moved
+grasps, ranked on their margin, lost 8 targets that the centred ones held."""
 PAD_COVER = 0.012
 """Least extent [m] of the target's part along the pads that they must still cover (all of it
 when the part is narrower)."""
@@ -194,10 +196,12 @@ def grasp_height(target: np.ndarray, table_z: float) -> float:
     return max(table_z, top - depth)
 
 
-def _key(margin: float, depth: float, clearance: float) -> tuple[float, float, float, float]:
-    """A feasible grasp's rank (larger is better): depth up to :data:`GOOD_DEPTH`, then the
-    neighbours' margin, then the depth, then the target's clearance."""
-    return (round(min(depth, GOOD_DEPTH), 4), margin, round(depth, 4), clearance)
+def _key(margin: float, depth: float, clearance: float, centred: bool = True) -> tuple[float, ...]:
+    """A feasible grasp's rank (larger is better): depth up to :data:`GOOD_DEPTH`, then a tool
+    point at the centre of the target's part (not moved along the pads or into reach), then the
+    neighbours' margin, then the depth, then the target's clearance. A grasp moved off the
+    centre (a target beyond the action's reach) ranks below a centred one of the same depth."""
+    return (round(min(depth, GOOD_DEPTH), 4), float(centred), margin, round(depth, 4), clearance)
 
 
 def _tried(position: np.ndarray, yaw: float, avoid: tuple[GraspPlan, ...]) -> bool:
@@ -250,7 +254,7 @@ def plan_grasp(
             [_part_above(q, z_g + finger) for q in others if q[:, 2].max() >= z_g + finger]
         )
         depth = min(top - z_g, 0.03)
-        for yaw, axes, centre, clearance in _candidates(t_part, grip, ws):
+        for yaw, axes, centre, clearance, centred in _candidates(t_part, grip, ws):
             position = np.array([centre[0], centre[1], z_g])
             if not _clear_of_walls(centre, z_g, axes, grip, 0.0):
                 continue
@@ -261,7 +265,7 @@ def plan_grasp(
             again = _tried(position, yaw, avoid)
             floor = repeat if again else best
             for margin in MARGINS:
-                key = _key(margin, depth, clearance)
+                key = _key(margin, depth, clearance, centred)
                 if floor is not None and key <= floor[0]:
                     break
                 if _clear(centre, z_g, axes, grip, margin, pads_parts, palm_parts):
@@ -302,10 +306,10 @@ def find_blocker(gt: dict[str, Any]) -> int | None:
         pad_ids, pad_parts = _parts_above(ids, points, z_g)
         palm_ids, palm_parts = _parts_above(ids, points, z_g + finger)
         depth = min(top - z_g, 0.03)
-        for _, axes, centre, clearance in _candidates(t_part, grip, ws):
+        for _, axes, centre, clearance, centred in _candidates(t_part, grip, ws):
             if clearance < TARGET_MARGIN or not _clear_of_walls(centre, z_g, axes, grip, margin):
                 continue
-            key = _key(margin, depth, clearance)
+            key = _key(margin, depth, clearance, centred)
             if best is not None and key <= best[0]:
                 continue
             pads, pad_half = grip.pads(centre, axes[0], margin)
@@ -362,17 +366,22 @@ def _centred(part: np.ndarray, yaw: float, opening: float) -> tuple[np.ndarray, 
 
 def _candidates(
     part: np.ndarray, grip: _Gripper, ws: world.Workspace
-) -> Iterator[tuple[float, np.ndarray, np.ndarray, float]]:
+) -> Iterator[tuple[float, np.ndarray, np.ndarray, float, bool]]:
     """The tool points tried for the target's part above the cut (K,2): for each of
-    :data:`YAWS` yaws, its centre between the pads, then that centre moved along the pads by
-    :data:`SHIFTS`; each is brought inside the workspace (the action's reach, 3 cm inside the
-    walls), and kept while the pads still cover :data:`PAD_COVER` of the part's extent along
-    them. Yields ``(yaw [rad], axes (2,2), centre (2,) [m], clearance a side [m])``; the
-    clearance is the room left between the part and the nearer open pad."""
+    :data:`YAWS` yaws, its centre between the pads when that lies within the action's reach (the
+    workspace, 3 cm inside the walls). Otherwise that centre moved along the pads by
+    :data:`SHIFTS` and brought into reach, each kept while the pads still cover
+    :data:`PAD_COVER` of the part's extent along them: a target beside a wall is then grasped
+    with the pads along it. Yields ``(yaw [rad], axes (2,2), centre (2,) [m], clearance a side
+    [m], centred)``; the clearance is the room left between the part and the nearer open pad,
+    and ``centred`` says the point was not moved."""
     lo = np.asarray(ws.center) - ws.half_extent
     hi = np.asarray(ws.center) + ws.half_extent
     for yaw in np.linspace(-math.pi / 2, math.pi / 2, YAWS, endpoint=False):
-        axes, centre, _ = _centred(part, float(yaw), grip.opening)
+        axes, centre, clearance = _centred(part, float(yaw), grip.opening)
+        if np.all((lo <= centre) & (centre <= hi)):  # within reach: the centre only
+            yield float(yaw), axes, centre, clearance, True
+            continue
         pu, pv = part @ axes[0], part @ axes[1]
         cover = min(PAD_COVER, float(pv.max() - pv.min()))
         seen: list[np.ndarray] = []
@@ -386,7 +395,7 @@ def _candidates(
             if overlap < cover - 1e-9:
                 continue
             clearance = grip.opening - float(np.abs(pu - cu).max())
-            yield float(yaw), axes, c, clearance
+            yield float(yaw), axes, c, clearance, False
 
 
 @dataclass(frozen=True)

@@ -157,6 +157,8 @@ def test_a_retry_plans_a_different_grasp_and_depth_ranks_before_margin(bin_gt):
     assert E._key(E.MARGINS[-1], 0.02, 0.01) > E._key(E.MARGINS[0], 0.01, 0.01)
     assert E._key(E.MARGINS[0], 0.02, 0.01) > E._key(E.MARGINS[-1], 0.03, 0.01)
     assert E._key(E.MARGINS[0], 0.03, 0.01) > E._key(E.MARGINS[0], 0.025, 0.02)
+    # a centred tool point outranks one moved along the pads, whatever their margins
+    assert E._key(E.MARGINS[-1], 0.02, 0.01) > E._key(E.MARGINS[0], 0.02, 0.01, centred=False)
 
 
 def test_overlap_test_on_known_rectangles():

@@ -25,8 +25,10 @@ def test_same_ten_bins_same_outcomes_in_every_preset():
     for preset in ("tiny", "cpu", "paper"):
         cfg = dataclasses.replace(world_config(preset), split="test", num_objects=8)
         outcomes[preset] = {
-            policy: [(r["outcome"], r["length"], r["target"])
-                     for r in play_bins(cfg, policy, bins=10, seed=11)]  # fmt: skip
+            policy: [
+                (r["outcome"], r["length"], r["target"])
+                for r in play_bins(cfg, policy, bins=10, seed=11)
+            ]  # fmt: skip
             for policy in ("scripted", "expert")
         }
     assert outcomes["tiny"] == outcomes["cpu"] == outcomes["paper"]
