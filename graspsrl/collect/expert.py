@@ -68,10 +68,10 @@ LIFT_STEP = 0.06
 """First lift above the grasp height [m], after which the hold is checked."""
 RETRY_CLEARANCE = 0.15
 """Height above the grasp [m] from which a retry approaches."""
-CLEAR_STEPS = 11
+CLEAR_STEPS = 12
 """Steps a clearing takes through the target's first hold: approach the blocker, descend,
-close, lift, carry, let go (approaching the target), then the target's descend, close, check,
-raise and end. A clearing starts only while that many steps are left."""
+close, lift, carry, let go, then the target's approach, descend, close, check, raise and end.
+A clearing starts only while that many steps are left."""
 DROP_INSET = 0.03
 """How far inside the workspace's corner a cleared neighbour is let go [m]."""
 WALL_MARGIN = 0.008
@@ -459,8 +459,9 @@ class ExpertPolicy:
     **Clearing.** When the target has no clear top-down grasp (``reachable`` False) but a single
     neighbour blocks one (:func:`find_blocker`), and that neighbour has a clear grasp itself,
     the expert first picks the neighbour, lifts it to the start height, carries it to the
-    workspace corner farthest from the target (:func:`drop_point`) and lets it go there, then
-    grasps the target as usual: once per episode, while :data:`CLEAR_STEPS` steps are left.
+    workspace corner farthest from the target (:func:`drop_point`) and opens there without
+    moving, then grasps the target as usual: once per episode, while :data:`CLEAR_STEPS` steps
+    are left.
     """
 
     def __init__(self, env: Any, seed: int | None = 0, *, noise_std: float = 0.0) -> None:
@@ -477,6 +478,7 @@ class ExpertPolicy:
         self.clearings: list[str] = []
         """Each clearing's outcome: ``held`` (the neighbour was lifted), ``empty`` or ``other``."""
         self._blocker = -1
+        self._drop = np.zeros(2)
         self._phase = "approach"
 
     def act(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray:
@@ -568,9 +570,13 @@ class ExpertPolicy:
                 return "retry"
             self._phase = "clear_drop"
             target_xy = _world_points(gt["client"], target)[:, :2].mean(axis=0)
-            return self._action_at(drop_point(target_xy, ws), high, plan.yaw, closed=True)
-        # "clear_drop": let go there, and approach the target
-        self.clearings.append("held")
+            self._drop = drop_point(target_xy, ws)
+            return self._action_at(self._drop, high, plan.yaw, closed=True)
+        if phase == "clear_drop":  # let go there, without moving (a moving hand flings it)
+            self.clearings.append("held")
+            self._phase = "clear_away"
+            return self._action_at(self._drop, high, plan.yaw, closed=False)
+        # "clear_away": the neighbour is gone; approach the target
         plan = plan_grasp(gt, avoid=tuple(self.plans), exclude=(self._blocker,))
         self.plan = plan
         self.plans.append(plan)

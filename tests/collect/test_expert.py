@@ -109,17 +109,18 @@ def test_a_target_beside_a_wall_beyond_the_actions_reach_is_grasped_along_the_wa
 
 
 def test_the_expert_clears_the_one_neighbour_that_blocks_a_buried_target():
-    """Bin 3 of the 55-object screen row: no clear top-down grasp of the target, one neighbour
+    """Bin 28 of the 55-object screen row: no clear top-down grasp of the target, one neighbour
     blocks the best one. The expert lifts that neighbour, lets it go over the far corner, then
     grasps the target."""
     cfg = replace(world_config("tiny"), {"split": "test", "num_objects": 55})
     env = ClutterGraspEnv(config=cfg)
     try:
-        obs, info = env.reset(seed=bin_seed(7, 3))
+        obs, info = env.reset(seed=bin_seed(7, 28))
         gt = env.ground_truth()
         assert not E.plan_grasp(gt).reachable
         blocker = E.find_blocker(gt)
         assert blocker is not None and blocker != gt["target"] and blocker in gt["objects"]
+        target_xy = E._world_points(env.client, gt["target"])[:, :2].mean(axis=0)
         agent = make_policy("expert", env, 0)
         done, steps = False, 0
         while not done:
@@ -130,7 +131,6 @@ def test_the_expert_clears_the_one_neighbour_that_blocks_a_buried_target():
         assert info["success"] and not info["collision"] and steps <= cfg.max_steps
         ws = gt["workspace"]
         pos = np.asarray(p.getBasePositionAndOrientation(blocker, physicsClientId=env.client)[0])
-        target_xy = E._world_points(env.client, gt["target"])[:, :2].mean(axis=0)
         corner = E.drop_point(target_xy, ws)
         assert np.linalg.norm(pos[:2] - corner) < np.linalg.norm(pos[:2] - target_xy)
     finally:
