@@ -11,8 +11,11 @@ whether a clear top-down grasp of the target exists (the reachable share).
     python scripts/world_calibration.py run --stage confirm --rows a,b,c --bins 300
     python scripts/world_calibration.py report > table.md
     python scripts/world_calibration.py frontier     # docs/world_frontier.png
+    # the paper's protocol: 10 trials in each of 30 bins, the pile persisting, cpu preset
+    python scripts/world_calibration.py run --stage protocol-cpu --rows v2 --bins 30 \
+        --bin-trials 10 --preset cpu
 
-Results go to ``runs/world_calibration/<stage>/<row>.<policy>.jsonl``, one line per bin,
+Results go to ``runs/world_calibration/<stage>/<row>.<policy>.jsonl``, one line per episode,
 appended as bins finish: a killed run resumes where it stopped. The table is in docs/world.md.
 """
 
@@ -92,28 +95,37 @@ ROWS: dict[str, dict[str, object]] = {
 }  # fmt: skip
 
 
-def world(row: str):  # type: ignore[no-untyped-def]
+def world(row: str, preset: str = "tiny"):  # type: ignore[no-untyped-def]
     from graspsrl.collect import world_config
     from graspsrl.config import replace
 
-    return replace(world_config("tiny"), {"split": "test", **ROWS[row]})
+    return replace(world_config(preset), {"split": "test", **ROWS[row]})
 
 
-def _task(args: tuple[str, str, str, str, int]) -> str:
-    out, stage, row, policy, bins = args
+def _task(args: tuple[str, str, str, str, int, str, int]) -> str:
+    """Play one row's policy on bins [done, bins), ``trials`` episodes per bin (the paper's
+    protocol when > 1: the pile persists between them), appending one line per episode."""
+    out, stage, row, policy, bins, preset, trials = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from graspsrl.collect import ClutterGraspEnv
     from graspsrl.collect.rollout import play_bins
 
     path = Path(out) / stage / f"{row}.{policy}.jsonl"
     path.parent.mkdir(parents=True, exist_ok=True)
-    done = sum(1 for _ in path.open()) if path.exists() else 0
-    cfg = world(row)
+    lines = sum(1 for _ in path.open()) if path.exists() else 0
+    done = lines // trials  # whole bins only: a killed bin is played again
+    if lines % trials:
+        kept = path.read_text().splitlines()[: done * trials]
+        path.write_text("".join(line + "\n" for line in kept))
+    cfg = world(row, preset)
     env = ClutterGraspEnv(config=cfg)
+    chunk = CHUNK if trials == 1 else 1
     try:
         while done < bins:
-            n = min(CHUNK, bins - done)
-            records = play_bins(cfg, policy, bins=n, seed=SEED, first_bin=done, env=env)
+            n = min(chunk, bins - done)
+            records = play_bins(
+                cfg, policy, bins=n, seed=SEED, first_bin=done, env=env, bin_trials=trials
+            )
             with path.open("a") as f:
                 for r in records:
                     f.write(json.dumps(r) + "\n")
@@ -127,11 +139,17 @@ OUT = "runs/world_calibration"
 
 
 def run(
-    stage: str, rows: list[str], bins: int, workers: int, policies: tuple[str, ...] = POLICIES
+    stage: str,
+    rows: list[str],
+    bins: int,
+    workers: int,
+    policies: tuple[str, ...] = POLICIES,
+    preset: str = "tiny",
+    trials: int = 1,
 ) -> None:
     import signal
 
-    tasks = [(OUT, stage, r, pol, bins) for r in rows for pol in policies]
+    tasks = [(OUT, stage, r, pol, bins, preset, trials) for r in rows for pol in policies]
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # the pool's workers go with it
     with mp.get_context("spawn").Pool(workers) as pool:
         for line in pool.imap_unordered(_task, tasks):
@@ -164,8 +182,9 @@ def summary(stage: str, row: str) -> dict[str, object] | None:
 
 
 def report(stage: str) -> None:
+    unit = "episodes" if stage.startswith("protocol") else "bins"
     print(
-        f"| row ({stage}) | bins | expert | script σ 0.05 | noise-free script | reachable | "
+        f"| row ({stage}) | {unit} | expert | script σ 0.05 | noise-free script | reachable | "
         "clearance a side (median) | expert fails e/o/l/c | script fails e/o/l/c |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
@@ -239,6 +258,11 @@ def main() -> None:
     r.add_argument(
         "--policies", default=",".join(POLICIES), help="a subset of " + ",".join(POLICIES)
     )
+    r.add_argument("--preset", default="tiny", help="tiny, cpu or paper (the same physics)")
+    r.add_argument(
+        "--bin-trials", type=int, default=1,
+        help="K > 1: the paper's protocol, K trials per bin with the pile persisting",
+    )  # fmt: skip
     q = sub.add_parser("report")
     q.add_argument("--stage", default="screen")
     q.add_argument("--out", default=OUT)
@@ -257,7 +281,9 @@ def main() -> None:
         policies = tuple(args.policies.split(","))
         if not set(policies) <= set(POLICIES):
             sys.exit(f"error: unknown policies in {args.policies}; known: {', '.join(POLICIES)}")
-        run(args.stage, rows, args.bins, args.workers, policies)
+        if args.bin_trials < 1 or args.preset not in ("tiny", "cpu", "paper"):
+            sys.exit("error: --bin-trials must be >= 1 and --preset one of tiny, cpu, paper")
+        run(args.stage, rows, args.bins, args.workers, policies, args.preset, args.bin_trials)
     elif args.cmd == "frontier":
         frontier(args.stage, args.png, args.min_bins)
     else:

@@ -23,7 +23,9 @@ first. Feasible grasps rank on their depth below the target's top up to :data:`G
 on a centred tool point, then on the margin, then on the depth, then on the target's clearance
 (:func:`_key`).
 A target with no feasible grasp is *unreachable* from above (``plan.reachable`` is False); the
-expert then tries the grasp that fits the target best, neighbours ignored.
+expert then tries the grasp that fits the target with the fewest neighbours in its pad and palm
+columns (``plan.blockers``), then the best ranked; when none fits the target, the one that fits
+it best, neighbours ignored.
 
 **Acting.** Approach above the grasp at the start height (a retry: 15 cm above ``z_g``), open;
 descend straight to ``z_g``; close there; lift 6 cm; lift to the start height; terminate once
@@ -92,6 +94,8 @@ class GraspPlan:
     """Clearance to neighbours and walls the chosen grasp keeps [m] (0 when unreachable)."""
     clearance: float
     """Clearance a side between the target's part above the cut and the open pads [m]."""
+    blockers: tuple[int, ...] = ()
+    """For a grasp that is not clear: the neighbours (body ids) in its pad or palm columns."""
 
 
 def _world_points(client: int, body: int) -> np.ndarray:
@@ -235,48 +239,89 @@ def plan_grasp(
     tpoints = _world_points(client, target)
     top = float(tpoints[:, 2].max())
     levels = grasp_levels(tpoints, table_z)
-    others = [
-        _world_points(client, int(b))
-        for b in gt["objects"]
-        if int(b) != target and int(b) not in exclude
-    ]
+    ids = [int(b) for b in gt["objects"] if int(b) != target and int(b) not in exclude]
+    others = [_world_points(client, b) for b in ids]
     finger = FINGER_SIZE[2]
     grip = _gripper(robot)
-    best: tuple[tuple[float, ...], GraspPlan] | None = None
-    repeat: tuple[tuple[float, ...], GraspPlan] | None = None
-    fallback: tuple[float, GraspPlan] | None = None
+    picks = _Picks()
     for z_g in levels:
         t_part = _part_above(tpoints, z_g)
         if len(t_part) == 0:  # a target lower than table level: close over its outline
             t_part = _hull(tpoints[:, :2])
-        pads_parts = Parts([_part_above(q, z_g) for q in others if q[:, 2].max() >= z_g])
-        palm_parts = Parts(
-            [_part_above(q, z_g + finger) for q in others if q[:, 2].max() >= z_g + finger]
-        )
+        pads = _parts_above(ids, others, z_g)
+        palm = _parts_above(ids, others, z_g + finger)
         depth = min(top - z_g, 0.03)
         for yaw, axes, centre, clearance, centred in _candidates(t_part, grip, ws):
-            position = np.array([centre[0], centre[1], z_g])
             if not _clear_of_walls(centre, z_g, axes, grip, 0.0):
                 continue
-            if fallback is None or clearance > fallback[0]:
-                fallback = (clearance, GraspPlan(position, yaw, False, 0.0, clearance))
+            position = np.array([centre[0], centre[1], z_g])
+            picks.offer_fallback(GraspPlan(position, yaw, False, 0.0, clearance))
             if clearance < TARGET_MARGIN:
                 continue
             again = _tried(position, yaw, avoid)
-            floor = repeat if again else best
+            floor = picks.repeat if again else picks.best
             for margin in MARGINS:
                 key = _key(margin, depth, clearance, centred)
                 if floor is not None and key <= floor[0]:
                     break
-                if _clear(centre, z_g, axes, grip, margin, pads_parts, palm_parts):
-                    found = (key, GraspPlan(position, yaw, True, margin, clearance))
-                    repeat, best = (found, best) if again else (repeat, found)
+                if _clear(centre, z_g, axes, grip, margin, pads[1], palm[1]):
+                    picks.offer_clear(key, GraspPlan(position, yaw, True, margin, clearance), again)
                     break
-    if best is not None:
-        return best[1]
-    if repeat is not None:
-        return repeat[1]
-    return fallback[1] if fallback is not None else _straight_down(tpoints, levels[0], ws)
+            if picks.best is None and picks.repeat is None:  # nothing clear yet: what blocks?
+                hit = _blocking(centre, axes, grip, pads, palm)
+                rank = (-float(len(hit)), *_key(MARGINS[-1], depth, clearance, centred))
+                picks.offer_blocked(rank, GraspPlan(position, yaw, False, 0.0, clearance, hit))
+    return picks.result() or _straight_down(tpoints, levels[0], ws)
+
+
+@dataclass
+class _Picks:
+    """:func:`plan_grasp`'s picks so far, each ``(rank, plan)``: the best clear grasp, the best
+    clear one that repeats a failed attempt, the blocked one with the fewest neighbours in its
+    columns, and the one that fits the target best, neighbours ignored."""
+
+    best: tuple[tuple[float, ...], GraspPlan] | None = None
+    repeat: tuple[tuple[float, ...], GraspPlan] | None = None
+    fewest: tuple[tuple[float, ...], GraspPlan] | None = None
+    fallback: tuple[float, GraspPlan] | None = None
+
+    def offer_clear(self, key: tuple[float, ...], plan: GraspPlan, again: bool) -> None:
+        if again:
+            self.repeat = (key, plan)
+        else:
+            self.best = (key, plan)
+
+    def offer_blocked(self, rank: tuple[float, ...], plan: GraspPlan) -> None:
+        if self.fewest is None or rank > self.fewest[0]:
+            self.fewest = (rank, plan)
+
+    def offer_fallback(self, plan: GraspPlan) -> None:
+        if self.fallback is None or plan.clearance > self.fallback[0]:
+            self.fallback = (plan.clearance, plan)
+
+    def result(self) -> GraspPlan | None:
+        for pick in (self.best, self.repeat, self.fewest, self.fallback):
+            if pick is not None:
+                return pick[1]
+        return None
+
+
+def _blocking(
+    centre: np.ndarray,
+    axes: np.ndarray,
+    grip: _Gripper,
+    pads: tuple[np.ndarray, Parts],
+    palm: tuple[np.ndarray, Parts],
+) -> tuple[int, ...]:
+    """The neighbours (sorted ids) whose parts overlap a pad's or the palm's column at the
+    smallest margin (:data:`MARGINS`), for a tool point ``centre`` (2,) and ``axes`` (2,2)."""
+    margin = MARGINS[-1]
+    (pad_ids, pad_parts), (palm_ids, palm_parts) = pads, palm
+    rects, half = grip.pads(centre, axes[0], margin)
+    hit = set(pad_ids[pad_parts.overlapping(rects[0], axes, half)].tolist())
+    hit |= set(pad_ids[pad_parts.overlapping(rects[1], axes, half)].tolist())
+    hit |= set(palm_ids[palm_parts.overlapping(centre, axes, grip.palm_half + margin)].tolist())
+    return tuple(sorted(hit))
 
 
 def _gripper(robot: Any) -> _Gripper:
@@ -287,38 +332,11 @@ def _gripper(robot: Any) -> _Gripper:
 
 def find_blocker(gt: dict[str, Any]) -> int | None:
     """The one neighbour (a body id) whose removal would free a top-down grasp of the target,
-    or None. Over the same heights and tool points as :func:`plan_grasp`, a grasp that fits the
-    target and the walls is blocked by a single neighbour when only that body's part overlaps
-    the pad or palm columns at the smallest margin; the best such grasp (:func:`_key`) names it.
-    """
-    client, robot, ws = gt["client"], gt["robot"], gt["workspace"]
-    target = int(gt["target"])
-    tpoints = _world_points(client, target)
-    top = float(tpoints[:, 2].max())
-    ids = [int(b) for b in gt["objects"] if int(b) != target]
-    points = [_world_points(client, b) for b in ids]
-    grip, finger, margin = _gripper(robot), FINGER_SIZE[2], MARGINS[-1]
-    best: tuple[tuple[float, ...], int] | None = None
-    for z_g in grasp_levels(tpoints, world.FLOOR_Z + ws.z_low):
-        t_part = _part_above(tpoints, z_g)
-        if len(t_part) == 0:
-            continue
-        pad_ids, pad_parts = _parts_above(ids, points, z_g)
-        palm_ids, palm_parts = _parts_above(ids, points, z_g + finger)
-        depth = min(top - z_g, 0.03)
-        for _, axes, centre, clearance, centred in _candidates(t_part, grip, ws):
-            if clearance < TARGET_MARGIN or not _clear_of_walls(centre, z_g, axes, grip, margin):
-                continue
-            key = _key(margin, depth, clearance, centred)
-            if best is not None and key <= best[0]:
-                continue
-            pads, pad_half = grip.pads(centre, axes[0], margin)
-            hit = set(pad_ids[pad_parts.overlapping(pads[0], axes, pad_half)])
-            hit |= set(pad_ids[pad_parts.overlapping(pads[1], axes, pad_half)])
-            hit |= set(palm_ids[palm_parts.overlapping(centre, axes, grip.palm_half + margin)])
-            if len(hit) == 1:
-                best = (key, int(hit.pop()))
-    return None if best is None else best[1]
+    or None: when the target has no clear grasp, and the unclear grasp with the fewest
+    neighbours in its pad or palm columns at the smallest margin (:func:`plan_grasp`'s pick) has
+    exactly one, that one."""
+    plan = plan_grasp(gt)
+    return plan.blockers[0] if not plan.reachable and len(plan.blockers) == 1 else None
 
 
 def _parts_above(ids: list[int], points: list[np.ndarray], z: float) -> tuple[np.ndarray, Parts]:
@@ -589,9 +607,9 @@ class ExpertPolicy:
         """The neighbour to clear first and its grasp, or None (see the class doc)."""
         if plan.reachable or self.clearings or self._blocker >= 0 or steps_left < CLEAR_STEPS:
             return None
-        blocker = find_blocker(gt)
-        if blocker is None:
+        if len(plan.blockers) != 1:
             return None
+        blocker = plan.blockers[0]
         grasp = plan_grasp({**gt, "target": blocker})
         return (blocker, grasp) if grasp.reachable else None
 
