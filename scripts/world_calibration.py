@@ -92,20 +92,21 @@ ROWS: dict[str, dict[str, object]] = {
     "mu1.5-n55": {"finger_friction": 1.5, "num_objects": 55},
     "mu1.5-stroke10-scale0.9-n55": {"finger_friction": 1.5, "stroke": 0.10,
                                     "object_scale": 0.9, "num_objects": 55},
+    "mu1.5-n65": {"finger_friction": 1.5, "num_objects": 65},
 }  # fmt: skip
 
 
-def world(row: str, preset: str = "tiny"):  # type: ignore[no-untyped-def]
+def world(row: str, preset: str = "tiny", split: str = "test"):  # type: ignore[no-untyped-def]
     from graspsrl.collect import world_config
     from graspsrl.config import replace
 
-    return replace(world_config(preset), {"split": "test", **ROWS[row]})
+    return replace(world_config(preset), {"split": split, **ROWS[row]})
 
 
-def _task(args: tuple[str, str, str, str, int, str, int]) -> str:
+def _task(args: tuple[str, str, str, str, int, str, int, str]) -> str:
     """Play one row's policy on bins [done, bins), ``trials`` episodes per bin (the paper's
     protocol when > 1: the pile persists between them), appending one line per episode."""
-    out, stage, row, policy, bins, preset, trials = args
+    out, stage, row, policy, bins, preset, trials, split = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from graspsrl.collect import ClutterGraspEnv
     from graspsrl.collect.rollout import play_bins
@@ -117,7 +118,7 @@ def _task(args: tuple[str, str, str, str, int, str, int]) -> str:
     if lines % trials:
         kept = path.read_text().splitlines()[: done * trials]
         path.write_text("".join(line + "\n" for line in kept))
-    cfg = world(row, preset)
+    cfg = world(row, preset, split)
     env = ClutterGraspEnv(config=cfg)
     chunk = CHUNK if trials == 1 else 1
     try:
@@ -146,10 +147,11 @@ def run(
     policies: tuple[str, ...] = POLICIES,
     preset: str = "tiny",
     trials: int = 1,
+    split: str = "test",
 ) -> None:
     import signal
 
-    tasks = [(OUT, stage, r, pol, bins, preset, trials) for r in rows for pol in policies]
+    tasks = [(OUT, stage, r, pol, bins, preset, trials, split) for r in rows for pol in policies]
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # the pool's workers go with it
     with mp.get_context("spawn").Pool(workers) as pool:
         for line in pool.imap_unordered(_task, tasks):
@@ -259,6 +261,7 @@ def main() -> None:
         "--policies", default=",".join(POLICIES), help="a subset of " + ",".join(POLICIES)
     )
     r.add_argument("--preset", default="tiny", help="tiny, cpu or paper (the same physics)")
+    r.add_argument("--split", default="test", help="the objects: test (default) or train")
     r.add_argument(
         "--bin-trials", type=int, default=1,
         help="K > 1: the paper's protocol, K trials per bin with the pile persisting",
@@ -283,7 +286,12 @@ def main() -> None:
             sys.exit(f"error: unknown policies in {args.policies}; known: {', '.join(POLICIES)}")
         if args.bin_trials < 1 or args.preset not in ("tiny", "cpu", "paper"):
             sys.exit("error: --bin-trials must be >= 1 and --preset one of tiny, cpu, paper")
-        run(args.stage, rows, args.bins, args.workers, policies, args.preset, args.bin_trials)
+        if args.split not in ("train", "test"):
+            sys.exit(f"error: --split must be train or test, got {args.split!r}")
+        run(
+            args.stage, rows, args.bins, args.workers, policies, args.preset, args.bin_trials,
+            args.split,
+        )  # fmt: skip
     elif args.cmd == "frontier":
         frontier(args.stage, args.png, args.min_bins)
     else:

@@ -2,9 +2,9 @@
 
 The bin's size is not a WorldConfig field; this study patches ``world.BIN_INNER``, the bin's URDF,
 the workspace (3 cm inside the walls) and the script's workspace in each worker. 20 paired test
-bins per row, tiny preset. ``first-expert/`` holds the expert's records before its tool points
-moved along the pads (and before its clearing); the expert's records here are the expert with
-both. Run from the repository root:
+bins per row, tiny preset. ``second-expert/`` holds the second expert's records; the expert's
+records here are an intermediate expert's (tool points moved along the pads at every yaw, and
+a first version of the clearing), not the third expert's. Run from the repository root:
 
     python docs/log/world_calibration/bin_size_pilot/bin_size_pilot.py ROWS 20
     python docs/log/world_calibration/bin_size_pilot/bin_size_pilot.py report
