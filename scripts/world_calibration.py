@@ -212,9 +212,10 @@ def report(stage: str) -> None:
         )
 
 
-def frontier(stage: str, out_png: str, min_bins: int) -> None:
+def frontier(stage: str, out_png: str, min_bins: int, overlay: str | None = None) -> None:
     """Every row's expert rate against its collected script's (Wilson 95 % bars), with the
-    issue's target box (expert ≥ 80 %, script 10–25 %) and its fallback (script ≤ 35 %)."""
+    issue's target box (expert ≥ 80 %, script 10–25 %) and its fallback (script ≤ 35 %);
+    ``overlay`` draws a second stage's rows (for example the confirm's 300 bins) in red."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -223,19 +224,26 @@ def frontier(stage: str, out_png: str, min_bins: int) -> None:
     fig, ax = plt.subplots(figsize=(7.5, 6))
     ax.add_patch(plt.Rectangle((10, 80), 15, 20, color="tab:green", alpha=0.15, label="target"))
     ax.add_patch(plt.Rectangle((25, 80), 10, 20, color="tab:olive", alpha=0.12, label="fallback"))
-    for row in ROWS:
-        s = summary(stage, row)
-        if s is None or int(s["bins"]) < min_bins:  # type: ignore[call-overload]
-            continue
-        e, c = s["expert"], s["scripted"]  # type: ignore[index]
-        x, y = 100 * c["rate"], 100 * e["rate"]
-        ax.errorbar(
-            x, y,
-            xerr=[[x - 100 * c["ci"][0]], [100 * c["ci"][1] - x]],
-            yerr=[[y - 100 * e["ci"][0]], [100 * e["ci"][1] - y]],
-            fmt="o", ms=4, lw=0.6, alpha=0.7, color="tab:blue",
-        )  # fmt: skip
-        ax.annotate(row, (x, y), fontsize=6, xytext=(3, 2), textcoords="offset points")
+    layers = [(stage, min_bins, "o", "tab:blue")]
+    if overlay:
+        layers.append((overlay, 1, "s", "tab:red"))
+    for layer, least, marker, colour in layers:
+        first = True
+        for row in ROWS:
+            s = summary(layer, row)
+            if s is None or int(s["bins"]) < least:  # type: ignore[call-overload]
+                continue
+            e, c = s["expert"], s["scripted"]  # type: ignore[index]
+            x, y = 100 * c["rate"], 100 * e["rate"]
+            ax.errorbar(
+                x, y,
+                xerr=[[x - 100 * c["ci"][0]], [100 * c["ci"][1] - x]],
+                yerr=[[y - 100 * e["ci"][0]], [100 * e["ci"][1] - y]],
+                fmt=marker, ms=4, lw=0.6, alpha=0.7, color=colour,
+                label=f"{layer} ({s['bins']} bins)" if first else None,
+            )  # fmt: skip
+            first = False
+            ax.annotate(row, (x, y), fontsize=6, xytext=(3, 2), textcoords="offset points")
     ax.set_xlim(0, 80)
     ax.set_ylim(40, 100)
     ax.set_xlabel("paper's script, σ 0.05: target success [%]")
@@ -274,6 +282,7 @@ def main() -> None:
     f.add_argument("--out", default=OUT)
     f.add_argument("--png", default="docs/world_frontier.png")
     f.add_argument("--min-bins", type=int, default=60)
+    f.add_argument("--overlay", default=None, help="a second stage drawn in red (e.g. confirm)")
     args = ap.parse_args()
     OUT = args.out
     if args.cmd == "run":
@@ -293,7 +302,7 @@ def main() -> None:
             args.split,
         )  # fmt: skip
     elif args.cmd == "frontier":
-        frontier(args.stage, args.png, args.min_bins)
+        frontier(args.stage, args.png, args.min_bins, args.overlay)
     else:
         report(args.stage)
 
