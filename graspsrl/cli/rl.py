@@ -23,8 +23,9 @@ def train_cmd(
         "-e",
         help="SRL run directory: the frozen encoder, the interleaved SRL model, or pure's "
         "network preset (pure may omit it when the config sets encoder_network). "
-        "Baselines: 'truth' (ground-truth state from info) or 'random' (an untrained "
-        "encoder of --network on --level).",
+        "Baselines: 'truth' (ground-truth state from info), 'truth-scene' (that and the "
+        "expert's inputs: the target's extent and axis, its neighbours, the walls) or "
+        "'random' (an untrained encoder of --network on --level).",
     ),
     prefill: str = typer.Option(
         None,

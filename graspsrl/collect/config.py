@@ -104,6 +104,11 @@ class WorldConfig:
     shading."""
     any_object_success: bool = False
     """Level-0 variant: holding *any* object above the lift height counts as success."""
+    scene_truth: bool = False
+    """Whether ``info`` carries ``scene_truth``, the expert's inputs as a (48,) vector
+    (:func:`graspsrl.collect.truth.scene_truth`: the target's top-view extent and axis, its top,
+    the walls and a height map of its neighbours). It costs ~8 ms of a step's ~150 ms; runs of
+    ``rl train --encoder truth-scene`` turn it on. Not physics: the task is the same either way."""
     world_version: str = DEFAULT_WORLD_VERSION
     """The named world version these settings started from (:data:`WORLD_VERSIONS`). Stored in
     every artifact; a stored config without it is read as ``v1``."""

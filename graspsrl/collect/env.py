@@ -429,7 +429,14 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
             "respawned": bool(respawned),
             "collision": bool(collision),
             "bin_id": int(self._bin),
+            **({"scene_truth": self._scene_truth(pos, yaw)} if self.config.scene_truth else {}),
         }
+
+    def _scene_truth(self, pos: Any, yaw: float) -> np.ndarray:
+        """The expert's inputs for the tool at ``pos`` (3,) [m], ``yaw`` [rad]: (48,) float32."""
+        from graspsrl.collect.truth import scene_truth
+
+        return scene_truth(self.client, self._target, self._objects, np.array([*pos, yaw]))
 
     def _urdf_index(self, body: int) -> int:
         """``random_urdfs`` number (0..999) of an object body, from its URDF base name."""

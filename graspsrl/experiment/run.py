@@ -96,6 +96,8 @@ def _train_rl(plan: Plan, cell: Cell, rl: Any, out: Path, backend: str) -> None:
         return
     encoder: str | Path = c.srl_dir if c.srl_dir is not None else cell.model.model
     prefill = c.data_dir if (plan.exp.prefill and cell.variant == "frozen") else None
+    if cell.model.model == "truth-scene":  # datasets hold no scene truth to prefill from
+        prefill = None
     run = new_run(
         rl,
         encoder,

@@ -3,7 +3,9 @@
 An experiment names the dataset it needs, the SRL models and their settings, the levels, the
 RL algorithms and variants, the seeds, and per-scale overrides (``tiny`` | ``cpu`` |
 ``paper``). A **cell** is one (model, level, algo, variant, seed). Baselines are models too:
-``truth`` (the ground-truth state) and ``random`` (an untrained encoder) skip the SRL stage.
+``truth`` (the ground-truth state), ``truth-scene`` (that and the expert's inputs; never
+prefilled, since datasets hold no scene truth) and ``random`` (an untrained encoder) skip the
+SRL stage.
 This module only reads and checks names; :func:`graspsrl.experiment.plan.load_experiment`
 also resolves every cell's stage configs at every scale.
 
@@ -32,7 +34,7 @@ from typing import Any
 from graspsrl.config import PRESETS, check_preset
 from graspsrl.errors import ConfigError
 
-BASELINE_MODELS = ("truth", "random")
+BASELINE_MODELS = ("truth", "truth-scene", "random")
 """Models that stand in for an SRL encoder and skip the SRL stage."""
 BASELINES = ("scripted", "scripted-clean", "expert")
 """The policies every experiment reports beside its learned ones, on the same paired bins."""

@@ -56,6 +56,11 @@ ENCODER_KINDS = ("srl", "random", "truth", "none")
 truth, or nothing (``pure`` without an SRL run: its conv is :attr:`RLRun.network`)."""
 TRUTH_DIM = 12
 """Size of the ``truth`` baseline's state (:func:`graspsrl.rl.agent.encoders.truth_state`)."""
+TRUTH_SCENE_DIM = 60
+"""Size of the ``truth-scene`` baseline's state: the truth state and the expert's 48 inputs
+(:func:`graspsrl.rl.agent.encoders.truth_scene_state`)."""
+TRUTH_SOURCES = ("truth", "truth-scene")
+"""The ``--encoder`` names of the ground-truth baselines (both of kind ``truth``)."""
 
 
 @dataclass(frozen=True)
@@ -74,7 +79,7 @@ class EncoderDesc:
     """Channels of the level image it reads (0 for ``truth``: no image)."""
     latent_dim: int = LATENT_DIM
     """Size of the vector the actor reads: 256, or 12 for ``truth`` (11 in runs made before
-    the held flag)."""
+    the held flag), 60 for ``truth-scene``."""
     network: str | None = None
     """The encoder's size preset (tiny, cpu, paper); ``random`` draws one of it."""
     coord_conv: bool = False
@@ -265,10 +270,11 @@ def new_run(
     frozen = config.variant == "frozen"
     require(
         source is not None or not frozen,
-        "variant 'frozen' needs --encoder RUN (the frozen SRL encoder), random or truth",
+        "variant 'frozen' needs --encoder RUN (the frozen SRL encoder), random, truth or "
+        "truth-scene",
     )
     require(
-        source not in ("truth", "random") or frozen,
+        source not in (*TRUTH_SOURCES, "random") or frozen,
         f"--encoder {source} is a frozen baseline; use --variant frozen",
     )
     require(
@@ -287,11 +293,17 @@ def new_run(
         prefill is None or frozen,
         "--prefill fills a latent replay: use it with --variant frozen",
     )
+    require(
+        prefill is None or source != "truth-scene",
+        "--encoder truth-scene cannot be prefilled: datasets hold no scene truth",
+    )
     check_preset(network)
     # The paper's L0 rule: any object counts, set from the level unless given.
     config = dataclasses.replace(config, any_object_success=success_rule(config))
     world = world if world is not None else world_config("tiny")
     world = dataclasses.replace(world, any_object_success=bool(config.any_object_success))
+    if source == "truth-scene":  # its robots read the expert's inputs from info
+        world = dataclasses.replace(world, scene_truth=True)
     desc = describe_encoder(
         source, config.level, network=network, seed=config.seed, coord_conv=coord_conv
     )
@@ -316,6 +328,8 @@ def describe_encoder(
         return EncoderDesc(kind="none", level=level, in_channels=channels)
     if source == "truth":
         return EncoderDesc(kind="truth", level=level, in_channels=0, latent_dim=TRUTH_DIM)
+    if source == "truth-scene":
+        return EncoderDesc(kind="truth", level=level, in_channels=0, latent_dim=TRUTH_SCENE_DIM)
     if source == "random":
         return EncoderDesc(
             kind="random",

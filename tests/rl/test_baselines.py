@@ -745,3 +745,40 @@ def test_online_scripted_episodes_are_marked_and_only_they_are_cloned(tmp_path: 
     assert any(
         not torch.allclose(v, w[k]) for k, v in cloned_all.learner.actor.state_dict().items()
     )
+
+
+# -- truth-scene ---------------------------------------------------------------------------
+
+
+def test_truth_scene_run_reads_the_experts_inputs_online_and_in_its_policy(tmp_path: Path) -> None:
+    from graspsrl.collect import ClutterGraspEnv
+    from graspsrl.rl import load_policy
+    from graspsrl.rl.agent.encoders import TRUTH_SCENE_DIM, truth_scene_state
+
+    cfg = small_config(steps=20, warmup=16, eval_trials=0, checkpoint_every=20)
+    with pytest.raises(ConfigError, match="truth-scene cannot be prefilled"):
+        new_run(cfg, "truth-scene", world=LIGHT, prefill=str(tmp_path / "any"))
+    run = new_run(cfg, "truth-scene", world=LIGHT, backend=Backend("inline"))
+    assert run.encoder.kind == "truth" and run.encoder.latent_dim == TRUTH_SCENE_DIM == 60
+    assert run.world.scene_truth and not LIGHT.scene_truth
+    out = tmp_path / "run"
+    train(run, out)
+    spec = read_run(out)
+    assert spec.world.scene_truth and spec.encoder.latent_dim == 60
+    policy = load_policy(out)
+    env = ClutterGraspEnv(config=spec.world)
+    try:
+        obs, info = env.reset(seed=3)
+        latent, _ = TruthObserver(dim=60)(obs, info)
+        held = float(info["held_id"] >= 0)
+        base = truth_state(info["gripper_pose"], info["target_pose"], obs["state"][0], held)
+        np.testing.assert_array_equal(latent, truth_scene_state(base, info["scene_truth"]))
+        np.testing.assert_allclose(latent[12:14], info["scene_truth"][:2] / 0.1, rtol=1e-5)
+        np.testing.assert_array_equal(policy.latent(obs, info), latent)
+        action = policy.act(obs, info)
+        assert action.shape == (6,) and np.all(np.abs(action) <= 1.0)
+        del info["scene_truth"]  # a world without it: one line, not a KeyError
+        with pytest.raises(ConfigError, match="no scene_truth"):
+            policy.act(obs, info)
+    finally:
+        env.close()

@@ -87,3 +87,17 @@ def test_async_vector_env_seeds_each_sub_env_and_closes() -> None:
         assert reward.shape == (2,) and np.isfinite(reward).all()
     finally:
         envs.close()
+
+
+def test_truth_scene_wrapper_passes_check_env_and_adds_the_experts_inputs() -> None:
+    from graspsrl.rl.agent.encoders import TRUTH_SCENE_DIM, truth_scene_state
+
+    env = gymnasium.make("graspsrl/ClutterGraspTruth-v0", preset="tiny", scene=True)
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=1)
+    assert obs["truth"].shape == (TRUTH_SCENE_DIM,) and obs["truth"].dtype == np.float32
+    held = float(info["held_id"] >= 0)
+    base = truth_state(info["gripper_pose"], info["target_pose"], obs["state"][0], held)
+    np.testing.assert_array_equal(obs["truth"], truth_scene_state(base, info["scene_truth"]))
+    assert env.observation_space["truth"].contains(obs["truth"])
+    env.close()

@@ -16,6 +16,11 @@
   RLConfig` field) every dimension is standardised by the mean and std of the prefill
   dataset's frames, frozen at the start of the run and stored in the description
   (``"standardize"``), so robots, the prefill, ``rl eval`` and ``load_policy`` agree.
+- ``truth-scene``: the truth state and what the privileged expert plans from (60,): the 12
+  numbers above, then the 48 of :func:`graspsrl.collect.truth.scene_truth` (the target's
+  top-view extent and axis, its top, the walls, a height map of its neighbours) divided by a
+  fixed 10 cm (:func:`graspsrl.collect.truth.scaled`). The run's world sets ``scene_truth`` so
+  that ``info`` carries them; it is the truth baseline's upper-bound input.
 
 Each kind is described by an :class:`~graspsrl.rl.run.EncoderDesc` (``config.json``'s
 ``"encoder"``), and :func:`make_observer` turns such a description into the
@@ -40,9 +45,24 @@ from torch import nn
 from graspsrl.config import check_preset
 from graspsrl.datasets import LEVEL_CHANNELS, disentangle
 from graspsrl.errors import ArtifactError, ConfigError
-from graspsrl.rl.run import LATENT_DIM, RANDOM_ENCODER_FILE, TRUTH_DIM, EncoderDesc
+from graspsrl.rl.run import (
+    LATENT_DIM,
+    RANDOM_ENCODER_FILE,
+    TRUTH_DIM,
+    TRUTH_SCENE_DIM,
+    EncoderDesc,
+)
 
-__all__ = ["TRUTH_DIM", "Observer", "Timings", "TruthObserver", "make_observer", "truth_state"]
+__all__ = [
+    "TRUTH_DIM",
+    "TRUTH_SCENE_DIM",
+    "Observer",
+    "Timings",
+    "TruthObserver",
+    "make_observer",
+    "truth_scene_state",
+    "truth_state",
+]
 
 Obs = dict[str, np.ndarray]
 Info = dict[str, Any]
@@ -84,6 +104,25 @@ def truth_state(
         np.asarray(held, np.float64)[..., None] * np.ones_like(g[..., :1]),
     ]
     return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+def truth_scene_state(truth: np.ndarray, scene: np.ndarray) -> np.ndarray:
+    """The ``truth-scene`` baseline's state ``(..., 60)`` float32: :func:`truth_state`'s
+    ``(..., 12)`` then ``info["scene_truth"]`` ``(..., 48)`` at its fixed scale
+    (:func:`graspsrl.collect.truth.scaled`)."""
+    from graspsrl.collect.truth import scaled
+
+    return np.concatenate([np.asarray(truth, np.float32), scaled(scene)], axis=-1)
+
+
+def scene_of(info: Info) -> np.ndarray:
+    """``info["scene_truth"]`` (48,), or a one-line ConfigError when the world does not give it."""
+    scene = info.get("scene_truth")
+    if scene is None:
+        raise ConfigError(
+            "info has no scene_truth: a truth-scene run needs a world with scene_truth: true"
+        )
+    return np.asarray(scene, np.float32)
 
 
 STD_FLOOR = 1e-2
@@ -231,7 +270,8 @@ class Observer:
 
 
 class TruthObserver:
-    """``(obs, info) -> (truth_state (12,), state (2,))``: the ``truth`` baseline's observer.
+    """``(obs, info) -> (truth_state (12,) or (60,), state (2,))``: the ``truth`` and
+    ``truth-scene`` baselines' observer.
 
     Reads ``info["gripper_pose"]``, ``info["target_pose"]``, ``info["held_id"]`` and the
     open flag of ``obs["state"]``; never the pixels. ``desc`` is the run's encoder
@@ -247,7 +287,8 @@ class TruthObserver:
     ) -> None:
         self.timings = timings if timings is not None else Timings()
         self.dim = dim
-        """12, or 11 for runs made before the held flag was added (it is left out)."""
+        """12; 11 for runs made before the held flag was added (it is left out); 60 for
+        ``truth-scene`` (:func:`truth_scene_state`: ``info`` must carry ``scene_truth``)."""
         self.desc = desc
 
     def __call__(self, obs: Obs, info: Info) -> tuple[np.ndarray, np.ndarray]:
@@ -255,7 +296,10 @@ class TruthObserver:
         state = np.asarray(obs["state"], dtype=np.float32)
         held = float(int(info.get("held_id", -1)) >= 0)
         latent = truth_state(info["gripper_pose"], info["target_pose"], state[0], held)
-        latent = standardize(latent[: self.dim], self.desc)
+        if self.dim == TRUTH_SCENE_DIM:
+            latent = truth_scene_state(latent, scene_of(info))
+        else:
+            latent = standardize(latent[: self.dim], self.desc)
         self.timings.encode += time.perf_counter() - t0
         return latent, state
 
@@ -286,6 +330,8 @@ def encode_frames(
     any, are applied as online). Images are encoded ``batch_size`` at a time.
     """
     if encoder is None:
+        if desc is not None and desc.latent_dim == TRUTH_SCENE_DIM:
+            raise ConfigError("a truth-scene run cannot be prefilled: datasets hold no scene truth")
         held = (np.asarray(arrays["truth/held_id"]) >= 0).astype(np.float64)
         raw = truth_state(
             arrays["truth/gripper_pose"], arrays["truth/target_pose"], arrays["state"][:, 0], held

@@ -10,7 +10,8 @@ computed by the same functions:
   float32 of that level tensor, plus ``state``.
 - :class:`TruthObservation` — the truth baseline's ground-truth vector ``truth`` (12,)
   float32 (:func:`graspsrl.rl.agent.encoders.truth_state`, from ``info``, never pixels), plus
-  ``state``.
+  ``state``; with ``scene=True`` the ``truth-scene`` baseline's (60,), which adds the expert's
+  inputs (:func:`graspsrl.rl.agent.encoders.truth_scene_state`).
 
 ``state`` is the env's (gripper open flag, gripper height [m]). Registered ids (importing
 ``graspsrl`` registers them; every kwarg of the raw env passes through)::
@@ -19,6 +20,7 @@ computed by the same functions:
     gymnasium.make("graspsrl/ClutterGraspLevel-v0", level="L0")
     gymnasium.make("graspsrl/ClutterGraspLatent-v0", run="runs/srl")   # an SRL run
     gymnasium.make("graspsrl/ClutterGraspTruth-v0")
+    gymnasium.make("graspsrl/ClutterGraspTruth-v0", scene=True)         # truth-scene, (60,)
 
 Vector envs work through gymnasium: ``gymnasium.make_vec(id, num_envs=K,
 vectorization_mode="async", ...)`` runs one env (one pybullet client) per subprocess; each
@@ -37,7 +39,13 @@ import torch
 from gymnasium import spaces
 
 from graspsrl.datasets import LEVEL_CHANNELS, disentangle
-from graspsrl.rl.agent.encoders import TRUTH_DIM, truth_state
+from graspsrl.rl.agent.encoders import (
+    TRUTH_DIM,
+    TRUTH_SCENE_DIM,
+    scene_of,
+    truth_scene_state,
+    truth_state,
+)
 
 LEVEL_SIZE = 128
 
@@ -129,15 +137,22 @@ class EncoderObservation(LevelObservation):
 
 
 class TruthObservation(_InfoObservation):
-    """``{"truth": (12,) float32, "state": (2,) float32}``: the ground-truth baseline's state."""
+    """``{"truth": (12,) float32, "state": (2,) float32}``: the ground-truth baseline's state;
+    with ``scene`` ``"truth"`` is the ``truth-scene`` baseline's (60,) (the env's world must
+    set ``scene_truth``, as :func:`make_truth_env` does)."""
 
-    def __init__(self, env: gym.Env) -> None:
+    def __init__(self, env: gym.Env, scene: bool = False) -> None:
         super().__init__(env)
+        self.scene = bool(scene)
         # positions [m] unbounded (an object can leave the bin); sin/cos in [-1, 1]; flags {0, 1}
         inf = np.inf
         low = np.array([-inf] * 3 + [-1.0] * 2 + [-inf] * 3 + [-1.0] * 2 + [0.0] * 2, np.float32)
         high = np.array([inf] * 3 + [1.0] * 2 + [inf] * 3 + [1.0] * 2 + [1.0] * 2, np.float32)
         assert low.shape == (TRUTH_DIM,)
+        if self.scene:  # the scene's lengths are unbounded, its sin/cos (at 16:18) in [-1, 1]
+            low = np.concatenate([low, np.full(TRUTH_SCENE_DIM - TRUTH_DIM, -inf, np.float32)])
+            high = np.concatenate([high, np.full(TRUTH_SCENE_DIM - TRUTH_DIM, inf, np.float32)])
+            low[TRUTH_DIM + 4 : TRUTH_DIM + 6], high[TRUTH_DIM + 4 : TRUTH_DIM + 6] = -1.0, 1.0
         self.observation_space = spaces.Dict(
             {
                 "truth": spaces.Box(low, high, dtype=np.float32),
@@ -150,6 +165,8 @@ class TruthObservation(_InfoObservation):
         info = self._info
         held = float(int(info.get("held_id", -1)) >= 0)
         truth = truth_state(info["gripper_pose"], info["target_pose"], state[0], held)
+        if self.scene:
+            truth = truth_scene_state(truth, scene_of(info))
         return {"truth": truth, "state": state}
 
 
@@ -167,8 +184,14 @@ def make_latent_env(run: str | Path, threads: int | None = 1, **kwargs: Any) -> 
     return EncoderObservation(ClutterGraspEnv(**kwargs), run, threads=threads)
 
 
-def make_truth_env(**kwargs: Any) -> gym.Env:
-    """The raw env wrapped in :class:`TruthObservation`."""
+def make_truth_env(scene: bool = False, **kwargs: Any) -> gym.Env:
+    """The raw env wrapped in :class:`TruthObservation`; ``scene=True`` turns the world's
+    ``scene_truth`` on and observes the ``truth-scene`` baseline's (60,) vector."""
+    import dataclasses
+
     from graspsrl.collect.env import ClutterGraspEnv
 
-    return TruthObservation(ClutterGraspEnv(**kwargs))
+    env = ClutterGraspEnv(**kwargs)
+    if scene and not env.config.scene_truth:
+        env.config = dataclasses.replace(env.config, scene_truth=True)
+    return TruthObservation(env, scene=scene)
