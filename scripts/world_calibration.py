@@ -93,6 +93,11 @@ ROWS: dict[str, dict[str, object]] = {
     "mu1.5-stroke10-scale0.9-n55": {"finger_friction": 1.5, "stroke": 0.10,
                                     "object_scale": 0.9, "num_objects": 55},
     "mu1.5-n65": {"finger_friction": 1.5, "num_objects": 65},
+    # the speed change (objects collide as their mesh's hull vertices only): the same task?
+    "v2-hull": {"object_collision": "hull"},
+    "mu1.5-stroke10-scale0.9-n55-hull": {"finger_friction": 1.5, "stroke": 0.10,
+                                         "object_scale": 0.9, "num_objects": 55,
+                                         "object_collision": "hull"},
 }  # fmt: skip
 
 

@@ -36,6 +36,8 @@ SPLITS = ("train", "test")
 
 DROP_MODES = ("tumbled", "settled")
 SELECTIONS = ("all", "fits", "elongated")
+COLLISIONS = ("mesh", "hull")
+"""``object_collision`` values (:data:`graspsrl.collect.world.COLLISIONS` documents them)."""
 
 LEGACY: dict[str, Any] = {"solver_iterations": 50, "renderer": "tiny"}
 """The simulation settings of the world before it was made faster (pybullet's defaults)."""
@@ -53,6 +55,7 @@ V1: dict[str, Any] = {
     "drop_margin": 0.06,
     "num_objects": 20,
     "target_min_pixels": 0,
+    "object_collision": "mesh",
 }
 """The v1 world's physical settings (the defaults before the world was calibrated for skill)."""
 
@@ -69,6 +72,7 @@ V2: dict[str, Any] = {
     "drop_margin": 0.06,
     "num_objects": 35,
     "target_min_pixels": 10,
+    "object_collision": "mesh",
 }
 """The v2 world's physical settings: the row the calibration chose (``docs/world.md``)."""
 
@@ -173,6 +177,11 @@ class WorldConfig:
     ray-cast segmentation of the fixed camera (the same at every preset and renderer; 10 px
     ≈ 0.24 % of the view, ~1.3 cm² of a top face; 0 = among all objects, as in v1). If no
     object has that many, the most visible one is the target."""
+    object_collision: str = V2["object_collision"]
+    """How objects collide: ``mesh`` (pybullet's convex shape of every vertex of the shipped
+    ``.obj``, ~200, most inside it) or ``hull`` (the same convex shape from its ~65 hull
+    vertices: the same geometry, a cheaper contact query; ``bench/world_speed.py --collision``
+    times the two side by side). The visual mesh is the shipped one either way."""
     split_seed: int = 0
     """Seed of the permutation of the 1000 ``random_urdfs`` that makes the object split."""
     num_train_objects: int = 200
@@ -217,6 +226,11 @@ class WorldConfig:
         )
         require(
             self.split in SPLITS, f"split must be one of {', '.join(SPLITS)}, got {self.split!r}"
+        )
+        require(
+            self.object_collision in COLLISIONS,
+            f"object_collision must be one of {', '.join(COLLISIONS)}, "
+            f"got {self.object_collision!r}",
         )
         require(
             self.renderer in RENDERERS,

@@ -281,6 +281,7 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
                 self.config.object_scale,
                 self.config.drop_mode,
                 self.config.drop_margin,
+                self.config.object_collision,
             )
         self._go_home()
 

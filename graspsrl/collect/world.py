@@ -213,6 +213,96 @@ def object_urdf(name: str) -> str:
     return str(Path(pybullet_data.getDataPath()) / name)
 
 
+COLLISIONS = ("mesh", "hull")
+"""How objects collide (``WorldConfig.object_collision``): ``mesh``, as shipped (pybullet makes
+a convex shape of every vertex of the ``.obj``, ~200, most of them inside), or ``hull``: the same
+convex shape from its hull's vertices only (~65), so a contact query costs a third as much."""
+HULLS_FILE = "object_hulls.json"
+_HULLS: dict[str, list[int]] | None = None
+
+
+def object_hulls() -> dict[str, list[int]]:
+    """``{"ddd": [vertex indices]}``: the convex hull's vertices of each shipped ``random_urdfs``
+    mesh, as 0-based indices of its ``.obj``'s ``v`` lines, from the committed table
+    ``assets/object_hulls.json`` (``write_hulls`` makes it with scipy's Qhull). A mesh without
+    finite vertices (``random_urdfs/168``) has no entry."""
+    global _HULLS
+    if _HULLS is None:
+        import json
+
+        _HULLS = json.loads((ASSETS / HULLS_FILE).read_text())["hulls"]
+    return _HULLS
+
+
+def _obj_vertices(path: Path) -> np.ndarray:
+    """The ``v`` lines of a Wavefront ``.obj`` file: (V,3) float64, in the file's order."""
+    rows = [line.split()[1:4] for line in path.read_text().splitlines() if line.startswith("v ")]
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+
+
+def write_hulls(directory: Path = ASSETS) -> Path:
+    """(Re)compute the hull table from the meshes shipped with pybullet; returns its path.
+    Needs scipy (the ``stats`` extra); reading the table does not."""
+    import json
+
+    from scipy.spatial import ConvexHull
+
+    hulls: dict[str, list[int]] = {}
+    for i in range(NUM_RANDOM_URDFS):
+        v = _obj_vertices(Path(pybullet_data.getDataPath()) / f"random_urdfs/{i:03d}/{i:03d}.obj")
+        if len(v) >= 4 and np.isfinite(v).all():
+            hulls[f"{i:03d}"] = sorted(int(k) for k in ConvexHull(v).vertices)
+    path = directory / HULLS_FILE
+    body = {"source": "pybullet_data random_urdfs .obj, scipy.spatial.ConvexHull", "hulls": hulls}
+    path.write_text(json.dumps(body, separators=(",", ":")))
+    return path
+
+
+def hull_urdf(name: str) -> str:
+    """A URDF of ``random_urdfs/ddd/ddd.urdf`` that collides as its mesh's convex hull
+    vertices only (``object_collision: hull``) and looks as shipped (the visual mesh is the
+    shipped ``.obj``): generated once into the temp dir, named by its content's hash, written
+    atomically. A shape without a hull entry returns the shipped URDF."""
+    import hashlib
+    import tempfile
+
+    stem = Path(name).stem
+    index = object_hulls().get(stem)
+    shipped = Path(object_urdf(name))
+    if index is None:
+        return str(shipped)
+    obj = shipped.with_suffix(".obj")
+    v = _obj_vertices(obj)[index]
+    # A fan of faces references every hull vertex: pybullet's convex shape uses the vertices only.
+    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
+    lines += [f"f 1 {k} {k + 1}" for k in range(2, len(v))]
+    obj_text = "\n".join(lines) + "\n"
+    urdf = shipped.read_text()
+    head, sep, tail = urdf.partition("<collision>")
+    head = head.replace(f'filename="{stem}.obj"', f'filename="{obj}"')
+    digest = hashlib.sha256((obj_text + head + tail).encode()).hexdigest()[:16]
+    folder = Path(tempfile.gettempdir()) / "graspsrl-hulls"
+    hull_obj = folder / f"{stem}-{digest}.obj"
+    tail = tail.replace(f'filename="{stem}.obj"', f'filename="{hull_obj}"')
+    path = folder / f"{stem}-{digest}.urdf"
+    if not path.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        for target, text in ((hull_obj, obj_text), (path, head + sep + tail)):
+            tmp = target.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(text)
+            os.replace(tmp, target)
+    return str(path)
+
+
+def object_path(name: str, collision: str = "mesh") -> str:
+    """The URDF to load for split name ``name`` with ``collision`` (:data:`COLLISIONS`)."""
+    if collision not in COLLISIONS:
+        raise ConfigError(
+            f"object_collision must be one of {', '.join(COLLISIONS)}, got {collision!r}"
+        )
+    return hull_urdf(name) if collision == "hull" else object_urdf(name)
+
+
 def object_split(
     seed: int,
     num_train: int = 200,
@@ -372,13 +462,16 @@ def spawn_objects(
     scale: float = 1.0,
     drop_mode: str = "tumbled",
     margin: float = 0.06,
+    collision: str = "mesh",
 ) -> list[int]:
     """Drop ``names`` into the bin in batches at random poses; returns the body ids that stayed in.
 
     ``scale`` is pybullet's ``globalScaling`` of each URDF (``WorldConfig.object_scale``);
     ``drop_mode`` ``tumbled`` draws a uniformly random orientation, ``settled`` lays each object
     on its thinnest principal axis at a random yaw; ``margin`` [m] keeps the drop points that
-    far from the walls (``WorldConfig.drop_margin``). Objects that bounce out are removed again.
+    far from the walls (``WorldConfig.drop_margin``); ``collision`` is how they collide
+    (:data:`COLLISIONS`, ``WorldConfig.object_collision``). Objects that bounce out are removed
+    again.
     """
     ids: list[int] = []
     half = drop_half_extent(margin)
@@ -394,7 +487,11 @@ def spawn_objects(
                 quat = _random_quaternion(rng)
             ids.append(
                 p.loadURDF(
-                    object_urdf(name), (x, y, z), quat, globalScaling=scale, physicsClientId=client
+                    object_path(name, collision),
+                    (x, y, z),
+                    quat,
+                    globalScaling=scale,
+                    physicsClientId=client,
                 )
             )
         for _ in range(DROP_SUBSTEPS):

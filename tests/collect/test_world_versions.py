@@ -7,13 +7,14 @@ import dataclasses
 import pytest
 
 from graspsrl.collect import WorldConfig, world_config
-from graspsrl.collect.config import V1, V2, WORLD_VERSIONS, world_from_file
+from graspsrl.collect.config import COLLISIONS, V1, V2, WORLD_VERSIONS, world_from_file
 from graspsrl.config import from_dict, replace, to_dict
 from graspsrl.errors import ConfigError, DatasetError
 
 WORLD_FIELDS = ("table_level", "stroke", "pad_width", "pad_spinning_friction",
                 "finger_friction", "gripper_force", "object_scale", "object_selection",
-                "drop_mode", "drop_margin", "num_objects", "target_min_pixels")  # fmt: skip
+                "drop_mode", "drop_margin", "num_objects", "target_min_pixels",
+                "object_collision")  # fmt: skip
 
 
 def test_every_world_constant_is_a_documented_field():
@@ -146,3 +147,56 @@ def test_drop_margin_sets_how_close_to_the_walls_the_pile_is_dropped():
             p.disconnect(client)
     # drops over the whole inside land farther out, on average, than drops over its middle 14 cm
     assert spread[0.0] > spread[0.15] + 0.03, spread
+
+
+def test_hull_objects_collide_as_the_meshs_hull_and_look_as_shipped():
+    """``object_collision: hull``: the collision shape's vertices are the shipped mesh's hull
+    vertices (the same convex shape, so the same box), the visual is the shipped mesh."""
+    import numpy as np
+    import pybullet as p
+
+    from graspsrl.collect import world
+
+    assert world.COLLISIONS == COLLISIONS
+    client = p.connect(p.DIRECT)
+    try:
+        for index in (0, 50, 777):
+            name = f"random_urdfs/{index:03d}/{index:03d}.urdf"
+            mesh = p.loadURDF(world.object_path(name, "mesh"), physicsClientId=client)
+            hull = p.loadURDF(world.object_path(name, "hull"), physicsClientId=client)
+            vm, vh = world.body_vertices(client, mesh), world.body_vertices(client, hull)
+            kept = len(world.object_hulls()[f"{index:03d}"])  # (pybullet welds a near pair)
+            assert 0.95 * kept <= len(vh) <= kept < len(vm)
+            # every hull vertex is a vertex of the mesh, and the two span the same box, to
+            # the ~15 µm that Bullet's hull computer rounds them by
+            dist = np.abs(vh[:, None, :] - vm[None, :, :]).max(axis=2).min(axis=1)
+            assert dist.max() < 5e-5
+            np.testing.assert_allclose(vh.min(0), vm.min(0), atol=5e-5)
+            np.testing.assert_allclose(vh.max(0), vm.max(0), atol=5e-5)
+            visual = p.getVisualShapeData(hull, physicsClientId=client)[0][4].decode()
+            assert visual.endswith(f"random_urdfs/{index:03d}/{index:03d}.obj")
+            mass = p.getDynamicsInfo(hull, -1, physicsClientId=client)[0]
+            assert mass == p.getDynamicsInfo(mesh, -1, physicsClientId=client)[0] == 0.1
+        # a shape without a finite mesh keeps its shipped URDF
+        assert "168" not in world.object_hulls()
+        assert world.object_path("random_urdfs/168/168.urdf", "hull").endswith("168/168.urdf")
+    finally:
+        p.disconnect(client)
+    with pytest.raises(ConfigError, match="object_collision must be one of mesh, hull"):
+        replace(world_config("tiny"), {"object_collision": "boxes"})
+
+
+def test_the_hull_table_is_the_meshes_hulls():
+    scipy_spatial = pytest.importorskip("scipy.spatial")
+    from pathlib import Path
+
+    import pybullet_data
+
+    from graspsrl.collect import world
+
+    for index in (3, 404, 999):
+        v = world._obj_vertices(
+            Path(pybullet_data.getDataPath()) / f"random_urdfs/{index:03d}/{index:03d}.obj"
+        )
+        expect = sorted(int(k) for k in scipy_spatial.ConvexHull(v).vertices)
+        assert world.object_hulls()[f"{index:03d}"] == expect
