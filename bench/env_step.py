@@ -36,29 +36,11 @@ import numpy as np
 
 from graspsrl.collect import ClutterGraspEnv, ScriptedPolicy, world_config
 from graspsrl.collect.config import WorldConfig
+from graspsrl.collect.env import TimedEnv
 from graspsrl.experiment.costs import WRITE_COSTS_HELP, bench_command, record_cost
 
 CHUNK = 5
 """Steps one world plays before the other takes its turn."""
-
-
-class TimedEnv(ClutterGraspEnv):
-    """The env with stopwatches around its substep loop and its render [s, accumulated]."""
-
-    physics_s = 0.0
-    render_s = 0.0
-
-    def _substeps(self, n: int) -> bool:
-        t = time.perf_counter()
-        touched = super()._substeps(n)
-        self.physics_s += time.perf_counter() - t
-        return touched
-
-    def _render(self) -> tuple[np.ndarray, np.ndarray]:
-        t = time.perf_counter()
-        out = super()._render()
-        self.render_s += time.perf_counter() - t
-        return out
 
 
 class Runner:

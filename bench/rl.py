@@ -40,11 +40,13 @@ import argparse
 import dataclasses
 import json
 import time
+from typing import Any
 
 import numpy as np
 import torch
 
-from graspsrl.collect import ClutterGraspEnv, world_config
+from graspsrl.collect import world_config
+from graspsrl.collect.env import TimedEnv
 from graspsrl.experiment.costs import WRITE_COSTS_HELP, bench_command, record_cost
 from graspsrl.rl import ALGOS, ImageReplay, Replay, make_learner, new_run, rl_config
 from graspsrl.rl.agent.networks import ACTION_DIM, LATENT_DIM, STATE_DIM
@@ -150,23 +152,21 @@ def variant_throughput(
     return out
 
 
-class _TimedEnv(ClutterGraspEnv):
-    """The env with stopwatches around its substep loop and its render [s, accumulated]."""
-
-    physics_s = 0.0
-    render_s = 0.0
-
-    def _substeps(self, n: int) -> bool:
-        t = time.perf_counter()
-        touched = super()._substeps(n)  # the collision flag: the episode depends on it
-        self.physics_s += time.perf_counter() - t
-        return touched
-
-    def _render(self) -> tuple[np.ndarray, np.ndarray]:
-        t = time.perf_counter()
-        out = super()._render()
-        self.render_s += time.perf_counter() - t
-        return out
+def step_split_ms(t: Any, env: TimedEnv, total_s: float) -> dict[str, float]:
+    """A robot's mean step [ms] over its ``t.steps`` steps (``total_s`` s of wall time, resets
+    included) split into physics, render, disentangle, encode, act and the rest."""
+    n = t.steps
+    ms = {
+        "step_ms": 1e3 * total_s / n,
+        "physics_ms": 1e3 * env.physics_s / n,
+        "render_ms": 1e3 * env.render_s / n,
+        "disentangle_ms": 1e3 * t.disentangle / n,
+        "encode_ms": 1e3 * t.encode / n,
+        "act_ms": 1e3 * t.act / n,
+    }
+    # Everything else: IK, contact queries, resets' bookkeeping, the robot's own Python.
+    ms["other_ms"] = ms["step_ms"] - sum(v for k, v in ms.items() if k != "step_ms")
+    return ms
 
 
 def robot_split(
@@ -179,7 +179,7 @@ def robot_split(
     run = new_run(cfg, encoder, world=world_config(world_preset), network=srl_preset)
     robot = RLRobot(run, 0)
     robot.env.close()
-    env = _TimedEnv(config=robot.world)
+    env = TimedEnv(config=robot.world)
     robot.env = env
     robot.run_episode()  # the first reset builds the scene: not timed
     t = robot.timings
@@ -192,16 +192,7 @@ def robot_split(
     total = time.perf_counter() - start  # resets included: they are part of a robot's work
     robot.close()
     n = t.steps
-    ms = {
-        "step_ms": 1e3 * total / n,
-        "physics_ms": 1e3 * env.physics_s / n,
-        "render_ms": 1e3 * env.render_s / n,
-        "disentangle_ms": 1e3 * t.disentangle / n,
-        "encode_ms": 1e3 * t.encode / n,
-        "act_ms": 1e3 * t.act / n,
-    }
-    # Everything else: IK, contact queries, resets' bookkeeping, the robot's own Python.
-    ms["other_ms"] = ms["step_ms"] - sum(v for k, v in ms.items() if k != "step_ms")
+    ms = step_split_ms(t, env, total)
     return {
         "world_preset": world_preset,
         "srl_preset": srl_preset if encoder_run is None else f"run {encoder_run}",

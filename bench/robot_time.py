@@ -30,34 +30,21 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import torch
 
-from graspsrl.collect import ClutterGraspEnv, world_config
+from graspsrl.collect import world_config
+from graspsrl.collect.env import TimedEnv
 from graspsrl.config import parse_sets, replace
 from graspsrl.rl import new_run, rl_config
 from graspsrl.rl.loop.robots import RLRobot
 
-
-class _TimedEnv(ClutterGraspEnv):
-    """The env with stopwatches around its substep loop and its render [s, accumulated]."""
-
-    physics_s = 0.0
-    render_s = 0.0
-
-    def _substeps(self, n: int) -> bool:
-        t = time.perf_counter()
-        touched = super()._substeps(n)
-        self.physics_s += time.perf_counter() - t
-        return touched
-
-    def _render(self) -> Any:
-        t = time.perf_counter()
-        out = super()._render()
-        self.render_s += time.perf_counter() - t
-        return out
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from bench.rl import step_split_ms  # noqa: E402  (bench/ is not a package: the repo root is)
 
 
 def _changes(items: list[str]) -> dict[str, Any]:
@@ -65,12 +52,12 @@ def _changes(items: list[str]) -> dict[str, Any]:
     return parse_sets(items)
 
 
-def _robot(world: Any, level: str, srl_preset: str) -> tuple[RLRobot, _TimedEnv]:
+def _robot(world: Any, level: str, srl_preset: str) -> tuple[RLRobot, TimedEnv]:
     cfg = dataclasses.replace(rl_config("cpu"), level=level, eval_trials=0)
     run = new_run(cfg, "random", world=world, network=srl_preset)  # the cost is the weights'
     robot = RLRobot(run, 0)
     robot.env.close()
-    env = _TimedEnv(config=robot.world)
+    env = TimedEnv(config=robot.world)
     robot.env = env
     return robot, env
 
@@ -109,16 +96,8 @@ def main() -> None:
         episodes += 1
     out: dict[str, Any] = {}
     for name, (robot, env) in robots.items():
-        t, n = robot.timings, robot.timings.steps
-        ms = {
-            "step_ms": 1e3 * wall[name] / n,
-            "physics_ms": 1e3 * env.physics_s / n,
-            "render_ms": 1e3 * env.render_s / n,
-            "disentangle_ms": 1e3 * t.disentangle / n,
-            "encode_ms": 1e3 * t.encode / n,
-            "act_ms": 1e3 * t.act / n,
-        }
-        ms["other_ms"] = ms["step_ms"] - sum(v for k, v in ms.items() if k != "step_ms")
+        n = robot.timings.steps
+        ms = step_split_ms(robot.timings, env, wall[name])
         out[name] = {
             "steps": n,
             "transitions_per_core_s": round(n / cpu[name], 3),

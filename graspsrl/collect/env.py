@@ -449,3 +449,28 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         if self._robot is None:
             raise RuntimeError("call reset() first")
         return self._robot
+
+
+class TimedEnv(ClutterGraspEnv):
+    """The env with stopwatches around its substep loop and its render (``physics_s``,
+    ``render_s``: seconds, accumulated; set them to 0 to restart), for the benchmarks that split
+    a step's cost. It plays exactly as :class:`ClutterGraspEnv`."""
+
+    physics_s = 0.0
+    render_s = 0.0
+
+    def _substeps(self, n: int) -> bool:
+        import time
+
+        t = time.perf_counter()
+        touched = super()._substeps(n)  # the collision flag: the episode depends on it
+        self.physics_s += time.perf_counter() - t
+        return touched
+
+    def _render(self) -> tuple[np.ndarray, np.ndarray]:
+        import time
+
+        t = time.perf_counter()
+        out = super()._render()
+        self.render_s += time.perf_counter() - t
+        return out
