@@ -369,3 +369,14 @@ def test_a_rounds_capabilities_run_at_tiny_scale(tmp_path, tiny_panel_data):
     md = Path(res["markdown"]).read_text()
     assert "SRL probes on held-out test-object episodes" in md
     assert "| fm_ae/L3/d4pg/frozen/s0 | train |" in md
+
+
+def test_truth_scene_is_a_baseline_model_without_an_srl_stage(tmp_path):
+    spec = tmp_path / "scene.yaml"
+    spec.write_text("name: scene\nmodels: [truth, truth-scene]\nlevels: [L3]\n")
+    exp = load_experiment(spec)
+    ids = [c.id for c in exp.cells(scale="tiny")]
+    assert "truth-scene/L3/d4pg/frozen/s0" in ids
+    plan = Plan(exp, "tiny", tmp_path)
+    cell = exp.cells(["truth-scene/L3/d4pg/frozen/s0"], "tiny")[0]
+    assert plan.configs(cell).srl_dir is None and plan.configs(cell).srl is None
