@@ -271,7 +271,7 @@ def plan_grasp(
                 hit = _blocking(centre, axes, grip, pads, palm)
                 rank = (-float(len(hit)), *_key(MARGINS[-1], depth, clearance, centred))
                 picks.offer_blocked(rank, GraspPlan(position, yaw, False, 0.0, clearance, hit))
-    return picks.result() or _straight_down(tpoints, levels[0], ws)
+    return picks.result() or _straight_down(tpoints, levels[0], ws, grip)
 
 
 @dataclass
@@ -364,11 +364,64 @@ def grasp_levels(target: np.ndarray, table_z: float) -> list[float]:
     return levels
 
 
-def _straight_down(target: np.ndarray, z: float, ws: world.Workspace) -> GraspPlan:
-    """When no yaw keeps the pads off the walls: straight down over the target's centre."""
+def _straight_down(
+    target: np.ndarray, z: float, ws: world.Workspace, grip: _Gripper | None = None
+) -> GraspPlan:
+    """When no grasp keeps the pads off the walls: straight down near the target's centre.
+
+    Without ``grip``, over the centre (within reach) at yaw 0. With it, the yaw and the
+    smallest move of the tool point towards the bin's centre (in :data:`INWARD_STEP` steps) that
+    keep the open pads and palm off the walls, the pads along the nearest wall: such a close
+    may pinch the target's edge or come up empty, but it does not end the episode. Yaw 0 over
+    the centre put a finger on the wall's top beside most such targets (12 of the expert's 20
+    collisions in 245 bins of the 55-object, 10 cm-stroke row)."""
     centre = target[:, :2].mean(axis=0)
     centre = np.asarray(ws.center) + np.clip(centre - ws.center, -ws.half_extent, ws.half_extent)
-    return GraspPlan(np.array([centre[0], centre[1], z]), 0.0, False, 0.0, 0.0)
+    if grip is None:
+        return GraspPlan(np.array([centre[0], centre[1], z]), 0.0, False, 0.0, 0.0)
+    inward = np.asarray(ws.center) - centre
+    inward = inward / max(float(np.linalg.norm(inward)), 1e-9)
+    yaws = np.linspace(-math.pi / 2, math.pi / 2, YAWS, endpoint=False)
+    best: tuple[float, float, np.ndarray] | None = None
+    for step in range(int(MAX_INWARD / INWARD_STEP) + 1):
+        point = centre + step * INWARD_STEP * inward
+        for yaw in yaws:
+            past = _past_walls(point, z, _axes(float(yaw)), grip)
+            if best is None or past < best[0]:
+                best = (past, float(yaw), point)
+        if best[0] <= 0.0:
+            break
+    assert best is not None
+    _, yaw, point = best
+    return GraspPlan(np.array([point[0], point[1], z]), yaw, False, 0.0, 0.0)
+
+
+INWARD_STEP = 0.005
+"""Step [m] of :func:`_straight_down`'s move of the tool point away from the walls."""
+MAX_INWARD = 0.06
+"""Farthest [m] :func:`_straight_down` moves the tool point away from the walls."""
+
+
+def _axes(yaw: float) -> np.ndarray:
+    """The grasp axes (2,2) of a wrist ``yaw``: rows u (the closing direction), v (the pads)."""
+    return np.array([[-math.sin(yaw), math.cos(yaw)], [math.cos(yaw), math.sin(yaw)]])
+
+
+def _past_walls(
+    centre: np.ndarray, z_g: float, axes: np.ndarray, grip: _Gripper, margin: float = WALL_MARGIN
+) -> float:
+    """How far [m] the open pads (and the palm, where it is below the walls' top), grown by
+    ``margin``, reach past the bin's inner walls at a tool point ``centre`` (2,); 0 or less
+    when they stay inside."""
+    pads, pad_half = grip.pads(centre, axes[0], margin)
+    rects = [(c, pad_half) for c in pads]
+    if z_g + FINGER_SIZE[2] < world.FLOOR_Z + world.BIN_WALL_HEIGHT + margin:
+        rects.append((centre, grip.palm_half + margin))  # the palm is below the walls' top
+    inner = np.asarray(world.BIN_CENTER)
+    return max(
+        float((np.abs(_CORNERS * half @ axes + c - inner) - world.BIN_INNER / 2).max())
+        for c, half in rects
+    )
 
 
 def _centred(part: np.ndarray, yaw: float, opening: float) -> tuple[np.ndarray, np.ndarray, float]:
@@ -438,16 +491,7 @@ def _clear_of_walls(
 ) -> bool:
     """Whether the open pads (and the palm, where it is below the walls' top) keep ``margin``
     [m], and at least :data:`WALL_MARGIN`, inside the bin's walls."""
-    margin = max(margin, WALL_MARGIN)
-    pads, pad_half = grip.pads(centre, axes[0], margin)
-    rects = [(c, pad_half) for c in pads]
-    if z_g + FINGER_SIZE[2] < world.FLOOR_Z + world.BIN_WALL_HEIGHT + margin:
-        rects.append((centre, grip.palm_half + margin))  # the palm is below the walls' top
-    for rect_centre, half in rects:
-        corners = _CORNERS * half @ axes + rect_centre
-        if np.any(np.abs(corners - np.asarray(world.BIN_CENTER)) > world.BIN_INNER / 2):
-            return False
-    return True
+    return _past_walls(centre, z_g, axes, grip, max(margin, WALL_MARGIN)) <= 0.0
 
 
 def _clear(

@@ -145,6 +145,31 @@ def test_drop_point_is_the_corner_farthest_from_the_target():
     assert np.allclose(E.drop_point(np.array([cx - 0.1, cy + 0.05]), space), [cx + h, cy - h])
 
 
+def test_with_no_grasp_off_the_walls_the_pads_still_come_down_inside_them():
+    """A target in a corner of the bin, its centre beyond the action's reach, with the 10 cm
+    stroke: no yaw keeps the open pads off the walls over its centre. The straight-down plan
+    moves the tool point inwards until one does (yaw 0 over the centre put a finger on the
+    wall's top, ending the episode)."""
+    space = W.workspace(0.015)
+    from types import SimpleNamespace
+
+    grip = E._gripper(SimpleNamespace(stroke=0.10, max_opening=0.05, pad_width=0.022))
+    cx, cy = W.BIN_CENTER
+    corner = np.array([cx + 0.205, cy + 0.205])
+    target = np.array(
+        [[*(corner + d), z] for d in ((0, 0), (0.01, 0), (0, 0.01)) for z in (0.03, 0.06)]
+    )
+    z = 0.05
+    old = E._straight_down(target, z, space)  # without the gripper: yaw 0 over the centre
+    assert old.yaw == 0.0 and E._past_walls(old.position[:2], z, E._axes(0.0), grip) > 0
+    plan = E._straight_down(target, z, space, grip)
+    assert E._past_walls(plan.position[:2], z, E._axes(plan.yaw), grip) <= 0.0
+    reach = np.asarray(space.center) + space.half_extent
+    assert np.all(plan.position[:2] <= reach + 1e-9)  # within the action's reach
+    moved = np.linalg.norm(plan.position[:2] - old.position[:2])
+    assert 0 < moved <= E.MAX_INWARD + 1e-9 and not plan.reachable
+
+
 def test_a_retry_plans_a_different_grasp_and_depth_ranks_before_margin(bin_gt):
     first = E.plan_grasp(bin_gt)
     again = E.plan_grasp(bin_gt, avoid=(first,))
