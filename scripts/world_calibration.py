@@ -98,6 +98,12 @@ ROWS: dict[str, dict[str, object]] = {
     "mu1.5-stroke10-scale0.9-n55-hull": {"finger_friction": 1.5, "stroke": 0.10,
                                          "object_scale": 0.9, "num_objects": 55,
                                          "object_collision": "hull"},
+    "mu1.5-stroke11-scale0.9-n55-hull": {"finger_friction": 1.5, "stroke": 0.11,
+                                         "object_scale": 0.9, "num_objects": 55,
+                                         "object_collision": "hull"},
+    "mu1.5-stroke10-scale0.9-n55-margin0.04-hull": {
+        "finger_friction": 1.5, "stroke": 0.10, "object_scale": 0.9, "num_objects": 55,
+        "drop_margin": 0.04, "object_collision": "hull"},
 }  # fmt: skip
 
 
@@ -105,13 +111,14 @@ def world(row: str, preset: str = "tiny", split: str = "test"):  # type: ignore[
     from graspsrl.collect import world_config
     from graspsrl.config import replace
 
-    return replace(world_config(preset), {"split": split, **ROWS[row]})
+    # Every row is v2 with a few fields changed (v1 names its version), whatever the default.
+    return replace(world_config(preset, version="v2"), {"split": split, **ROWS[row]})
 
 
-def _task(args: tuple[str, str, str, str, int, str, int, str]) -> str:
+def _task(args: tuple[str, str, str, str, int, str, int, str, int]) -> str:
     """Play one row's policy on bins [done, bins), ``trials`` episodes per bin (the paper's
     protocol when > 1: the pile persists between them), appending one line per episode."""
-    out, stage, row, policy, bins, preset, trials, split = args
+    out, stage, row, policy, bins, preset, trials, split, first = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from graspsrl.collect import ClutterGraspEnv
     from graspsrl.collect.rollout import play_bins
@@ -130,7 +137,8 @@ def _task(args: tuple[str, str, str, str, int, str, int, str]) -> str:
         while done < bins:
             n = min(chunk, bins - done)
             records = play_bins(
-                cfg, policy, bins=n, seed=SEED, first_bin=done, env=env, bin_trials=trials
+                cfg, policy, bins=n, seed=SEED, first_bin=first + done, env=env,
+                bin_trials=trials,
             )
             with path.open("a") as f:
                 for r in records:
@@ -153,10 +161,13 @@ def run(
     preset: str = "tiny",
     trials: int = 1,
     split: str = "test",
+    first: int = 0,
 ) -> None:
     import signal
 
-    tasks = [(OUT, stage, r, pol, bins, preset, trials, split) for r in rows for pol in policies]
+    tasks = [
+        (OUT, stage, r, pol, bins, preset, trials, split, first) for r in rows for pol in policies
+    ]
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # the pool's workers go with it
     with mp.get_context("spawn").Pool(workers) as pool:
         for line in pool.imap_unordered(_task, tasks):
@@ -276,6 +287,10 @@ def main() -> None:
     r.add_argument("--preset", default="tiny", help="tiny, cpu or paper (the same physics)")
     r.add_argument("--split", default="test", help="the objects: test (default) or train")
     r.add_argument(
+        "--first-bin", type=int, default=0,
+        help="the stage's bins are first-bin .. first-bin + bins - 1 (fresh bins: past 300)",
+    )  # fmt: skip
+    r.add_argument(
         "--bin-trials", type=int, default=1,
         help="K > 1: the paper's protocol, K trials per bin with the pile persisting",
     )  # fmt: skip
@@ -304,7 +319,7 @@ def main() -> None:
             sys.exit(f"error: --split must be train or test, got {args.split!r}")
         run(
             args.stage, rows, args.bins, args.workers, policies, args.preset, args.bin_trials,
-            args.split,
+            args.split, args.first_bin,
         )  # fmt: skip
     elif args.cmd == "frontier":
         frontier(args.stage, args.png, args.min_bins, args.overlay)

@@ -51,7 +51,8 @@ def test_observation_info_camera_and_split(env):
     assert set(info) == INFO_KEYS
     assert info["gripper_pose"].shape == (4,) and info["gripper_pose"].dtype == np.float32
     assert info["target_pose"].shape == (7,) and info["target_pose"].dtype == np.float32
-    assert len(info["object_ids"]) == TINY.num_objects
+    # (a drop of 55 may bounce one or two over a wall: they are removed)
+    assert TINY.num_objects - 3 <= len(info["object_ids"]) <= TINY.num_objects
     assert info["target_id"] in info["object_ids"]
     assert info["respawned"] and info["step"] == 0 and not info["success"]
     # The mask holds body ids from the same render: table plane, bin, robot, objects (target too).
@@ -176,7 +177,7 @@ def test_tiny_is_the_paper_task_at_a_smaller_image():
     tiny = dataclasses.asdict(TINY)
     differ = {k for k in paper if paper[k] != tiny[k]}
     assert differ == {"width", "height", "renderer"}
-    assert TINY.width == TINY.height == 128 and TINY.num_objects == 35
+    assert TINY.width == TINY.height == 128 and TINY.num_objects == 55
 
 
 def test_legacy_world_restores_the_old_simulation_settings():
@@ -223,7 +224,7 @@ def _mean_object_extent(e: ClutterGraspEnv) -> float:
 
 
 def test_object_scale_shrinks_every_object_and_is_validated(env):
-    assert TINY.object_scale == 0.8  # v2's scale, in every preset (v1: as shipped)
+    assert TINY.object_scale == 0.9  # v3's scale, in every preset (v2: 0.8, v1: as shipped)
     assert world_config("cpu", version="v1").object_scale == 1.0
     env.reset(seed=3)
     full = _mean_object_extent(env)

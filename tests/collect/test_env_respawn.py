@@ -52,8 +52,8 @@ def test_collision_with_the_bin_ends_the_episode_and_refills(env):
     assert not info["success"] and reward == pytest.approx(-TINY.step_penalty)
     _, info = env.reset()
     assert info["respawned"]
-    # a fresh pile: 20 objects dropped, the odd one that bounces out of the bin removed
-    assert TINY.num_objects - 3 <= len(info["object_ids"]) <= TINY.num_objects
+    # a fresh pile: 55 objects dropped, the few that bounce out of the bin removed (up to 7)
+    assert TINY.num_objects - 10 <= len(info["object_ids"]) <= TINY.num_objects
     new_positions = _positions(env, info["object_ids"])
     assert new_positions.shape != old_positions.shape or not np.allclose(
         new_positions, old_positions
@@ -69,7 +69,7 @@ def test_empty_bin_refills(env):
         )
     _, info = env.reset()
     assert info["respawned"]
-    # a fresh pile: 20 objects dropped, the odd one that bounces out of the bin removed
-    assert TINY.num_objects - 3 <= len(info["object_ids"]) <= TINY.num_objects
+    # a fresh pile: 55 objects dropped, the few that bounce out of the bin removed (up to 7)
+    assert TINY.num_objects - 10 <= len(info["object_ids"]) <= TINY.num_objects
     xy = _positions(env, info["object_ids"])[:, :2]
     assert np.all(np.abs(xy - BIN_CENTER) < BIN_INNER / 2)

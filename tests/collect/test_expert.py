@@ -47,7 +47,7 @@ def test_expert_grasps_lone_objects_of_several_shapes_with_valid_actions():
 @pytest.fixture(scope="module")
 def bin_gt():
     """The ground truth of the first paired test bin (v2, tiny preset)."""
-    env = ClutterGraspEnv(config=replace(world_config("tiny"), {"split": "test"}))
+    env = ClutterGraspEnv(config=replace(world_config("tiny", version="v2"), {"split": "test"}))
     try:
         env.reset(seed=bin_seed(7, 0))
         yield env.ground_truth()
@@ -82,7 +82,7 @@ def test_a_target_beside_a_wall_beyond_the_actions_reach_is_grasped_along_the_wa
     """Bin 40 of the 55-object screen row: the target's centre lies beyond the workspace (the
     action reaches 3 cm inside the walls). The planner moves the tool point along the pads, into
     reach, with the pads along the wall; before, it went straight down at yaw 0 and hit it."""
-    cfg = replace(world_config("tiny"), {"split": "test", "num_objects": 55})
+    cfg = replace(world_config("tiny", version="v2"), {"split": "test", "num_objects": 55})
     env = ClutterGraspEnv(config=cfg)
     try:
         obs, info = env.reset(seed=bin_seed(7, 40))
@@ -112,7 +112,7 @@ def test_the_expert_clears_the_one_neighbour_that_blocks_a_buried_target():
     """Bin 28 of the 55-object screen row: no clear top-down grasp of the target, one neighbour
     blocks the best one. The expert lifts that neighbour, lets it go over the far corner, then
     grasps the target."""
-    cfg = replace(world_config("tiny"), {"split": "test", "num_objects": 55})
+    cfg = replace(world_config("tiny", version="v2"), {"split": "test", "num_objects": 55})
     env = ClutterGraspEnv(config=cfg)
     try:
         obs, info = env.reset(seed=bin_seed(7, 28))
