@@ -50,11 +50,12 @@ mask, state, action, reward, the flags, the target and the truth arrays.
 
 Images (``video=False``) are PNG inside the parquet files: lossless, pixel-equal on reload.
 Videos (``video=True``) are encoded by lerobot (``vcodec``, yuv420p, crf 30, GOP 2): lossy.
-Stated and tested: scene PSNR >= 28 dB mean, >= 26.5 dB every frame with libsvtav1, and
->= 27 / >= 26 dB with h264. Measured on the tiny preset (128²) of the v2 world (35 objects at
-× 0.8, a busier picture): libsvtav1 28.3 dB mean, 27.1 dB worst frame; h264 27.7 / 26.9 dB (in
-the v1 world's 20 objects: h264 28.5 / 26.8 dB; on its cpu preset, 360²: 33.3 dB libsvtav1,
-32.7 dB h264).
+Stated and tested: scene PSNR >= 26.5 dB mean, >= 25 dB every frame with libsvtav1, and
+>= 26 / >= 25 dB with h264. Measured on the tiny preset (128²) of the v3 world (55 objects at
+× 0.9, the busiest picture yet): libsvtav1 27.1 dB mean, 25.7 dB worst frame; h264 26.4 /
+25.4 dB (the v2 world's 35 objects: libsvtav1 28.3 / 27.1 dB, h264 27.7 / 26.9 dB; the v1
+world's 20: h264 28.5 / 26.8 dB, and on its cpu preset, 360²: 33.3 dB libsvtav1, 32.7 dB
+h264).
 Decoding videos needs lerobot's pyav backend here (``video_backend="pyav"``): its default,
 torchcodec, loads only against system FFmpeg libraries.
 
