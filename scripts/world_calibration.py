@@ -14,6 +14,11 @@ whether a clear top-down grasp of the target exists (the reachable share).
     # the paper's protocol: 10 trials in each of 30 bins, the pile persisting, cpu preset
     python scripts/world_calibration.py run --stage protocol-cpu --rows v2 --bins 30 \
         --bin-trials 10 --preset cpu
+    # train objects, and fresh bins past the confirm's (a chosen row's unbiased figure)
+    python scripts/world_calibration.py run --stage confirm-train --rows a --split train
+    python scripts/world_calibration.py run --stage fresh --rows a --first-bin 300 --bins 300
+
+The v3 world is the row ``mu1.5-stroke11-scale0.9-n55-hull``.
 
 Results go to ``runs/world_calibration/<stage>/<row>.<policy>.jsonl``, one line per episode,
 appended as bins finish: a killed run resumes where it stopped. The table is in docs/world.md.
@@ -137,7 +142,12 @@ def _task(args: tuple[str, str, str, str, int, str, int, str, int]) -> str:
         while done < bins:
             n = min(chunk, bins - done)
             records = play_bins(
-                cfg, policy, bins=n, seed=SEED, first_bin=first + done, env=env,
+                cfg,
+                policy,
+                bins=n,
+                seed=SEED,
+                first_bin=first + done,
+                env=env,
                 bin_trials=trials,
             )
             with path.open("a") as f:
