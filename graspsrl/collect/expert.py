@@ -389,7 +389,7 @@ def _straight_down(
             past = _past_walls(point, z, _axes(float(yaw)), grip)
             if best is None or past < best[0]:
                 best = (past, float(yaw), point)
-        if best[0] <= 0.0:
+        if best is not None and best[0] <= 0.0:
             break
     assert best is not None
     _, yaw, point = best

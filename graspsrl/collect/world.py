@@ -27,6 +27,7 @@ EGL rendering; same 1/240 s substep, motion, contacts and geometry), 300 episode
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -263,35 +264,45 @@ def hull_urdf(name: str) -> str:
     vertices only (``object_collision: hull``) and looks as shipped (the visual mesh is the
     shipped ``.obj``): generated once into the temp dir, named by its content's hash, written
     atomically. A shape without a hull entry returns the shipped URDF."""
+    files = _hull_files(name)
+    if files is None:
+        return object_urdf(name)
+    (hull_obj, obj_text), (path, urdf_text) = files
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        for target, text in ((hull_obj, obj_text), (path, urdf_text)):
+            tmp = target.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(text)
+            os.replace(tmp, target)
+    return str(path)
+
+
+@functools.cache
+def _hull_files(name: str) -> tuple[tuple[Path, str], tuple[Path, str]] | None:
+    """``((obj path, text), (urdf path, text))`` of :func:`hull_urdf`'s files for ``name``
+    (computed once per process: a refill of 55 objects does not rebuild them), or None for a
+    shape without a hull entry."""
     import hashlib
     import tempfile
 
     stem = Path(name).stem
     index = object_hulls().get(stem)
-    shipped = Path(object_urdf(name))
     if index is None:
-        return str(shipped)
+        return None
+    shipped = Path(object_urdf(name))
     obj = shipped.with_suffix(".obj")
     v = _obj_vertices(obj)[index]
     # A fan of faces references every hull vertex: pybullet's convex shape uses the vertices only.
     lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v]
     lines += [f"f 1 {k} {k + 1}" for k in range(2, len(v))]
     obj_text = "\n".join(lines) + "\n"
-    urdf = shipped.read_text()
-    head, sep, tail = urdf.partition("<collision>")
+    head, sep, tail = shipped.read_text().partition("<collision>")
     head = head.replace(f'filename="{stem}.obj"', f'filename="{obj}"')
     digest = hashlib.sha256((obj_text + head + tail).encode()).hexdigest()[:16]
     folder = Path(tempfile.gettempdir()) / "graspsrl-hulls"
     hull_obj = folder / f"{stem}-{digest}.obj"
     tail = tail.replace(f'filename="{stem}.obj"', f'filename="{hull_obj}"')
-    path = folder / f"{stem}-{digest}.urdf"
-    if not path.exists():
-        folder.mkdir(parents=True, exist_ok=True)
-        for target, text in ((hull_obj, obj_text), (path, head + sep + tail)):
-            tmp = target.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(text)
-            os.replace(tmp, target)
-    return str(path)
+    return (hull_obj, obj_text), (folder / f"{stem}-{digest}.urdf", head + sep + tail)
 
 
 def object_path(name: str, collision: str = "mesh") -> str:

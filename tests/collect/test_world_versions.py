@@ -192,10 +192,10 @@ def test_hull_objects_collide_as_the_meshs_hull_and_look_as_shipped():
 
 
 def test_the_hull_table_is_the_meshes_hulls():
-    scipy_spatial = pytest.importorskip("scipy.spatial")
     from pathlib import Path
 
     import pybullet_data
+    from scipy.spatial import ConvexHull  # the stats extra, in the README's install
 
     from graspsrl.collect import world
 
@@ -203,5 +203,5 @@ def test_the_hull_table_is_the_meshes_hulls():
         v = world._obj_vertices(
             Path(pybullet_data.getDataPath()) / f"random_urdfs/{index:03d}/{index:03d}.obj"
         )
-        expect = sorted(int(k) for k in scipy_spatial.ConvexHull(v).vertices)
+        expect = sorted(int(k) for k in ConvexHull(v).vertices)
         assert world.object_hulls()[f"{index:03d}"] == expect
