@@ -38,6 +38,10 @@ SEED = 7
 POLICIES = ("expert", "scripted", "scripted-clean")
 CHUNK = 5
 
+V3_ROW: dict[str, object] = {"finger_friction": 1.5, "stroke": 0.11, "object_scale": 0.9,
+                             "num_objects": 55, "object_collision": "hull"}  # fmt: skip
+"""The v3 world's row (``mu1.5-stroke11-scale0.9-n55-hull``), the fifth pass's base."""
+
 ROWS: dict[str, dict[str, object]] = {
     "v2": {},
     "n45": {"num_objects": 45},
@@ -109,6 +113,10 @@ ROWS: dict[str, dict[str, object]] = {
     "mu1.5-stroke10-scale0.9-n55-margin0.04-hull": {
         "finger_friction": 1.5, "stroke": 0.10, "object_scale": 0.9, "num_objects": 55,
         "drop_margin": 0.04, "object_collision": "hull"},
+    # fifth pass: a wider stroke still (Robotiq's 2F-140 opens 14 cm), and v3 denser
+    "mu1.5-stroke12-scale0.9-n55-hull": {**V3_ROW, "stroke": 0.12},
+    "mu1.5-stroke13-scale0.9-n55-hull": {**V3_ROW, "stroke": 0.13},
+    "mu1.5-stroke11-scale0.9-n62-hull": {**V3_ROW, "num_objects": 62},
 }  # fmt: skip
 
 
