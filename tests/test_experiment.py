@@ -260,7 +260,7 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parall
 
 ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
-          "round12", "round13", "round14", "round15", "round16")  # fmt: skip
+          "round12", "round13", "round14", "round15", "round16", "round17")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -294,6 +294,11 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     assert r5.collect.world.gripper_force == 12.0 and r5.protocol.episodes == 100
     assert configs("round05", "truth/L3/d4pg/frozen/s0").protocol.episodes == 300
     assert configs("round01", "fm_ae/L3/d4pg/frozen/s0").collect.world.world_version == "legacy"
+    # round 17: truth-scene online in the default world, no prefill, nothing to collect
+    r17 = configs("round17", "truth-scene/L3/d4pg/frozen/s0")
+    assert r17.collect.world.world_version == "v3" and r17.srl_dir is None
+    assert r17.rl.bc_source == "scripted" and r17.rl.bc_filter and r17.protocol.episodes == 300
+    assert plan_table("round17", scale="cpu", root=tmp_path)["dataset"]["episodes"] == 0
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
@@ -368,6 +373,9 @@ def test_a_rounds_capabilities_run_at_tiny_scale(tmp_path, tiny_panel_data):
     res = report(spec, png, scale="tiny", root=root)
     md = Path(res["markdown"]).read_text()
     assert "SRL probes on held-out test-object episodes" in md
+    # the curves against the learner's steps and against the runs' wall-clock time
+    assert res["time_png"] == str(tmp_path / "arms-time.png") and "arms-time.png" in md
+    assert Path(res["time_png"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "| fm_ae/L3/d4pg/frozen/s0 | train |" in md
 
 
@@ -380,3 +388,20 @@ def test_truth_scene_is_a_baseline_model_without_an_srl_stage(tmp_path):
     plan = Plan(exp, "tiny", tmp_path)
     cell = exp.cells(["truth-scene/L3/d4pg/frozen/s0"], "tiny")[0]
     assert plan.configs(cell).srl_dir is None and plan.configs(cell).srl is None
+
+
+def test_only_cells_that_read_the_dataset_make_a_run_collect_it(tmp_path):
+    from graspsrl.experiment.spec import needs_data
+
+    def cells(text: str) -> tuple:
+        spec = tmp_path / "spec.yaml"
+        spec.write_text(text)
+        exp = load_experiment(spec)
+        return exp, exp.cells(scale="tiny")
+
+    # truth-scene cannot be prefilled, and trains no SRL model: nothing to collect
+    assert not needs_data(*cells("name: a\nmodels: [truth-scene]\nlevels: [L3]\n"))
+    assert not needs_data(*cells("name: b\nprefill: false\nmodels: [truth, random]\n"))
+    # truth (prefilled by default), and any SRL model, read it
+    assert needs_data(*cells("name: c\nmodels: [truth-scene, truth]\nlevels: [L3]\n"))
+    assert needs_data(*cells("name: d\nprefill: false\nmodels: [fm_ae]\nlevels: [L3]\n"))

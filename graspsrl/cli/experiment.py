@@ -107,9 +107,14 @@ def _print_plan(plan: dict) -> None:
     console.print(table)
     d = plan["dataset"]
     speedup = plan["assumptions"]["gpu_speedup_assumed"]
-    console.print(
+    data_line = (
         f"dataset: {d['episodes']} episodes, collect {_hours(d['collect_cpu_h'])} CPU-h, "
-        f"levels {_hours(d['preprocess_cpu_h'])} CPU-h (once, shared by every cell)\n"
+        f"levels {_hours(d['preprocess_cpu_h'])} CPU-h (once, shared by every cell)"
+        if d["episodes"]
+        else "dataset: none (no cell trains an SRL model or prefills from one)"
+    )
+    console.print(
+        f"{data_line}\n"
         f"total: {plan['total_cpu_h']:.1f} CPU-h{'' if plan['complete'] else ' + unknown'}; "
         f"GPU-h* {_hours(plan['total_gpu_h_assumed'])} (*assumed {_hours(speedup)}× a CPU "
         f"core for SRL and learner updates: no GPU was measured; costs from "

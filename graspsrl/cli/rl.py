@@ -221,7 +221,10 @@ def plot_cmd(
     baseline: float = typer.Option(None, "--baseline", help="Scripted success to draw, 0..1."),
     window: int = typer.Option(None, "--window", help="Points in the moving average."),
     x: str = typer.Option(
-        "steps", "--x", help="x axis: steps (learner updates) or transitions (online)."
+        "steps",
+        "--x",
+        help="x axis: steps (learner updates), transitions (online) or time (the run's "
+        "wall-clock minutes).",
     ),
     label: list[str] = typer.Option(None, "--label", help="Legend label per run (in order)."),
     line: list[str] = typer.Option(

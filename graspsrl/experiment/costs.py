@@ -32,7 +32,7 @@ from typing import Any
 from graspsrl.core.files import write_json_atomic
 from graspsrl.errors import ArtifactError
 from graspsrl.experiment.plan import Plan, load_experiment
-from graspsrl.experiment.spec import Cell, experiments_dir
+from graspsrl.experiment.spec import Cell, experiments_dir, needs_data
 
 COSTS_FILE = "costs.json"
 COSTS_FORMAT = "graspsrl.experiment.costs/1"
@@ -240,7 +240,10 @@ def plan_table(name: str | Path, *, scale: str, root: str | Path = "runs/experim
     for cell in exp.cells(cells, scale):
         est = estimate(plan, cell, costs)
         rows.append({**est, "state": plan.state(cell), "rl_dir": str(plan.configs(cell).rl_dir)})
+    todo = exp.cells(cells, scale)
     data = data_estimate(plan, costs)
+    if not needs_data(exp, todo):  # no cell reads the train dataset: none is collected
+        data = {"episodes": 0, "collect_cpu_h": 0.0, "preprocess_cpu_h": 0.0}
     data_h = [h for h in (data["collect_cpu_h"], data["preprocess_cpu_h"]) if h is not None]
     gpu = [r["gpu_h_assumed"] for r in rows if r["gpu_h_assumed"] is not None]
     return {

@@ -66,6 +66,9 @@ def report(
             baseline_ci[policy] = [float(x) for x in got.get("ci95", [])]
     png = plot_groups(groups, out, baselines=baselines, window=window,
                       title=f"{exp.title} — scale {scale}")  # fmt: skip
+    # the same curves against the runs' wall-clock time (the paper's axis is the steps)
+    time_png = plot_groups(groups, time_plot_path(out), baselines=baselines, window=window,
+                           x="time", title=f"{exp.title} — scale {scale}, wall clock")  # fmt: skip
     rows = []
     for group in groups:
         evals = finals.get(group, [])
@@ -89,8 +92,15 @@ def report(
     md += _probe_table(list(probes.values()))
     md_path = Path(out).with_suffix(".md")
     md_path.write_text(md)
-    return {"png": str(png), "markdown": str(md_path), "rows": rows, "baselines": baselines,
+    return {"png": str(png), "time_png": str(time_png), "markdown": str(md_path), "rows": rows,
+            "baselines": baselines,
             "unfinished": unfinished, "probes": list(probes.values())}  # fmt: skip
+
+
+def time_plot_path(out: str | Path) -> Path:
+    """Where the report draws its wall-clock curves: ``OUT``'s name with ``-time`` added."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}-time{out.suffix}")
 
 
 def _probe_table(probes: list[dict[str, Any]]) -> str:
@@ -129,6 +139,8 @@ def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],
         f"### {exp.title} (`{exp.name}`, scale `{scale}`)",
         "",
         f"![{exp.name}]({png.name})",
+        "",
+        f"Against wall-clock time: ![{exp.name}, wall clock]({time_plot_path(png).name})",
         "",
         f"Reproduce: `graspsrl experiment run {exp.name} --scale {scale} --root {root}` then "
         f"`graspsrl experiment report {exp.name} --scale {scale} --root {root} --out {png}`.",

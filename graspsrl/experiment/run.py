@@ -20,7 +20,7 @@ from graspsrl.core.files import write_json_atomic
 from graspsrl.core.lock import writer_locked
 from graspsrl.errors import ConfigError
 from graspsrl.experiment.plan import Plan, done_marker, load_experiment, mark_done
-from graspsrl.experiment.spec import BASELINE_MODELS, BASELINES, Cell
+from graspsrl.experiment.spec import BASELINE_MODELS, BASELINES, Cell, needs_data
 
 
 def ensure_data(
@@ -204,7 +204,8 @@ def run_experiment(
     todo = exp.cells(cells, scale)
     levels = sorted({c.level for c in todo if c.model.model not in BASELINE_MODELS} or {"L3"})
     data_backend = "ray" if backend == "ray" else "process"
-    ensure_data(plan, levels, workers, data_backend, say)
+    if needs_data(exp, todo):
+        ensure_data(plan, levels, workers, data_backend, say)
     if plan.probe() and any(c.model.model not in BASELINE_MODELS for c in todo):
         ensure_data(plan, levels, workers, data_backend, say, cfg=plan.probe_config())
     results: dict[str, dict[str, Any]] = {}

@@ -284,3 +284,15 @@ def check_names(exp: Experiment) -> None:
     for scale in exp.scales:
         if scale not in PRESETS:
             raise ConfigError(f"{exp.source}: unknown scale {scale!r}; known: {', '.join(PRESETS)}")
+
+
+def needs_data(exp: Experiment, cells: Sequence[Cell]) -> bool:
+    """Whether any of ``cells`` reads the train dataset: an SRL model trains on it, or a
+    frozen run prefills its replay from it (``prefill: true``; never ``truth-scene``, whose
+    scene truth no dataset holds). Cells of ``truth-scene`` alone, or of baselines without a
+    prefill, collect nothing."""
+    if any(c.model.model not in BASELINE_MODELS for c in cells):
+        return True
+    return bool(exp.prefill) and any(
+        c.variant == "frozen" and c.model.model != "truth-scene" for c in cells
+    )

@@ -79,6 +79,11 @@ def test_serial_run_logs_learner_and_protocol_rows(serial_run: Path) -> None:
         assert 0.0 <= r["mean_success_rate"] <= 1.0
     steps, rates = eval_curve(serial_run)
     assert len(steps) == len(evals) and np.all(np.diff(steps) >= 0)
+    minutes, same = eval_curve(serial_run, x="time")  # the wall-clock axis, in minutes
+    assert np.allclose(minutes, [r["time_s"] / 60 for r in evals]) and np.all(np.diff(minutes) >= 0)
+    assert np.array_equal(same, rates) and minutes[-1] > 0
+    with pytest.raises(ConfigError, match="unknown x axis 'hours'"):
+        eval_curve(serial_run, x="hours")
 
 
 def test_resume_extends_the_run_without_duplicate_rows(

@@ -5,9 +5,11 @@ y = the mean over robots of their latest success rate (the paper's "average of t
 success rates produced by each robot"); x = the learner step of the evaluated weights
 (``x="steps"``, the paper's axis) or the transitions the robots had collected online
 (``x="transitions"``; a replay prefilled from a dataset is not counted there, and the
-legend states its size). Each run is drawn twice in one colour: the raw curve, light, and
-a trailing moving average, bold (the window is stated in the legend). Horizontal dashed
-lines mark baselines (e.g. the scripted policies on the same test objects).
+legend states its size) or the run's wall-clock time (``x="time"``: minutes of the run's own
+time, summed over its resumes, from each row's ``time_s``). Each run is drawn twice in one
+colour: the raw curve, light, and a trailing moving average, bold (the window is stated in
+the legend). Horizontal dashed lines mark baselines (e.g. the scripted policies on the same
+test objects).
 """
 
 from __future__ import annotations
@@ -21,7 +23,12 @@ import numpy as np
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl.run import METRICS_FILE, read_run
 
-X_AXES = ("steps", "transitions")
+X_AXES = ("steps", "transitions", "time")
+X_LABELS = {
+    "steps": "learner steps",
+    "transitions": "transitions collected online",
+    "time": "wall-clock time of the run [min]",
+}
 SIZE_INCHES = (9.6, 6.0)
 DPI = 100
 """A figure is 960 × 600 pixels."""
@@ -30,8 +37,9 @@ DPI = 100
 def eval_curve(run: str | Path, x: str = "steps") -> tuple[np.ndarray, np.ndarray]:
     """``(x (N,), mean success rate (N,))`` of a run's evaluations, in logged order.
 
-    ``x``: ``steps`` (learner updates) or ``transitions`` (collected online; rows logged
-    before that field existed fall back to the learner step).
+    ``x``: ``steps`` (learner updates), ``transitions`` (collected online; rows logged
+    before that field existed fall back to the learner step) or ``time`` (minutes of the
+    run's wall-clock time, resumes summed: ``time_s`` / 60).
     """
     if x not in X_AXES:
         raise ConfigError(f"unknown x axis {x!r}; known: {', '.join(X_AXES)}")
@@ -45,6 +53,12 @@ def eval_curve(run: str | Path, x: str = "steps") -> tuple[np.ndarray, np.ndarra
             continue
         row = json.loads(line)
         if row.get("event") == "eval" and row.get("mean_success_rate") is not None:
+            if x == "time":
+                if row.get("time_s") is None:
+                    raise ArtifactError(f"RL run {run}: an eval row without time_s")
+                xs.append(float(row["time_s"]) / 60.0)
+                rates.append(float(row["mean_success_rate"]))
+                continue
             key = "online_transitions" if x == "transitions" else "step"
             xs.append(float(row.get(key, row["step"])))
             rates.append(float(row["mean_success_rate"]))
@@ -164,7 +178,7 @@ def plot_groups(
     for k, (name, value) in enumerate(lines.items()):
         ax.axhline(value, color=greys[k % len(greys)], linestyle="--", linewidth=1.5,
                    label=f"{name} {value:.1%}")  # fmt: skip
-    ax.set_xlabel("learner steps" if x == "steps" else "transitions collected online")
+    ax.set_xlabel(X_LABELS[x])
     ax.set_ylabel("success rate (mean of each robot's latest evaluation)")
     ax.yaxis.set_major_formatter(matplotlib.ticker.PercentFormatter(1.0))
     tops = [float(c[3].max()) for c in curves.values() if len(c[3])]
