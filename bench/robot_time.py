@@ -12,7 +12,7 @@ transition costs a core), resets included, split as ``bench/rl.py`` splits it.
 
 Prints JSON::
 
-    {"preset", "level", "srl_preset", "changes", "speed", "episodes",
+    {"preset", "level", "srl_preset", "encoder", "changes", "speed", "episodes",
      "base": {"steps", "transitions_per_core_s", "transitions_per_s", "step_ms", "physics_ms",
               "render_ms", "disentangle_ms", "encode_ms", "act_ms", "other_ms"},
      "fast": {...},
@@ -22,7 +22,10 @@ Prints JSON::
 worlds pose must be the same: ``scripts/world_calibration.py`` plays both on 300 paired bins.
 
 Usage: ``python bench/robot_time.py [--preset cpu] [--steps 60] [--level L3]
-[--srl-preset cpu] [--set num_objects=55 ...] [--speed object_collision=hull]``
+[--srl-preset cpu] [--set num_objects=55 ...] [--speed object_collision=hull]
+[--encoder random|truth|truth-scene]``. A truth run's robots render no camera
+(``render_images=false``): ``--encoder truth --speed render_images=false`` times that
+change against the same robots rendering it.
 """
 
 from __future__ import annotations
@@ -52,9 +55,12 @@ def _changes(items: list[str]) -> dict[str, Any]:
     return parse_sets(items)
 
 
-def _robot(world: Any, level: str, srl_preset: str) -> tuple[RLRobot, TimedEnv]:
+def _robot(world: Any, level: str, srl_preset: str, encoder: str) -> tuple[RLRobot, TimedEnv]:
     cfg = dataclasses.replace(rl_config("cpu"), level=level, eval_trials=0)
-    run = new_run(cfg, "random", world=world, network=srl_preset)  # the cost is the weights'
+    run = new_run(cfg, encoder, world=world, network=srl_preset)  # the cost is the weights'
+    # the world as given (a truth run turns its camera off: the speed change to time)
+    run = dataclasses.replace(run, world=dataclasses.replace(
+        run.world, render_images=world.render_images))  # fmt: skip
     robot = RLRobot(run, 0)
     robot.env.close()
     env = TimedEnv(config=robot.world)
@@ -70,13 +76,18 @@ def main() -> None:
     ap.add_argument("--srl-preset", default="cpu")
     ap.add_argument("--set", action="append", default=[], help="a world field for both: K=V")
     ap.add_argument("--speed", action="append", default=None, help="the speed change: K=V")
+    ap.add_argument(
+        "--encoder", default="random", help="random (an untrained --srl-preset), truth, truth-scene"
+    )
     args = ap.parse_args()
     torch.set_num_threads(1)  # one core per robot, as rl train runs them
     changes = _changes(args.set)
     speed = _changes(args.speed or ["object_collision=hull"])
     base_world = replace(world_config(args.preset), changes)
     worlds = {"base": base_world, "fast": replace(base_world, speed)}
-    robots = {name: _robot(w, args.level, args.srl_preset) for name, w in worlds.items()}
+    robots = {
+        name: _robot(w, args.level, args.srl_preset, args.encoder) for name, w in worlds.items()
+    }
     cpu = dict.fromkeys(robots, 0.0)
     wall = dict.fromkeys(robots, 0.0)
     for robot, _ in robots.values():
@@ -107,6 +118,7 @@ def main() -> None:
         robot.close()
     print(json.dumps({
         "preset": args.preset, "level": args.level, "srl_preset": args.srl_preset,
+        "encoder": args.encoder,
         "changes": changes, "speed": speed, "episodes": episodes, **out,
         "speedup": {
             "per_core": round(out["fast"]["transitions_per_core_s"]

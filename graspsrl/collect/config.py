@@ -129,6 +129,12 @@ class WorldConfig:
     (:func:`graspsrl.collect.truth.scene_truth`: the target's top-view extent and axis, its top,
     the walls and a height map of its neighbours). It costs ~8 ms of a step's ~150 ms; runs of
     ``rl train --encoder truth-scene`` turn it on. Not physics: the task is the same either way."""
+    render_images: bool = True
+    """Whether each step renders the fixed camera. False: observations carry a black ``rgb``
+    and an all-zero ``mask`` of the same shapes, and a step costs no render (at 360² with EGL,
+    ~1/5 of a step); runs of ``rl train --encoder truth|truth-scene`` turn it off, since they
+    read ``info`` only. Not physics: the target's choice (a ray cast) and every outcome are
+    the same either way."""
     world_version: str = DEFAULT_WORLD_VERSION
     """The named world version these settings started from (:data:`WORLD_VERSIONS`). Stored in
     every artifact; a stored config without it is read as ``v1``."""

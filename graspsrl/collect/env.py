@@ -404,7 +404,12 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         return world.render(self.client, self.camera, self.config.renderer)
 
     def _observe(self) -> Obs:
-        rgb, mask = self._render()
+        if self.config.render_images:
+            rgb, mask = self._render()
+        else:  # nothing reads the camera: black frames of the observation's shapes
+            cfg = self.config
+            rgb = np.zeros((cfg.height, cfg.width, 3), np.uint8)
+            mask = np.zeros((cfg.height, cfg.width), np.int16)
         self._last_rgb = rgb
         state = np.array([1.0 if self._open else 0.0, self._tool_height()], dtype=np.float32)
         return {"rgb": rgb, "mask": mask, "state": state}

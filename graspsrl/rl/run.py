@@ -304,6 +304,8 @@ def new_run(
     world = dataclasses.replace(world, any_object_success=bool(config.any_object_success))
     if source == "truth-scene":  # its robots read the expert's inputs from info
         world = dataclasses.replace(world, scene_truth=True)
+    if source in TRUTH_SOURCES:  # its robots read info only: no camera to render
+        world = dataclasses.replace(world, render_images=False)
     desc = describe_encoder(
         source, config.level, network=network, seed=config.seed, coord_conv=coord_conv
     )

@@ -238,3 +238,31 @@ def test_object_scale_shrinks_every_object_and_is_validated(env):
     assert 0.4 < half / full < 0.65
     with pytest.raises(ConfigError, match="object_scale"):
         dataclasses.replace(TINY, object_scale=0.1)
+
+
+def test_a_world_without_images_plays_the_same_episode_with_black_frames():
+    """``render_images=False`` renders no camera: black frames and an empty mask of the
+    observation's shapes, and the same physics, target and outcome step by step."""
+    from graspsrl.collect.policies import make_policy
+    from tests.worlds import light_world
+
+    runs = []
+    for render in (True, False):
+        env = ClutterGraspEnv(config=dataclasses.replace(light_world(), render_images=render))
+        try:
+            obs, info = env.reset(seed=11)
+            agent, rows = make_policy("scripted-clean", env, 0), []
+            done = False
+            while not done:
+                obs, reward, terminated, truncated, info = env.step(agent.act(obs, info))
+                done = terminated or truncated
+                assert env.observation_space.contains(obs)
+                rows.append((reward, info["target_id"], tuple(info["gripper_pose"]),
+                             tuple(info["target_pose"]), info["held_id"]))  # fmt: skip
+            runs.append((rows, obs))
+        finally:
+            env.close()
+    (seen, seen_obs), (blind, blind_obs) = runs
+    assert blind == seen and len(seen) >= 3
+    assert seen_obs["rgb"].any() and not blind_obs["rgb"].any() and not blind_obs["mask"].any()
+    np.testing.assert_array_equal(blind_obs["state"], seen_obs["state"])

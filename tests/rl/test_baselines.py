@@ -761,6 +761,7 @@ def test_truth_scene_run_reads_the_experts_inputs_online_and_in_its_policy(tmp_p
     run = new_run(cfg, "truth-scene", world=LIGHT, backend=Backend("inline"))
     assert run.encoder.kind == "truth" and run.encoder.latent_dim == TRUTH_SCENE_DIM == 60
     assert run.world.scene_truth and not LIGHT.scene_truth
+    assert not run.world.render_images and LIGHT.render_images  # it reads info only
     out = tmp_path / "run"
     train(run, out)
     spec = read_run(out)
@@ -769,6 +770,7 @@ def test_truth_scene_run_reads_the_experts_inputs_online_and_in_its_policy(tmp_p
     env = ClutterGraspEnv(config=spec.world)
     try:
         obs, info = env.reset(seed=3)
+        assert not obs["rgb"].any() and not obs["mask"].any()  # no camera rendered
         latent, _ = TruthObserver(dim=60)(obs, info)
         held = float(info["held_id"] >= 0)
         base = truth_state(info["gripper_pose"], info["target_pose"], obs["state"][0], held)
@@ -782,3 +784,20 @@ def test_truth_scene_run_reads_the_experts_inputs_online_and_in_its_policy(tmp_p
             policy.act(obs, info)
     finally:
         env.close()
+
+
+def test_a_recording_of_a_world_without_images_renders_its_frames(tmp_path: Path) -> None:
+    """A truth run's world renders no camera; ``rl eval``'s recording of it still holds the
+    frames (a viewer shows them), and the episode is the same."""
+    from graspsrl.datasets import open_dataset
+    from graspsrl.rl.use.evaluate import baseline_acting, play_policy
+
+    blind = dataclasses.replace(LIGHT, render_images=False)
+    got = {}
+    for name, world, record in (("plain", LIGHT, None), ("blind", blind, tmp_path / "rec")):
+        act, observe = baseline_acting("scripted-clean", 0)
+        got[name] = play_policy(world, act, observe, episodes=2, seed=7, record_to=record)
+    for key in ("target", "any", "terminate", "close"):
+        assert got["blind"][key] == got["plain"][key]
+    ds = open_dataset(str(tmp_path / "rec"))
+    assert ds.frame(ds.episodes[0].start)["rgb"].any()

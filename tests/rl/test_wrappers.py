@@ -100,4 +100,9 @@ def test_truth_scene_wrapper_passes_check_env_and_adds_the_experts_inputs() -> N
     base = truth_state(info["gripper_pose"], info["target_pose"], obs["state"][0], held)
     np.testing.assert_array_equal(obs["truth"], truth_scene_state(base, info["scene_truth"]))
     assert env.observation_space["truth"].contains(obs["truth"])
+    assert not env.unwrapped.config.render_images  # the truth env renders no camera ...
     env.close()
+    framed = gymnasium.make("graspsrl/ClutterGraspTruth-v0", preset="tiny", render_mode="rgb_array")
+    framed.reset(seed=1)
+    assert framed.unwrapped.config.render_images and framed.render().any()  # ... unless asked
+    framed.close()

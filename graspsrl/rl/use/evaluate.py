@@ -149,9 +149,7 @@ def _recording(
     )
 
 
-def baseline_acting(
-    policy: str, seed: int, noise_std: float | None = None
-) -> tuple[Act, Observe]:
+def baseline_acting(policy: str, seed: int, noise_std: float | None = None) -> tuple[Act, Observe]:
     """``act, observe`` of a baseline of :data:`BASELINE_POLICIES`: ``scripted`` (σ = 0.05),
     ``scripted-clean`` (σ = 0), ``expert`` (the privileged planner, noise-free unless
     ``noise_std``; it reads the env's ground truth, so :func:`play_policy` binds it to its env
@@ -210,6 +208,8 @@ def play_policy(
     episodes in each seeded bin (see the module doc); ``paired`` is needed for K > 1.
     """
     check_bin_trials(bin_trials, paired)
+    if record_to is not None and not world.render_images:  # a recording keeps its frames
+        world = dataclasses.replace(world, render_images=True)
     timings = timings if timings is not None else Timings()
     actions: list[np.ndarray] = []
 

@@ -186,7 +186,9 @@ def make_latent_env(run: str | Path, threads: int | None = 1, **kwargs: Any) -> 
 
 def make_truth_env(scene: bool = False, **kwargs: Any) -> gym.Env:
     """The raw env wrapped in :class:`TruthObservation`; ``scene=True`` turns the world's
-    ``scene_truth`` on and observes the ``truth-scene`` baseline's (60,) vector."""
+    ``scene_truth`` on and observes the ``truth-scene`` baseline's (60,) vector. Unless
+    ``render_mode="rgb_array"`` asks for frames, the camera is not rendered (the observation
+    holds none)."""
     import dataclasses
 
     from graspsrl.collect.env import ClutterGraspEnv
@@ -194,4 +196,6 @@ def make_truth_env(scene: bool = False, **kwargs: Any) -> gym.Env:
     env = ClutterGraspEnv(**kwargs)
     if scene and not env.config.scene_truth:
         env.config = dataclasses.replace(env.config, scene_truth=True)
+    if env.render_mode != "rgb_array":
+        env.config = dataclasses.replace(env.config, render_images=False)
     return TruthObservation(env, scene=scene)
