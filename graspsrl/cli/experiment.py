@@ -47,9 +47,10 @@ def run_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
     """Run the missing stages of every cell (finished ones are reused, a killed run resumes)."""
-    from graspsrl.experiment import cell_states, plan_table, run_experiment
+    from graspsrl.experiment import cell_states, load_experiment, plan_table, run_experiment
 
     selected = _cells(cells)
+    load_experiment(name).cells(selected, scale)  # a bad name or cell: said before any lock
     if dry_run:
         plan = plan_table(name, scale=scale, root=root, cells=selected)
         if json_out:

@@ -41,8 +41,9 @@ from graspsrl.rl.agent.replay import RingReplay
 from graspsrl.rl.run import EncoderDesc, Prefill, RLRun
 
 #: World fields that may differ between the dataset and the run: which objects (the
-#: dataset must be train objects anyway) and which success rule (relabelled here).
-_FREE_FIELDS = ("split", "any_object_success")
+#: dataset must be train objects anyway), which success rule (relabelled here) and whether
+#: the run renders its camera (a truth run does not; the task is the same).
+_FREE_FIELDS = ("split", "any_object_success", "render_images")
 
 
 @dataclass(frozen=True)
