@@ -112,8 +112,10 @@ def test_dry_run_plans_every_panel_at_paper_scale(tmp_path):
         assert plan["total_cpu_h"] > 0
     c = plan_table("fig_c", scale="paper", root=tmp_path)
     row = c["cells"][0]
-    # 300k updates at 0.25 per transition = 1.2M robot steps at 0.12 s plus the eval share
-    assert row["robots_cpu_h"] == pytest.approx(1.2e6 * 0.12 * 1.22 / 3600, rel=0.01)
+    # 300k updates at 0.25 per transition = 1.2M robot steps at the measured step cost
+    # (experiments/costs.json) plus the eval share
+    step_s = read_costs()["env_step_s"]["paper"]["value"]
+    assert row["robots_cpu_h"] == pytest.approx(1.2e6 * step_s * 1.22 / 3600, rel=0.01)
     assert "assumed" in json.dumps(c["assumptions"]).lower()
 
 
