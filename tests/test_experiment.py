@@ -262,7 +262,7 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parall
 
 ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
-          "round12", "round13", "round14", "round15", "round16", "round17")  # fmt: skip
+          "round12", "round13", "round14", "round15", "round16", "round17", "round18")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -301,6 +301,10 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     assert r17.collect.world.world_version == "v3" and r17.srl_dir is None
     assert r17.rl.bc_source == "scripted" and r17.rl.bc_filter and r17.protocol.episodes == 300
     assert plan_table("round17", scale="cpu", root=tmp_path)["dataset"]["episodes"] == 0
+    # round 18: round 17 with the truth-plan state, the rest the same
+    r18 = configs("round18", "truth-plan/L3/d4pg/frozen/s0")
+    assert r18.rl == r17.rl and r18.protocol == r17.protocol and r18.srl_dir is None
+    assert r18.rl_dir != r17.rl_dir
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
@@ -383,10 +387,14 @@ def test_a_rounds_capabilities_run_at_tiny_scale(tmp_path, tiny_panel_data):
 
 def test_truth_scene_is_a_baseline_model_without_an_srl_stage(tmp_path):
     spec = tmp_path / "scene.yaml"
-    spec.write_text("name: scene\nmodels: [truth, truth-scene]\nlevels: [L3]\n")
+    spec.write_text("name: scene\nmodels: [truth, truth-scene, truth-plan]\nlevels: [L3]\n")
     exp = load_experiment(spec)
     ids = [c.id for c in exp.cells(scale="tiny")]
-    assert "truth-scene/L3/d4pg/frozen/s0" in ids
+    assert "truth-scene/L3/d4pg/frozen/s0" in ids and "truth-plan/L3/d4pg/frozen/s0" in ids
+    from graspsrl.experiment.spec import SCENE_MODELS
+    from graspsrl.rl.run import SCENE_SOURCES
+
+    assert SCENE_MODELS == SCENE_SOURCES  # the light spec names what rl reads online
     plan = Plan(exp, "tiny", tmp_path)
     cell = exp.cells(["truth-scene/L3/d4pg/frozen/s0"], "tiny")[0]
     assert plan.configs(cell).srl_dir is None and plan.configs(cell).srl is None
@@ -403,6 +411,7 @@ def test_only_cells_that_read_the_dataset_make_a_run_collect_it(tmp_path):
 
     # truth-scene cannot be prefilled, and trains no SRL model: nothing to collect
     assert not needs_data(*cells("name: a\nmodels: [truth-scene]\nlevels: [L3]\n"))
+    assert not needs_data(*cells("name: a2\nmodels: [truth-scene, truth-plan]\nlevels: [L3]\n"))
     assert not needs_data(*cells("name: b\nprefill: false\nmodels: [truth, random]\n"))
     # truth (prefilled by default), and any SRL model, read it
     assert needs_data(*cells("name: c\nmodels: [truth-scene, truth]\nlevels: [L3]\n"))

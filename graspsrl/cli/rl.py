@@ -24,7 +24,8 @@ def train_cmd(
         help="SRL run directory: the frozen encoder, the interleaved SRL model, or pure's "
         "network preset (pure may omit it when the config sets encoder_network). "
         "Baselines: 'truth' (ground-truth state from info), 'truth-scene' (that and the "
-        "expert's inputs: the target's extent and axis, its neighbours, the walls) or "
+        "expert's inputs: the target's extent and axis, its neighbours, the walls), "
+        "'truth-plan' (truth-scene and that geometry in the action's units) or "
         "'random' (an untrained encoder of --network on --level).",
     ),
     prefill: str = typer.Option(

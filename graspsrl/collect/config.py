@@ -127,8 +127,10 @@ class WorldConfig:
     scene_truth: bool = False
     """Whether ``info`` carries ``scene_truth``, the expert's inputs as a (48,) vector
     (:func:`graspsrl.collect.truth.scene_truth`: the target's top-view extent and axis, its top,
-    the walls and a height map of its neighbours). It costs ~8 ms of a step's ~150 ms; runs of
-    ``rl train --encoder truth-scene`` turn it on. Not physics: the task is the same either way."""
+    the walls and a height map of its neighbours), and ``scene_plan``, the same geometry in the
+    action's units as an (8,) vector (:func:`graspsrl.collect.truth.grasp_plan`). It costs ~8 ms
+    of a step's ~150 ms; runs of ``rl train --encoder truth-scene|truth-plan`` turn it on. Not
+    physics: the task is the same either way."""
     render_images: bool = True
     """Whether each step renders the fixed camera. False: observations carry a black ``rgb``
     and an all-zero ``mask`` of the same shapes, and a step costs no render (at 360² with EGL,

@@ -421,7 +421,7 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
         pos, yaw = robot.tcp_pose()
         tpos, torn = p.getBasePositionAndOrientation(self._target, physicsClientId=self.client)
         grasped = held == self._target and self._tool_height() >= self.config.lift_height
-        return {
+        info: dict[str, Any] = {
             "success": bool(success),
             "target_id": int(self._target),
             "robot_ids": (int(robot.body),),
@@ -435,8 +435,14 @@ class ClutterGraspEnv(gym.Env[Obs, np.ndarray]):
             "respawned": bool(respawned),
             "collision": bool(collision),
             "bin_id": int(self._bin),
-            **({"scene_truth": self._scene_truth(pos, yaw)} if self.config.scene_truth else {}),
         }
+        if self.config.scene_truth:
+            from graspsrl.collect.truth import grasp_plan
+
+            scene = self._scene_truth(pos, yaw)
+            info["scene_truth"] = scene
+            info["scene_plan"] = grasp_plan(scene, np.array([*pos, yaw]), self.workspace)
+        return info
 
     def _scene_truth(self, pos: Any, yaw: float) -> np.ndarray:
         """The expert's inputs for the tool at ``pos`` (3,) [m], ``yaw`` [rad]: (48,) float32."""

@@ -21,6 +21,11 @@ Layout (all lengths in metres; heights above the bin's floor unless said):
   pads), :data:`CELL` cells centred on the target: each cell is the highest top of a neighbour
   whose top view covers the cell's centre (0 where none), or the wall's height where the cell
   lies outside the bin.
+
+:func:`grasp_plan` restates the head of that vector in the frame the action is written in
+(``info["scene_plan"]``, ``rl train --encoder truth-plan``): where the target's top-view centre,
+its top and its narrow-axis yaw lie, and where the tool is, as the action values
+(:meth:`graspsrl.collect.world.Workspace.to_action`) that would put the tool there.
 """
 
 from __future__ import annotations
@@ -44,6 +49,8 @@ SCENE_DIM = 12 + GRID * GRID
 LENGTH_SCALE = 0.1
 """What :func:`scaled` divides the vector's lengths and heights by [m], so that a network reads
 numbers of order one (the sines and cosines are left as they are)."""
+PLAN_DIM = 8
+"""Length of :func:`grasp_plan`'s vector."""
 NEAR = 0.2
 """Neighbours whose top-view centre lies farther than this from the target's [m] are not
 looked at (the map's corners are 13 cm from its centre)."""
@@ -145,3 +152,33 @@ def scaled(scene: np.ndarray) -> np.ndarray:
     scale = np.full(SCENE_DIM, LENGTH_SCALE)
     scale[4:6] = 1.0
     return (x / scale).astype(np.float32)
+
+
+def grasp_plan(
+    scene: np.ndarray, gripper_pose: np.ndarray, workspace: world.Workspace
+) -> np.ndarray:
+    """The target's grasp geometry and the tool in the action's own units: ``(PLAN_DIM,)``
+    float32.
+
+    ``scene`` is :func:`scene_truth`'s ``(SCENE_DIM,)`` vector (unscaled, metres) for a tool at
+    ``gripper_pose`` (4,) = (x, y, z [m, world], yaw [rad]); ``workspace`` is the world's
+    (:func:`graspsrl.collect.world.workspace`). Layout:
+
+    - ``[0:4]`` the action (x, y, z, yaw) that would put the tool point at the centre of the
+      target's top view, at the height of its top, with the wrist across its narrow width
+      (that yaw taken in [-π/2, π/2): a parallel gripper is symmetric under a half turn);
+    - ``[4:8]`` the action (x, y, z, yaw) of where the tool is now.
+
+    Not clipped to [-1, 1] (a target can lie outside the workspace's box). It holds nothing
+    the scene truth does not: the same numbers, added up and written in the units the actor
+    answers in, so that placing the tool over the target is an identity for the actor rather
+    than a sum of metre-scale inputs.
+    """
+    s = np.asarray(scene, np.float64)
+    g = np.asarray(gripper_pose, np.float64)
+    centre = np.array([g[0] + s[0], g[1] + s[1], g[2] + s[2]])
+    yaw = float(g[3]) + 0.5 * math.atan2(float(s[4]), float(s[5]))
+    yaw = (yaw + math.pi / 2) % math.pi - math.pi / 2
+    plan = workspace.to_action(centre, yaw)
+    tool = workspace.to_action(g[:3], float(g[3]))
+    return np.concatenate([plan, tool]).astype(np.float32)

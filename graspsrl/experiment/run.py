@@ -20,7 +20,7 @@ from graspsrl.core.files import write_json_atomic
 from graspsrl.core.lock import writer_locked
 from graspsrl.errors import ConfigError
 from graspsrl.experiment.plan import Plan, done_marker, load_experiment, mark_done
-from graspsrl.experiment.spec import BASELINE_MODELS, BASELINES, Cell, needs_data
+from graspsrl.experiment.spec import BASELINE_MODELS, BASELINES, SCENE_MODELS, Cell, needs_data
 
 
 def ensure_data(
@@ -96,7 +96,7 @@ def _train_rl(plan: Plan, cell: Cell, rl: Any, out: Path, backend: str) -> None:
         return
     encoder: str | Path = c.srl_dir if c.srl_dir is not None else cell.model.model
     prefill = c.data_dir if (plan.exp.prefill and cell.variant == "frozen") else None
-    if cell.model.model == "truth-scene":  # datasets hold no scene truth to prefill from
+    if cell.model.model in SCENE_MODELS:  # datasets hold no scene truth to prefill from
         prefill = None
     run = new_run(
         rl,

@@ -4,8 +4,8 @@ An experiment names the dataset it needs, the SRL models and their settings, the
 RL algorithms and variants, the seeds, and per-scale overrides (``tiny`` | ``cpu`` |
 ``paper``). A **cell** is one (model, level, algo, variant, seed). Baselines are models too:
 ``truth`` (the ground-truth state), ``truth-scene`` (that and the expert's inputs; never
-prefilled, since datasets hold no scene truth) and ``random`` (an untrained encoder) skip the
-SRL stage.
+prefilled, since datasets hold no scene truth), ``truth-plan`` (``truth-scene`` and the same
+geometry in the action's units) and ``random`` (an untrained encoder) skip the SRL stage.
 This module only reads and checks names; :func:`graspsrl.experiment.plan.load_experiment`
 also resolves every cell's stage configs at every scale.
 
@@ -34,8 +34,11 @@ from typing import Any
 from graspsrl.config import PRESETS, check_preset
 from graspsrl.errors import ConfigError
 
-BASELINE_MODELS = ("truth", "truth-scene", "random")
+BASELINE_MODELS = ("truth", "truth-scene", "truth-plan", "random")
 """Models that stand in for an SRL encoder and skip the SRL stage."""
+SCENE_MODELS = ("truth-scene", "truth-plan")
+"""Baselines that read the scene truth online, which no dataset holds: never prefilled (the
+same names as :data:`graspsrl.rl.run.SCENE_SOURCES`; this module stays free of torch)."""
 BASELINES = ("scripted", "scripted-clean", "expert")
 """The policies every experiment reports beside its learned ones, on the same paired bins."""
 SCALE_KEYS = (
@@ -288,11 +291,11 @@ def check_names(exp: Experiment) -> None:
 
 def needs_data(exp: Experiment, cells: Sequence[Cell]) -> bool:
     """Whether any of ``cells`` reads the train dataset: an SRL model trains on it, or a
-    frozen run prefills its replay from it (``prefill: true``; never ``truth-scene``, whose
-    scene truth no dataset holds). Cells of ``truth-scene`` alone, or of baselines without a
-    prefill, collect nothing."""
+    frozen run prefills its replay from it (``prefill: true``; never ``truth-scene`` or
+    ``truth-plan``, whose scene truth no dataset holds). Cells of those alone, or of baselines
+    without a prefill, collect nothing."""
     if any(c.model.model not in BASELINE_MODELS for c in cells):
         return True
     return bool(exp.prefill) and any(
-        c.variant == "frozen" and c.model.model != "truth-scene" for c in cells
+        c.variant == "frozen" and c.model.model not in SCENE_MODELS for c in cells
     )

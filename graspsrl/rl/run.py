@@ -59,7 +59,13 @@ TRUTH_DIM = 12
 TRUTH_SCENE_DIM = 60
 """Size of the ``truth-scene`` baseline's state: the truth state and the expert's 48 inputs
 (:func:`graspsrl.rl.agent.encoders.truth_scene_state`)."""
-TRUTH_SOURCES = ("truth", "truth-scene")
+TRUTH_PLAN_DIM = 68
+"""Size of the ``truth-plan`` baseline's state: the ``truth-scene`` state and the grasp plan's 8
+numbers in the action's units (:func:`graspsrl.collect.truth.grasp_plan`)."""
+SCENE_SOURCES = ("truth-scene", "truth-plan")
+"""The ``--encoder`` names whose robots read the scene truth from ``info`` (no dataset holds
+it, so they are never prefilled)."""
+TRUTH_SOURCES = ("truth", *SCENE_SOURCES)
 """The ``--encoder`` names of the ground-truth baselines (both of kind ``truth``)."""
 
 
@@ -79,7 +85,7 @@ class EncoderDesc:
     """Channels of the level image it reads (0 for ``truth``: no image)."""
     latent_dim: int = LATENT_DIM
     """Size of the vector the actor reads: 256, or 12 for ``truth`` (11 in runs made before
-    the held flag), 60 for ``truth-scene``."""
+    the held flag), 60 for ``truth-scene``, 68 for ``truth-plan``."""
     network: str | None = None
     """The encoder's size preset (tiny, cpu, paper); ``random`` draws one of it."""
     coord_conv: bool = False
@@ -270,8 +276,8 @@ def new_run(
     frozen = config.variant == "frozen"
     require(
         source is not None or not frozen,
-        "variant 'frozen' needs --encoder RUN (the frozen SRL encoder), random, truth or "
-        "truth-scene",
+        "variant 'frozen' needs --encoder RUN (the frozen SRL encoder), random, truth, "
+        "truth-scene or truth-plan",
     )
     require(
         source not in (*TRUTH_SOURCES, "random") or frozen,
@@ -294,15 +300,15 @@ def new_run(
         "--prefill fills a latent replay: use it with --variant frozen",
     )
     require(
-        prefill is None or source != "truth-scene",
-        "--encoder truth-scene cannot be prefilled: datasets hold no scene truth",
+        prefill is None or source not in SCENE_SOURCES,
+        f"--encoder {source} cannot be prefilled: datasets hold no scene truth",
     )
     check_preset(network)
     # The paper's L0 rule: any object counts, set from the level unless given.
     config = dataclasses.replace(config, any_object_success=success_rule(config))
     world = world if world is not None else world_config("tiny")
     world = dataclasses.replace(world, any_object_success=bool(config.any_object_success))
-    if source == "truth-scene":  # its robots read the expert's inputs from info
+    if source in SCENE_SOURCES:  # its robots read the expert's inputs from info
         world = dataclasses.replace(world, scene_truth=True)
     if source in TRUTH_SOURCES:  # its robots read info only: no camera to render
         world = dataclasses.replace(world, render_images=False)
@@ -332,6 +338,8 @@ def describe_encoder(
         return EncoderDesc(kind="truth", level=level, in_channels=0, latent_dim=TRUTH_DIM)
     if source == "truth-scene":
         return EncoderDesc(kind="truth", level=level, in_channels=0, latent_dim=TRUTH_SCENE_DIM)
+    if source == "truth-plan":
+        return EncoderDesc(kind="truth", level=level, in_channels=0, latent_dim=TRUTH_PLAN_DIM)
     if source == "random":
         return EncoderDesc(
             kind="random",

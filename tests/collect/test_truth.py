@@ -13,8 +13,10 @@ from graspsrl.collect.truth import (
     CELL,
     GRID,
     LENGTH_SCALE,
+    PLAN_DIM,
     SCENE_DIM,
     cell_centres,
+    grasp_plan,
     scaled,
     scene_truth,
 )
@@ -69,6 +71,32 @@ def test_scene_truth_of_a_box_beside_a_neighbour_by_hand(client: int) -> None:
     np.testing.assert_allclose(scaled(s)[[2, 4, 6]], [s[2] / LENGTH_SCALE, s[4], s[6] / 0.1])
 
 
+@pytest.mark.parametrize("theta", [math.pi / 6, -math.pi / 3, 0.49 * math.pi])
+def test_the_grasp_plan_is_the_target_in_the_actions_units(client: int, theta: float) -> None:
+    """``grasp_plan`` restates the scene truth in action values: the action that puts the tool
+    over the top view's centre, at the target's top, across its narrow side; and the tool's own."""
+    cx, cy = world.BIN_CENTER
+    centre = np.array([cx - 0.04, cy + 0.07])
+    target = _box(client, (0.10, 0.04, 0.03), tuple(centre), theta)
+    ws = world.workspace(0.01)
+    tool = np.array([cx + 0.02, cy - 0.03, 0.25, -0.7])
+    s = scene_truth(client, target, [target], tool)
+    plan = grasp_plan(s, tool, ws)
+    assert plan.shape == (PLAN_DIM,) == (8,) and plan.dtype == np.float32
+    # the plan's action, mapped back to the world, is the centre at the top, across the box
+    pos, yaw = ws.to_world(plan[:4])
+    np.testing.assert_allclose(pos[:2], centre, atol=2e-3)
+    assert pos[2] == pytest.approx(world.FLOOR_Z + 0.03, abs=1e-4)
+    off = (yaw - theta + math.pi / 2) % math.pi - math.pi / 2  # the same grasp a half turn on
+    assert abs(off) <= math.pi / 48 + 1e-6  # within half a step of the 24 yaws tried
+    assert -1.0 <= plan[3] <= 1.0
+    np.testing.assert_allclose(plan[4:], ws.to_action(tool[:3], tool[3]), atol=1e-6)
+    # a 1 cm step of the target is 1 cm / half_extent in action units: no metre-scale sums
+    moved = _box(client, (0.10, 0.04, 0.03), (centre[0] + 0.01, centre[1]), theta)
+    shifted = grasp_plan(scene_truth(client, moved, [moved], tool), tool, ws)
+    assert shifted[0] - plan[0] == pytest.approx(0.01 / ws.half_extent, abs=0.02)
+
+
 def test_cells_beyond_the_walls_read_the_walls_height(client: int) -> None:
     cx, cy = world.BIN_CENTER
     half = world.BIN_INNER / 2
@@ -102,6 +130,10 @@ def test_the_env_gives_scene_truth_only_when_asked() -> None:
         _, info = env.reset(seed=5)
         first = info["scene_truth"]
         assert first.shape == (SCENE_DIM,) and np.isfinite(first).all()
+        plan = info["scene_plan"]
+        assert plan.shape == (PLAN_DIM,) and np.isfinite(plan).all()
+        g = info["gripper_pose"].astype(np.float64)
+        np.testing.assert_allclose(plan, grasp_plan(first, g, env.workspace), atol=1e-6)
         _, _, _, _, info = env.step(np.array([0.0, 0.0, 0.0, 0.0, 1.0, -1.0], np.float32))
         moved = info["scene_truth"]
         # the tool moved, so the target relative to it did; its widths did not change

@@ -786,6 +786,42 @@ def test_truth_scene_run_reads_the_experts_inputs_online_and_in_its_policy(tmp_p
         env.close()
 
 
+def test_truth_plan_run_adds_the_plan_in_action_units(tmp_path: Path) -> None:
+    """``--encoder truth-plan``: the truth-scene state and ``info["scene_plan"]`` (68,), never
+    prefilled; its policy reads the same vector, and its action's aim is the plan's identity."""
+    from graspsrl.collect import ClutterGraspEnv
+    from graspsrl.rl import load_policy
+    from graspsrl.rl.agent.encoders import TRUTH_PLAN_DIM, truth_plan_state, truth_scene_state
+
+    cfg = small_config(steps=20, warmup=16, eval_trials=0, checkpoint_every=20)
+    with pytest.raises(ConfigError, match="truth-plan cannot be prefilled"):
+        new_run(cfg, "truth-plan", world=LIGHT, prefill=str(tmp_path / "any"))
+    run = new_run(cfg, "truth-plan", world=LIGHT, backend=Backend("inline"))
+    assert run.encoder.kind == "truth" and run.encoder.latent_dim == TRUTH_PLAN_DIM == 68
+    assert run.world.scene_truth and not run.world.render_images
+    out = tmp_path / "run"
+    train(run, out)
+    policy = load_policy(out)
+    env = ClutterGraspEnv(config=read_run(out).world)
+    try:
+        obs, info = env.reset(seed=3)
+        latent, _ = TruthObserver(dim=68)(obs, info)
+        held = float(info["held_id"] >= 0)
+        base = truth_state(info["gripper_pose"], info["target_pose"], obs["state"][0], held)
+        scene = truth_scene_state(base, info["scene_truth"])
+        np.testing.assert_array_equal(latent, truth_plan_state(scene, info["scene_plan"]))
+        np.testing.assert_array_equal(latent[60:], info["scene_plan"])
+        # the tool's own action values: where the start pose maps back to
+        pos, yaw = env.workspace.to_world(latent[64:68])
+        np.testing.assert_allclose(pos, info["gripper_pose"][:3], atol=1e-5)
+        np.testing.assert_array_equal(policy.latent(obs, info), latent)
+        del info["scene_plan"]
+        with pytest.raises(ConfigError, match="no scene_plan"):
+            policy.act(obs, info)
+    finally:
+        env.close()
+
+
 def test_a_recording_of_a_world_without_images_renders_its_frames(tmp_path: Path) -> None:
     """A truth run's world renders no camera; ``rl eval``'s recording of it still holds the
     frames (a viewer shows them), and the episode is the same."""

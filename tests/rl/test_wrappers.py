@@ -102,6 +102,12 @@ def test_truth_scene_wrapper_passes_check_env_and_adds_the_experts_inputs() -> N
     assert env.observation_space["truth"].contains(obs["truth"])
     assert not env.unwrapped.config.render_images  # the truth env renders no camera ...
     env.close()
+    planned = gymnasium.make("graspsrl/ClutterGraspTruth-v0", preset="tiny", plan=True)
+    check_env(planned, skip_render_check=True)
+    obs, info = planned.reset(seed=1)
+    assert obs["truth"].shape == (68,) and planned.observation_space["truth"].contains(obs["truth"])
+    np.testing.assert_array_equal(obs["truth"][60:], info["scene_plan"])
+    planned.close()
     framed = gymnasium.make("graspsrl/ClutterGraspTruth-v0", preset="tiny", render_mode="rgb_array")
     framed.reset(seed=1)
     assert framed.unwrapped.config.render_images and framed.render().any()  # ... unless asked

@@ -21,6 +21,11 @@
   top-view extent and axis, its top, the walls, a height map of its neighbours) divided by a
   fixed 10 cm (:func:`graspsrl.collect.truth.scaled`). The run's world sets ``scene_truth`` so
   that ``info`` carries them; it is the truth baseline's upper-bound input.
+- ``truth-plan``: the ``truth-scene`` state and the same geometry in the action's own units
+  (68,): :func:`graspsrl.collect.truth.grasp_plan`'s 8 numbers (``info["scene_plan"]``), the
+  action values that would put the tool over the target's top-view centre at its top with the
+  wrist across it, and the action values of the tool now. Nothing the scene truth does not
+  hold; written so that aiming is an identity for the actor, not a sum of metre-scale inputs.
 
 Each kind is described by an :class:`~graspsrl.rl.run.EncoderDesc` (``config.json``'s
 ``"encoder"``), and :func:`make_observer` turns such a description into the
@@ -49,17 +54,20 @@ from graspsrl.rl.run import (
     LATENT_DIM,
     RANDOM_ENCODER_FILE,
     TRUTH_DIM,
+    TRUTH_PLAN_DIM,
     TRUTH_SCENE_DIM,
     EncoderDesc,
 )
 
 __all__ = [
     "TRUTH_DIM",
+    "TRUTH_PLAN_DIM",
     "TRUTH_SCENE_DIM",
     "Observer",
     "Timings",
     "TruthObserver",
     "make_observer",
+    "truth_plan_state",
     "truth_scene_state",
     "truth_state",
 ]
@@ -115,14 +123,30 @@ def truth_scene_state(truth: np.ndarray, scene: np.ndarray) -> np.ndarray:
     return np.concatenate([np.asarray(truth, np.float32), scaled(scene)], axis=-1)
 
 
+def truth_plan_state(scene_state: np.ndarray, plan: np.ndarray) -> np.ndarray:
+    """The ``truth-plan`` baseline's state ``(..., 68)`` float32: :func:`truth_scene_state`'s
+    ``(..., 60)`` then ``info["scene_plan"]`` ``(..., 8)`` in action units."""
+    return np.concatenate([np.asarray(scene_state, np.float32), np.asarray(plan, np.float32)], -1)
+
+
+def _from_info(info: Info, key: str, baseline: str) -> np.ndarray:
+    """``info[key]`` as float32, or a one-line ConfigError naming the baseline that needs it."""
+    value = info.get(key)
+    if value is None:
+        raise ConfigError(
+            f"info has no {key}: a {baseline} run needs a world with scene_truth: true"
+        )
+    return np.asarray(value, np.float32)
+
+
+def plan_of(info: Info) -> np.ndarray:
+    """``info["scene_plan"]`` (8,), or a one-line ConfigError when the world does not give it."""
+    return _from_info(info, "scene_plan", "truth-plan")
+
+
 def scene_of(info: Info) -> np.ndarray:
     """``info["scene_truth"]`` (48,), or a one-line ConfigError when the world does not give it."""
-    scene = info.get("scene_truth")
-    if scene is None:
-        raise ConfigError(
-            "info has no scene_truth: a truth-scene run needs a world with scene_truth: true"
-        )
-    return np.asarray(scene, np.float32)
+    return _from_info(info, "scene_truth", "truth-scene")
 
 
 STD_FLOOR = 1e-2
@@ -270,8 +294,8 @@ class Observer:
 
 
 class TruthObserver:
-    """``(obs, info) -> (truth_state (12,) or (60,), state (2,))``: the ``truth`` and
-    ``truth-scene`` baselines' observer.
+    """``(obs, info) -> (truth_state (12,), (60,) or (68,), state (2,))``: the ``truth``,
+    ``truth-scene`` and ``truth-plan`` baselines' observer.
 
     Reads ``info["gripper_pose"]``, ``info["target_pose"]``, ``info["held_id"]`` and the
     open flag of ``obs["state"]``; never the pixels. ``desc`` is the run's encoder
@@ -288,7 +312,8 @@ class TruthObserver:
         self.timings = timings if timings is not None else Timings()
         self.dim = dim
         """12; 11 for runs made before the held flag was added (it is left out); 60 for
-        ``truth-scene`` (:func:`truth_scene_state`: ``info`` must carry ``scene_truth``)."""
+        ``truth-scene`` (:func:`truth_scene_state`: ``info`` must carry ``scene_truth``); 68
+        for ``truth-plan`` (:func:`truth_plan_state`: and ``scene_plan``)."""
         self.desc = desc
 
     def __call__(self, obs: Obs, info: Info) -> tuple[np.ndarray, np.ndarray]:
@@ -296,8 +321,10 @@ class TruthObserver:
         state = np.asarray(obs["state"], dtype=np.float32)
         held = float(int(info.get("held_id", -1)) >= 0)
         latent = truth_state(info["gripper_pose"], info["target_pose"], state[0], held)
-        if self.dim == TRUTH_SCENE_DIM:
+        if self.dim in (TRUTH_SCENE_DIM, TRUTH_PLAN_DIM):
             latent = truth_scene_state(latent, scene_of(info))
+            if self.dim == TRUTH_PLAN_DIM:
+                latent = truth_plan_state(latent, plan_of(info))
         else:
             latent = standardize(latent[: self.dim], self.desc)
         self.timings.encode += time.perf_counter() - t0
@@ -330,8 +357,10 @@ def encode_frames(
     any, are applied as online). Images are encoded ``batch_size`` at a time.
     """
     if encoder is None:
-        if desc is not None and desc.latent_dim == TRUTH_SCENE_DIM:
-            raise ConfigError("a truth-scene run cannot be prefilled: datasets hold no scene truth")
+        if desc is not None and desc.latent_dim in (TRUTH_SCENE_DIM, TRUTH_PLAN_DIM):
+            raise ConfigError(
+                "a truth-scene or truth-plan run cannot be prefilled: datasets hold no scene truth"
+            )
         held = (np.asarray(arrays["truth/held_id"]) >= 0).astype(np.float64)
         raw = truth_state(
             arrays["truth/gripper_pose"], arrays["truth/target_pose"], arrays["state"][:, 0], held

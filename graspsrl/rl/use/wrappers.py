@@ -11,7 +11,9 @@ computed by the same functions:
 - :class:`TruthObservation` — the truth baseline's ground-truth vector ``truth`` (12,)
   float32 (:func:`graspsrl.rl.agent.encoders.truth_state`, from ``info``, never pixels), plus
   ``state``; with ``scene=True`` the ``truth-scene`` baseline's (60,), which adds the expert's
-  inputs (:func:`graspsrl.rl.agent.encoders.truth_scene_state`).
+  inputs (:func:`graspsrl.rl.agent.encoders.truth_scene_state`); with ``plan=True`` the
+  ``truth-plan`` baseline's (68,), which adds that geometry in the action's units
+  (:func:`graspsrl.rl.agent.encoders.truth_plan_state`).
 
 ``state`` is the env's (gripper open flag, gripper height [m]). Registered ids (importing
 ``graspsrl`` registers them; every kwarg of the raw env passes through)::
@@ -21,6 +23,7 @@ computed by the same functions:
     gymnasium.make("graspsrl/ClutterGraspLatent-v0", run="runs/srl")   # an SRL run
     gymnasium.make("graspsrl/ClutterGraspTruth-v0")
     gymnasium.make("graspsrl/ClutterGraspTruth-v0", scene=True)         # truth-scene, (60,)
+    gymnasium.make("graspsrl/ClutterGraspTruth-v0", plan=True)          # truth-plan, (68,)
 
 Vector envs work through gymnasium: ``gymnasium.make_vec(id, num_envs=K,
 vectorization_mode="async", ...)`` runs one env (one pybullet client) per subprocess; each
@@ -41,8 +44,11 @@ from gymnasium import spaces
 from graspsrl.datasets import LEVEL_CHANNELS, disentangle
 from graspsrl.rl.agent.encoders import (
     TRUTH_DIM,
+    TRUTH_PLAN_DIM,
     TRUTH_SCENE_DIM,
+    plan_of,
     scene_of,
+    truth_plan_state,
     truth_scene_state,
     truth_state,
 )
@@ -138,12 +144,14 @@ class EncoderObservation(LevelObservation):
 
 class TruthObservation(_InfoObservation):
     """``{"truth": (12,) float32, "state": (2,) float32}``: the ground-truth baseline's state;
-    with ``scene`` ``"truth"`` is the ``truth-scene`` baseline's (60,) (the env's world must
-    set ``scene_truth``, as :func:`make_truth_env` does)."""
+    with ``scene`` ``"truth"`` is the ``truth-scene`` baseline's (60,), with ``plan`` the
+    ``truth-plan`` baseline's (68,) (the env's world must set ``scene_truth``, as
+    :func:`make_truth_env` does)."""
 
-    def __init__(self, env: gym.Env, scene: bool = False) -> None:
+    def __init__(self, env: gym.Env, scene: bool = False, plan: bool = False) -> None:
         super().__init__(env)
-        self.scene = bool(scene)
+        self.plan = bool(plan)
+        self.scene = bool(scene) or self.plan
         # positions [m] unbounded (an object can leave the bin); sin/cos in [-1, 1]; flags {0, 1}
         inf = np.inf
         low = np.array([-inf] * 3 + [-1.0] * 2 + [-inf] * 3 + [-1.0] * 2 + [0.0] * 2, np.float32)
@@ -153,6 +161,10 @@ class TruthObservation(_InfoObservation):
             low = np.concatenate([low, np.full(TRUTH_SCENE_DIM - TRUTH_DIM, -inf, np.float32)])
             high = np.concatenate([high, np.full(TRUTH_SCENE_DIM - TRUTH_DIM, inf, np.float32)])
             low[TRUTH_DIM + 4 : TRUTH_DIM + 6], high[TRUTH_DIM + 4 : TRUTH_DIM + 6] = -1.0, 1.0
+        if self.plan:  # action values, not clipped (a target can lie outside the workspace)
+            more = TRUTH_PLAN_DIM - TRUTH_SCENE_DIM
+            low = np.concatenate([low, np.full(more, -inf, np.float32)])
+            high = np.concatenate([high, np.full(more, inf, np.float32)])
         self.observation_space = spaces.Dict(
             {
                 "truth": spaces.Box(low, high, dtype=np.float32),
@@ -167,6 +179,8 @@ class TruthObservation(_InfoObservation):
         truth = truth_state(info["gripper_pose"], info["target_pose"], state[0], held)
         if self.scene:
             truth = truth_scene_state(truth, scene_of(info))
+        if self.plan:
+            truth = truth_plan_state(truth, plan_of(info))
         return {"truth": truth, "state": state}
 
 
@@ -184,9 +198,10 @@ def make_latent_env(run: str | Path, threads: int | None = 1, **kwargs: Any) -> 
     return EncoderObservation(ClutterGraspEnv(**kwargs), run, threads=threads)
 
 
-def make_truth_env(scene: bool = False, **kwargs: Any) -> gym.Env:
+def make_truth_env(scene: bool = False, plan: bool = False, **kwargs: Any) -> gym.Env:
     """The raw env wrapped in :class:`TruthObservation`; ``scene=True`` turns the world's
-    ``scene_truth`` on and observes the ``truth-scene`` baseline's (60,) vector. Unless
+    ``scene_truth`` on and observes the ``truth-scene`` baseline's (60,) vector, ``plan=True``
+    the ``truth-plan`` baseline's (68,). Unless
     ``render_mode="rgb_array"`` asks for frames, the camera is not rendered (the observation
     holds none)."""
     import dataclasses
@@ -194,8 +209,8 @@ def make_truth_env(scene: bool = False, **kwargs: Any) -> gym.Env:
     from graspsrl.collect.env import ClutterGraspEnv
 
     env = ClutterGraspEnv(**kwargs)
-    if scene and not env.config.scene_truth:
+    if (scene or plan) and not env.config.scene_truth:
         env.config = dataclasses.replace(env.config, scene_truth=True)
     if env.render_mode != "rgb_array":
         env.config = dataclasses.replace(env.config, render_images=False)
-    return TruthObservation(env, scene=scene)
+    return TruthObservation(env, scene=scene, plan=plan)
