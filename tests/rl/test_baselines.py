@@ -788,10 +788,15 @@ def test_truth_scene_run_reads_the_experts_inputs_online_and_in_its_policy(tmp_p
 
 def test_truth_plan_run_adds_the_plan_in_action_units(tmp_path: Path) -> None:
     """``--encoder truth-plan``: the truth-scene state and ``info["scene_plan"]`` (68,), never
-    prefilled; its policy reads the same vector, and its action's aim is the plan's identity."""
+    prefilled; the tool's part maps back to where the tool is. (Training and loading a truth
+    run's policy is the truth-scene test's: the same observer and code path.)"""
     from graspsrl.collect import ClutterGraspEnv
-    from graspsrl.rl import load_policy
-    from graspsrl.rl.agent.encoders import TRUTH_PLAN_DIM, truth_plan_state, truth_scene_state
+    from graspsrl.rl.agent.encoders import (
+        TRUTH_PLAN_DIM,
+        make_observer,
+        truth_plan_state,
+        truth_scene_state,
+    )
 
     cfg = small_config(steps=20, warmup=16, eval_trials=0, checkpoint_every=20)
     with pytest.raises(ConfigError, match="truth-plan cannot be prefilled"):
@@ -799,25 +804,21 @@ def test_truth_plan_run_adds_the_plan_in_action_units(tmp_path: Path) -> None:
     run = new_run(cfg, "truth-plan", world=LIGHT, backend=Backend("inline"))
     assert run.encoder.kind == "truth" and run.encoder.latent_dim == TRUTH_PLAN_DIM == 68
     assert run.world.scene_truth and not run.world.render_images
-    out = tmp_path / "run"
-    train(run, out)
-    policy = load_policy(out)
-    env = ClutterGraspEnv(config=read_run(out).world)
+    observe = make_observer(run.encoder, "L3")
+    env = ClutterGraspEnv(config=run.world)
     try:
         obs, info = env.reset(seed=3)
-        latent, _ = TruthObserver(dim=68)(obs, info)
+        latent, _ = observe(obs, info)
         held = float(info["held_id"] >= 0)
         base = truth_state(info["gripper_pose"], info["target_pose"], obs["state"][0], held)
         scene = truth_scene_state(base, info["scene_truth"])
         np.testing.assert_array_equal(latent, truth_plan_state(scene, info["scene_plan"]))
         np.testing.assert_array_equal(latent[60:], info["scene_plan"])
-        # the tool's own action values: where the start pose maps back to
-        pos, yaw = env.workspace.to_world(latent[64:68])
+        pos, _ = env.workspace.to_world(latent[64:68])  # the tool's own action values
         np.testing.assert_allclose(pos, info["gripper_pose"][:3], atol=1e-5)
-        np.testing.assert_array_equal(policy.latent(obs, info), latent)
         del info["scene_plan"]
         with pytest.raises(ConfigError, match="no scene_plan"):
-            policy.act(obs, info)
+            observe(obs, info)
     finally:
         env.close()
 
