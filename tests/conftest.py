@@ -9,6 +9,29 @@ import pytest
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+SLOW_FIRST = (
+    "tests/datasets/test_faults.py",
+    "tests/test_experiment.py",
+    "tests/datasets/test_s3.py",
+    "tests/cli/test_pipeline.py",
+    "tests/collect/test_presets_same_task.py",
+    "tests/test_ray_backend.py",
+    "tests/datasets/test_collect.py",
+    "tests/rl/test_baselines.py",
+    "tests/core/test_lock.py",
+    "tests/srl/test_models.py",
+)
+"""The slowest test files (the ``--durations`` of recent runs), longest first. ``--dist
+loadfile`` hands files to the two workers in collection order, so the long ones go out
+first and the short ones fill in behind them, rather than one long file ending the run
+alone on one worker."""
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Collect :data:`SLOW_FIRST`'s files first, in its order; the rest keep theirs."""
+    rank = {path: i for i, path in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::", 1)[0], len(rank)))
+
 
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory) -> str:
