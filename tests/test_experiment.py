@@ -262,7 +262,7 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parall
 
 ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
-          "round12", "round13", "round14", "round15", "round16", "round17", "round18")  # fmt: skip
+          "round12", "round13", "round14", "round15", "round16", "round17", "round18", "round18p")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -305,6 +305,9 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     r18 = configs("round18", "truth-plan/L3/d4pg/frozen/s0")
     assert r18.rl == r17.rl and r18.protocol == r17.protocol and r18.srl_dir is None
     assert r18.rl_dir != r17.rl_dir
+    r18p = configs("round18p", "truth-plan/L3/d4pg/frozen/s0")  # its runs, the paper's protocol
+    assert r18p.rl_dir == r18.rl_dir and r18p.eval_file != r18.eval_file
+    assert r18p.protocol.bin_trials == 10 and r18p.protocol.episodes == 300
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
