@@ -262,7 +262,7 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parall
 
 ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
-          "round12", "round13", "round14", "round15", "round16", "round17", "round18", "round18p")  # fmt: skip
+          "round12", "round13", "round14", "round15", "round16", "round17", "round18", "round18p", "round19", "round19p")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -281,7 +281,6 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     def configs(name, cell):
         exp = load_experiment(name)
         return Plan(exp, "cpu", tmp_path).configs(exp.cells([cell], "cpu")[0])
-
     r14, r15, r16 = (configs(n, "fm_aecpu/L3/d4pg/frozen/s0")
                      for n in ("round14", "round15", "round16"))  # fmt: skip
     assert r14.rl_dir == r15.rl_dir == r16.rl_dir and r15.eval_file != r16.eval_file
@@ -308,6 +307,11 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     r18p = configs("round18p", "truth-plan/L3/d4pg/frozen/s0")  # its runs, the paper's protocol
     assert r18p.rl_dir == r18.rl_dir and r18p.eval_file != r18.eval_file
     assert r18p.protocol.bin_trials == 10 and r18p.protocol.episodes == 300
+    # round 19 (and 19p): panel (c)'s cpu runs themselves, on 300 bins (and 30 x 10)
+    for n in ("round19", "round19p"):
+        for cell in ("fm_ae/L3/d4pg/frozen/s0", "fm_ae/L0/d4pg/frozen/s1"):
+            assert configs(n, cell).rl_dir == configs("fig_c", cell).rl_dir
+    assert configs("round19p", "fm_ae/L3/d4pg/frozen/s0").protocol.bin_trials == 10
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
