@@ -23,7 +23,7 @@ scales:
     rl: {steps: 16000, robots: 1, warmup: 2000, updates_per_transition: 2.0,
          scripted_horizon: 10000, bc_weight: 1.0, bc_filter: false, checkpoint_every: 2000,
          log_every: 250}
-    eval_episodes: 100
+    eval_episodes: 300  # issue 31: every comparison on >= 300 paired bins (seed 7's first 300)
   paper:            # the paper's networks and schedule (5 robots, 300k updates)
     dataset: {episodes: 20000, workers: 16}
     eval_episodes: 100

@@ -82,7 +82,7 @@ def test_artifacts_are_keyed_by_resolved_config(tmp_path):
     assert plan.configs(l3) == b  # deterministic
     other = Plan(exp, "cpu", tmp_path).configs(l3)
     assert other.srl_dir != b.srl_dir and other.data_dir != b.data_dir
-    assert other.srl.steps == 3000 and other.rl.bc_weight == 1.0 and other.eval_episodes == 100
+    assert other.srl.steps == 3000 and other.rl.bc_weight == 1.0 and other.eval_episodes == 300
     fig_f = load_experiment("fig_f")
     frozen, pure = fig_f.cells(["fm_ae/L3/d4pg/frozen/s0", "fm_ae/L3/d4pg/pure/s0"])
     fp = Plan(fig_f, "tiny", tmp_path)
