@@ -5,6 +5,7 @@ DIR/
 ├── data/        the collected dataset (train objects), levels materialized
 ├── srl/         the SRL run (frozen encoder)
 ├── rl/          the RL run; rl/episodes = its recorded evaluation episodes (test objects)
+├── rl_random/   the same RL on an untrained encoder (the reference the learned one must beat)
 ├── lerobot/     rl/episodes exported with lerobot
 └── summary.json each stage's figures, the resolved configs, versions
 ```
@@ -29,7 +30,7 @@ from graspsrl.config import check_preset, require, to_dict
 from graspsrl.errors import ConfigError
 from graspsrl.versions import package_versions
 
-STAGES = ("collect", "preprocess", "srl", "rl", "eval", "export")
+STAGES = ("collect", "preprocess", "srl", "rl", "random", "eval", "export")
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,10 @@ class PipelineConfig:
     """Collection/preprocessing worker processes."""
     seed: int = 0
     """Seed of every stage."""
+    random_encoder: bool = True
+    """Also train the same RL on an untrained encoder of the same network and level
+    (``rl train --encoder random``, the S-RL Toolbox's reference) and evaluate it on the same
+    test bins: the learned actor's success is read against it, paired bin by bin."""
 
     def __post_init__(self) -> None:
         check_preset(self.preset)
@@ -79,7 +84,8 @@ def run_pipeline(
     resume: bool = False,
     on_stage: StageCallback | None = None,
 ) -> dict[str, Any]:
-    """Run collect → preprocess → srl train → rl train → rl eval → export lerobot into ``out``."""
+    """Run collect → preprocess → srl train → rl train (and on a random encoder) → rl eval →
+    export lerobot into ``out``."""
     from graspsrl.collect.collector import collect, collect_config
     from graspsrl.datasets.export_lerobot import LeRobotExportConfig, export_lerobot
     from graspsrl.datasets.preprocess import PreprocessConfig, preprocess
@@ -166,18 +172,52 @@ def run_pipeline(
         mean_success_rate=rres.mean_success_rate,
     )
 
-    # rl eval (recorded into rl/episodes), and the scripted baseline on the same objects
+    # the reference: the same RL, the same prefill, on an untrained encoder
+    random_run = root / "rl_random"
+    if cfg.random_encoder:
+        tick = stage("random")
+        rrun = new_run(rcfg, "random", world=ccfg.world, prefill=data, network=scfg.network)
+        rres = rl_train(
+            rrun,
+            random_run,
+            resume=(random_run / "config.json").exists(),
+            callback=lambda p: tick(p.step / max(p.total, 1)),
+        )
+        done("random", steps=rres.steps, episodes=rres.episodes)
+
+    # rl eval (recorded into rl/episodes), the random encoder's actor and the scripted
+    # baselines on the same test bins
     tick = stage("eval")
     n = cfg.eval_episodes
+    parts = 4 if cfg.random_encoder else 3
 
     def on_eval(index: int, success: bool) -> None:
-        tick((index + 1) / (3 * n))
+        tick((index + 1) / (parts * n))
 
     # Paired: episode k of each policy starts from the same seeded test bin.
     actor = rl_evaluate(rl_run, episodes=n, seed=cfg.seed, on_episode=on_eval)
+    reference: dict[str, Any] = {}
+    if cfg.random_encoder:
+        from graspsrl.rl.use.compare import compare
+
+        def on_random(index: int, success: bool) -> None:
+            tick((n + index + 1) / (parts * n))
+
+        rand = rl_evaluate(random_run, episodes=n, seed=cfg.seed, on_episode=on_random)
+        paired = compare([str(rl_run / "episodes")], [str(random_run / "episodes")])
+        reference = {
+            "random": rand.to_json(),
+            "learned_minus_random": {
+                k: paired[k]
+                for k in ("bins", "difference", "difference_ci95", "discordant")
+                if k in paired
+            },
+            # the two actors' 95 % intervals do not overlap: the learned one's lies above
+            "apart": actor.to_json()["ci95"][0] > rand.to_json()["ci95"][1],
+        }
 
     def baseline_progress(k: int) -> Callable[[int, bool], None]:
-        return lambda i, s: tick(((k + 1) * n + i + 1) / (3 * n))
+        return lambda i, s: tick(((parts - 2 + k) * n + i + 1) / (parts * n))
 
     baselines = {
         policy: rl_evaluate(
@@ -193,6 +233,7 @@ def run_pipeline(
     done(
         "eval",
         actor=actor.to_json(),
+        **reference,
         scripted=baselines["scripted"],
         scripted_clean=baselines["scripted-clean"],
     )

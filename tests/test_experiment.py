@@ -262,7 +262,8 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parall
 
 ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
-          "round12", "round13", "round14", "round15", "round16", "round17", "round18", "round18p", "round19", "round19p")  # fmt: skip
+          "round12", "round13", "round14", "round15", "round16", "round17", "round18",
+          "round18p", "round19", "round19p")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):

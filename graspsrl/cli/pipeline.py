@@ -23,6 +23,12 @@ def pipeline_cmd(
     eval_episodes: int = typer.Option(10, "--eval-episodes", help="Final test episodes."),
     workers: int = typer.Option(2, "--workers", help="Collection worker processes."),
     seed: int = typer.Option(0, "--seed", help="Seed of every stage."),
+    random_encoder: bool = typer.Option(
+        True,
+        "--random-encoder/--no-random-encoder",
+        help="Also train the same RL on an untrained encoder and test it on the same bins "
+        "(the reference the learned actor is read against).",
+    ),
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted pipeline."),
     json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
@@ -54,6 +60,17 @@ def pipeline_cmd(
     def rate(r: dict) -> str:
         return f"{r['success_rate']:.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}]"
 
+    against = ""
+    if "random" in ev:
+        d = ev["learned_minus_random"]
+        lo, hi = d["difference_ci95"]
+        verdict = "apart" if ev["apart"] else "overlapping"
+        against = (
+            f"\n  reference random-encoder actor {rate(ev['random'])}: learned − random "
+            f"{d['difference']:+.2f} [{lo:+.2f}, {hi:+.2f}] paired over {d['bins']} bins, "
+            f"the intervals {verdict}"
+        )
+
     console.print(
         f"[bold]pipeline done[/] → {out}\n"
         f"  dataset   {summary['collect']['episodes']} episodes, "
@@ -62,7 +79,7 @@ def pipeline_cmd(
         f"  rl        {summary['rl']['algo']}, {summary['rl']['steps']} updates, "
         f"{summary['rl']['episodes']} episodes\n"
         f"  test      actor {rate(a)} vs scripted {rate(s)} vs scripted-clean {rate(c)}, "
-        f"the same {a['episodes']} test bins (95% intervals)\n"
+        f"the same {a['episodes']} test bins (95% intervals){against}\n"
         f"  lerobot   {summary['export']['frames']} frames → {out / 'lerobot'}"
     )
 

@@ -23,6 +23,15 @@ def test_pipeline_tiny_end_to_end(tmp_path):
     assert summary["srl"]["steps"] == 6 and summary["rl"]["steps"] == 40
     assert summary["eval"]["actor"]["episodes"] == 2
     assert 0.0 <= summary["eval"]["scripted"]["success_rate"] <= 1.0
+    # the reference: the same RL on an untrained encoder, tested on the same bins, paired
+    assert summary["random"]["steps"] == 40 and summary["eval"]["random"]["episodes"] == 2
+    paired = summary["eval"]["learned_minus_random"]
+    rates = summary["eval"]["actor"]["success_rate"], summary["eval"]["random"]["success_rate"]
+    assert paired["bins"] == 2 and paired["difference"] == round(rates[0] - rates[1], 4)
+    apart = summary["eval"]["actor"]["ci95"][0] > summary["eval"]["random"]["ci95"][1]
+    assert summary["eval"]["apart"] is apart
+    random_cfg = json.loads((out / "rl_random" / "config.json").read_text())
+    assert random_cfg["encoder"]["kind"] == "random" and random_cfg["prefill"] is not None
     # every artifact is there and readable through its stage's reader
     assert open_dataset(out / "data").levels == ("L3",)
     assert (out / "srl" / "checkpoint.safetensors").is_file()
