@@ -22,7 +22,7 @@ import dataclasses
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,20 @@ from graspsrl.errors import ConfigError
 from graspsrl.versions import package_versions
 
 STAGES = ("collect", "preprocess", "srl", "rl", "random", "eval", "export")
+
+STAGE_SECTIONS = ("collect", "srl", "rl")
+"""The stage configs a pipeline's ``overrides`` (``--config FILE``) may set, over the preset's
+(``collect_config``, ``srl_config``, ``rl_config``): keys of those dataclasses, sections
+(``collect: {world: {...}}``) merged as a file's keys are."""
+
+MAIN_JOB: dict[str, dict[str, Any]] = {
+    "tiny": {"eval_episodes": 10},
+    "cpu": {"eval_episodes": 10},
+    "paper": {"eval_episodes": 10},
+}
+"""The main job's own budget at each preset: its stage sections over the stage presets (which
+stay the smoke tests' and every other command's), and its test episodes. Then the file's
+``overrides``, then the flags."""
 
 
 @dataclass(frozen=True)
@@ -51,12 +65,16 @@ class PipelineConfig:
     """SRL optimizer steps (None: the preset's)."""
     rl_steps: int | None = None
     """RL learner updates (None: the preset's)."""
-    eval_episodes: int = 10
-    """Test episodes of the final evaluation (recorded and exported)."""
+    eval_episodes: int | None = None
+    """Test episodes of the final evaluation (recorded and exported; None: the main job's
+    :data:`MAIN_JOB` budget)."""
     workers: int = 2
     """Collection/preprocessing worker processes."""
     seed: int = 0
     """Seed of every stage."""
+    overrides: dict[str, Any] = field(default_factory=dict)
+    """Stage settings over the main job's budget (``--config FILE``): ``{"collect": {...},
+    "srl": {...}, "rl": {...}}`` (:data:`STAGE_SECTIONS`)."""
     random_encoder: bool = True
     """Also train the same RL on an untrained encoder of the same network and level
     (``rl train --encoder random``, the S-RL Toolbox's reference) and evaluate it on the same
@@ -66,11 +84,30 @@ class PipelineConfig:
         check_preset(self.preset)
         require(self.level in ("L0", "L1", "L2", "L3"), f"unknown level {self.level!r}")
         require(self.algo in ("d4pg", "ddpg"), f"algo must be d4pg or ddpg, got {self.algo!r}")
-        require(self.eval_episodes >= 1, "eval_episodes must be >= 1")
+        require(self.eval_episodes is None or self.eval_episodes >= 1, "eval_episodes must be >= 1")
         require(self.workers >= 1, "workers must be >= 1")
         for name in ("episodes", "srl_steps", "rl_steps"):
             v = getattr(self, name)
             require(v is None or v >= 1, f"{name} must be >= 1, got {v}")
+        for key, value in self.overrides.items():
+            require(
+                key in STAGE_SECTIONS,
+                f"unknown pipeline config section {key!r}; known: {', '.join(STAGE_SECTIONS)}",
+            )
+            require(isinstance(value, dict), f"pipeline config section {key!r} must be a mapping")
+
+    def stage(self, name: str, preset_config: Any) -> Any:
+        """``preset_config`` (the stage's preset dataclass) with the main job's budget and then
+        :attr:`overrides`' section ``name`` applied (unknown keys: one-line ConfigErrors)."""
+        from graspsrl.config import replace
+
+        cfg = replace(preset_config, MAIN_JOB[self.preset].get(name, {}), prefix=f"{name}.")
+        return replace(cfg, self.overrides.get(name, {}), prefix=f"{name}.")
+
+    @property
+    def test_episodes(self) -> int:
+        """Test episodes of the final evaluation: ``eval_episodes``, else the main job's."""
+        return int(self.eval_episodes or MAIN_JOB[self.preset]["eval_episodes"])
 
 
 StageCallback = Callable[[str, str, float | None], None]
@@ -115,7 +152,7 @@ def run_pipeline(
 
     # collect
     data = root / "data"
-    ccfg = collect_config(cfg.preset)
+    ccfg = cfg.stage("collect", collect_config(cfg.preset))
     ccfg = dataclasses.replace(
         ccfg, episodes=cfg.episodes or ccfg.episodes, workers=cfg.workers, seed=cfg.seed
     )
@@ -139,7 +176,7 @@ def run_pipeline(
     done("preprocess", level=cfg.level, frames=pre.frames)
 
     # srl train
-    scfg = srl_config(cfg.preset)
+    scfg = cfg.stage("srl", srl_config(cfg.preset))
     scfg = dataclasses.replace(
         scfg, model=cfg.model, level=cfg.level, steps=cfg.srl_steps or scfg.steps, seed=cfg.seed
     )
@@ -151,7 +188,7 @@ def run_pipeline(
     done("srl", model=cfg.model, steps=sres.step, val=sres.val)
 
     # rl train
-    rcfg = rl_config(cfg.preset)
+    rcfg = cfg.stage("rl", rl_config(cfg.preset))
     rcfg = dataclasses.replace(
         rcfg, algo=cfg.algo, level=cfg.level, steps=cfg.rl_steps or rcfg.steps, seed=cfg.seed
     )
@@ -188,7 +225,7 @@ def run_pipeline(
     # rl eval (recorded into rl/episodes), the random encoder's actor and the scripted
     # baselines on the same test bins
     tick = stage("eval")
-    n = cfg.eval_episodes
+    n = cfg.test_episodes
     parts = 4 if cfg.random_encoder else 3
 
     def on_eval(index: int, success: bool) -> None:

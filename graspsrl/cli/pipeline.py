@@ -20,7 +20,14 @@ def pipeline_cmd(
     episodes: int = typer.Option(None, "--episodes", help="Collected episodes."),
     srl_steps: int = typer.Option(None, "--srl-steps", help="SRL optimizer steps."),
     rl_steps: int = typer.Option(None, "--rl-steps", help="RL learner updates."),
-    eval_episodes: int = typer.Option(10, "--eval-episodes", help="Final test episodes."),
+    eval_episodes: int = typer.Option(
+        None, "--eval-episodes", help="Final test episodes (default: the main job's)."
+    ),
+    config: Path = typer.Option(
+        None,
+        "--config",
+        help="YAML/JSON file of stage settings over the main job's: collect:, srl:, rl:.",
+    ),
     workers: int = typer.Option(2, "--workers", help="Collection worker processes."),
     seed: int = typer.Option(0, "--seed", help="Seed of every stage."),
     random_encoder: bool = typer.Option(
@@ -33,11 +40,13 @@ def pipeline_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Every stage end to end, small: the README's main job."""
+    from graspsrl.config import load_file
     from graspsrl.pipeline import STAGES, PipelineConfig, run_pipeline
 
     # The command's options are PipelineConfig's fields by name (typer's context holds them).
     names = {f.name for f in fields(PipelineConfig)}
-    cfg = PipelineConfig(**{k: v for k, v in ctx.params.items() if k in names})
+    given = {k: v for k, v in ctx.params.items() if k in names}
+    cfg = PipelineConfig(**given, overrides=load_file(config) if config is not None else {})
     with progress() as bar:
         tasks = {s: bar.add_task(s, total=100, info="", start=False) for s in STAGES}
 

@@ -43,3 +43,28 @@ def test_pipeline_tiny_end_to_end(tmp_path):
     # an existing DIR is refused without --resume, with one line
     again = subprocess.run(args, capture_output=True, text=True, timeout=120)
     assert again.returncode == 2 and "already exists" in again.stderr
+
+
+def test_the_main_jobs_stage_settings_come_from_a_file_over_its_budget(tmp_path, bad_input):
+    import pytest
+
+    from graspsrl.errors import ConfigError
+    from graspsrl.pipeline import MAIN_JOB, PipelineConfig
+    from graspsrl.rl import rl_config
+
+    cfg = PipelineConfig(overrides={"rl": {"bc_weight": 3.0, "actor_hidden": [32, 32]}})
+    rl = cfg.stage("rl", rl_config("tiny"))
+    assert rl.bc_weight == 3.0 and rl.actor_hidden == (32, 32)
+    assert cfg.test_episodes == MAIN_JOB["tiny"]["eval_episodes"]
+    assert PipelineConfig(eval_episodes=7).test_episodes == 7
+    with pytest.raises(ConfigError, match="unknown config key 'rl.bc_wieght'.*bc_weight"):
+        PipelineConfig(overrides={"rl": {"bc_wieght": 3.0}}).stage("rl", rl_config("tiny"))
+    with pytest.raises(ConfigError, match="unknown pipeline config section 'eval'"):
+        PipelineConfig(overrides={"eval": {}})
+    bad = tmp_path / "job.yaml"
+    bad.write_text("rl: {steps: [1\n")
+    line = bad_input(["pipeline", "--out", str(tmp_path / "x"), "--config", str(bad)])
+    assert "cannot parse config file" in line and "line 2, column 1" in line
+    line = bad_input(["pipeline", "--out", str(tmp_path / "x"), "--config", str(tmp_path / "no")])
+    assert "config file not found" in line
+    assert not (tmp_path / "x").exists()  # refused before anything was made
