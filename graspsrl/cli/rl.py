@@ -294,7 +294,8 @@ COMPARE_HELP = (
     "Paired comparison of two sides on the bins both played (JSON on stdout).\n\n"
     "graspsrl compare --a REC... --b REC... [--by-run] [--resamples N] [--seed S]\n\n"
     "Each REC is an `rl eval` recording (RUN/episodes for an actor, RUN/episodes-POLICY for "
-    "a script); bins are matched by their reset seed and the interval is a paired bootstrap "
+    "a script) or an evaluation's JSON with its per_episode outcomes (`rl eval --json` saved "
+    "to FILE.json, an experiment's ROOT/eval/*.json); bins are matched by their reset seed and the interval is a paired bootstrap "
     "over bins. --by-run: each recording is one training run, and the interval includes the "
     "spread between runs (with Welch's test over the runs)."
 )

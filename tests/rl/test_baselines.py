@@ -253,6 +253,12 @@ def test_truth_run_evaluates_paired_with_both_success_rules(truth_prefill_run: P
     for key in ("target_success_rate", "any_success_rate", "termination_rate", "close_rate"):
         assert 0.0 <= j[key] <= 1.0
     assert clean.any_successes >= clean.target_successes
+    # each episode's bin and outcomes, kept in the JSON (what `compare` pairs without frames)
+    per = j["per_episode"]
+    assert per["bin_seed"] == [bin_seed(3, k) for k in range(2)]
+    assert sum(per["target"]) == actor.target_successes and sum(per["any"]) == actor.any_successes
+    assert sum(per["success"]) == actor.stats.successes
+    assert [int(e.success) for e in seeds_actor.episodes] == per["success"]
 
 
 def test_paper_protocol_plays_its_trials_in_one_persisting_bin(truth_prefill_run: Path) -> None:
@@ -266,6 +272,7 @@ def test_paper_protocol_plays_its_trials_in_one_persisting_bin(truth_prefill_run
     rec = open_dataset(recording_dir(run, "scripted-clean", k))
     assert rec.url.endswith("episodes-scripted-clean-bins3") and rec.config["bin_trials"] == k
     assert bins.to_json()["bin_trials"] == k and fresh.to_json()["bin_trials"] == 1
+    assert bins.to_json()["per_episode"]["bin_seed"] == [bin_seed(4, b) for b in (0, 0, 0, 1, 1, 1)]
     eps = rec.episodes
     # trial 0 of bin b is seeded like fresh episode b; the later trials play on, unseeded
     assert [e.seed for e in eps] == [bin_seed(4, 0), 0, 0, bin_seed(4, 1), 0, 0]

@@ -21,12 +21,19 @@ def runs(rates: list[float], bins: int, rng: np.random.Generator) -> np.ndarray:
 @pytest.fixture(scope="module")
 def recordings(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """Two scripts' recordings on the same 4 paired test bins of the tiny world (seed 7)."""
+    import contextlib
+    import io
+
     root = tmp_path_factory.mktemp("recordings")
     out = {}
     for policy in ("scripted", "scripted-clean"):
         out[policy] = root / policy
         argv = ["rollout", "--policy", policy, "--paired", "--episodes", "4", "--split", "test"]
-        main([*argv, "--preset", "tiny", "--seed", "7", "--record", str(out[policy]), "--json"])
+        printed = io.StringIO()
+        with contextlib.redirect_stdout(printed):
+            main([*argv, "--preset", "tiny", "--seed", "7", "--record", str(out[policy]), "--json"])
+        out[f"{policy}.json"] = root / f"{policy}.json"  # the evaluation's JSON, no frames
+        out[f"{policy}.json"].write_text(printed.getvalue())
     return out
 
 
@@ -81,17 +88,29 @@ def test_compare_pairs_two_recordings_bin_by_bin(
     # a side against itself: no difference on any resample
     same = paired_compare.compare([a], [a], resamples=200)
     assert same["difference"] == 0 and same["difference_ci95"] == [0.0, 0.0]
+    # the evaluations' JSONs (per_episode outcomes, no frames) pair exactly as the recordings
+    ja, jb = str(recordings["scripted.json"]), str(recordings["scripted-clean.json"])
+    from_json = paired_compare.compare([ja], [jb], resamples=200)
+    assert {k: v for k, v in from_json.items() if k not in ("a", "b")} == {
+        k: v for k, v in paired_compare.compare([a], [b], resamples=200).items()
+        if k not in ("a", "b")
+    }  # fmt: skip
+    mixed = paired_compare.compare([ja], [b], resamples=200)  # a JSON against a recording
+    assert mixed["difference"] == from_json["difference"]
 
 
 def test_compare_refuses_bad_input_in_one_line(
     recordings: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     a = str(recordings["scripted"])
+    bare = tmp_path / "old.json"  # an evaluation written before per_episode was kept
+    bare.write_text(json.dumps({"policy": "actor", "success_rate": 0.5, "bin_trials": 1}))
     for argv, message in (
         (["compare", "--a", a], "both sides"),
         (["compare", "--a", a, "--b", str(tmp_path / "none")], "none"),
         (["compare", "--a", a, "--b", a, "--bogus"], "unknown option '--bogus'"),
         (["compare", a, "--b", a], "name the side first"),
+        (["compare", "--a", a, "--b", str(bare)], "holds no per_episode outcomes"),
     ):
         with pytest.raises(SystemExit) as exc:
             main(argv)

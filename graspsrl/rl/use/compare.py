@@ -1,7 +1,9 @@
 """Paired comparison of policies on the same bins: ``graspsrl compare --a REC... --b REC...``.
 
 Each ``REC`` is an ``rl eval`` recording (``RUN/episodes`` for an actor,
-``RUN/episodes-<policy>`` for a script). Episodes are matched by bin: episode *k* of a
+``RUN/episodes-<policy>`` for a script), or an evaluation's JSON (``rl eval --json``'s output
+saved to a file, an experiment's ``ROOT/eval/*.json``) that holds its ``per_episode``
+outcomes: no frames needed. Episodes are matched by bin: episode *k* of a
 recording played with ``--seed S`` starts from the bin ``bin_seed(S, k)``
 (:mod:`graspsrl.rl.use.evaluate`), and each stored episode keeps its reset seed. Several
 recordings on one side (two seeds of one configuration, or ``--seed 7`` and ``--seed 8``
@@ -42,22 +44,47 @@ from graspsrl.errors import ConfigError
 
 
 def successes(url: str) -> tuple[np.ndarray, np.ndarray, int]:
-    """``(seeds (B,) int64, success (B,) float64, K)`` of a recording's bins, in order.
+    """``(seeds (B,) int64, success (B,) float64, K)`` of a recording's (or an evaluation
+    JSON's) bins, in order.
 
     ``K`` is the recording's ``bin_trials`` (1 when it played a fresh bin per episode). With
     ``K`` > 1 (the paper's protocol, ``rl eval --bin-trials``) each bin is ``K`` consecutive
     episodes in one persisting pile: its seed is its first episode's reset seed, and its
     success the fraction of its ``K`` trials that succeeded.
     """
-    ds = open_dataset(url)
-    k = int(ds.config.get("bin_trials", 1))
-    seeds = np.array([e.seed for e in ds.episodes], np.int64)
-    wins = np.array([float(e.success) for e in ds.episodes])
+    if str(url).endswith(".json"):
+        k, seeds, wins = _from_json(url)
+    else:
+        ds = open_dataset(url)
+        k = int(ds.config.get("bin_trials", 1))
+        seeds = np.array([e.seed for e in ds.episodes], np.int64)
+        wins = np.array([float(e.success) for e in ds.episodes])
     if k > 1:
         if len(wins) % k:
             raise ConfigError(f"{url} has {len(wins)} episodes, not whole bins of {k}")
         seeds, wins = seeds[::k], wins.reshape(-1, k).mean(axis=1)
     return seeds, wins, k
+
+
+def _from_json(path: str) -> tuple[int, np.ndarray, np.ndarray]:
+    """``(K, seeds, success)`` per episode of an evaluation JSON's ``per_episode``, the bin's
+    seed standing for each of its K trials' (as a recording's first episode's reset seed)."""
+    from graspsrl.config import load_file
+
+    data = load_file(path)
+    per = data.get("per_episode")
+    if not isinstance(per, dict) or not per.get("success"):
+        raise ConfigError(
+            f"{path} holds no per_episode outcomes (evaluated before they were kept: "
+            "evaluate it again, or compare its recording)"
+        )
+    if any(s is None for s in per["bin_seed"]):
+        raise ConfigError(f"{path} was not played on paired bins (rl eval --unpaired)")
+    return (
+        int(data.get("bin_trials", 1)),
+        np.array(per["bin_seed"], np.int64),
+        np.array(per["success"], np.float64),
+    )
 
 
 def per_run(urls: Sequence[str]) -> list[dict[int, float]]:

@@ -95,6 +95,9 @@ class EvalResult:
     seed: int = 0
     bin_trials: int = 1
     """Trials played in each seeded bin (1: a fresh bin per episode; 10: the paper's)."""
+    per_episode: dict[str, list[Any]] | None = None
+    """Each episode's bin seed and 0/1 outcomes (``success``, ``target``, ``any``), in order
+    (:func:`play_policy`); ``graspsrl compare`` pairs eval JSONs by them."""
 
     def to_json(self) -> dict[str, Any]:
         from graspsrl.core.stats import wilson_interval
@@ -113,6 +116,7 @@ class EvalResult:
             "paired": self.paired,
             "seed": self.seed,
             "bin_trials": self.bin_trials,
+            **({"per_episode": self.per_episode} if self.per_episode is not None else {}),
         }
 
 
@@ -203,7 +207,10 @@ def play_policy(
 ) -> dict[str, Any]:
     """The one episode loop of ``rl eval`` and ``graspsrl rollout``: play ``episodes``.
 
-    Returns ``{"stats": RolloutStats, "target", "any", "terminate", "close"}`` (counts).
+    Returns ``{"stats": RolloutStats, "target", "any", "terminate", "close"}`` (counts) and
+    ``"per_episode"``: ``{"bin_seed", "success", "target", "any"}``, one entry per episode in
+    order (the seed of the bin it was played in, None when unpaired; 0/1 outcomes), which
+    ``graspsrl compare`` pairs bin by bin as it pairs recordings.
     ``record_to`` writes the episodes as a graspsrl dataset there. ``bin_trials`` K plays K
     episodes in each seeded bin (see the module doc); ``paired`` is needed for K > 1.
     """
@@ -229,9 +236,13 @@ def play_policy(
     counts = dict.fromkeys(
         ("success", "target", "any", "steps", "collision", "respawn", "terminate", "close"), 0
     )
+    per_episode: dict[str, list[Any]] = {k: [] for k in ("bin_seed", "success", "target", "any")}
     start = time.perf_counter()
     try:
         for index in range(episodes):
+            per_episode["bin_seed"].append(
+                int(bin_seed(seed, index // bin_trials)) if paired else None
+            )
             if paired and index % bin_trials == 0:
                 obs, info = env.reset(seed=bin_seed(seed, index // bin_trials))
             elif paired:
@@ -252,6 +263,9 @@ def play_policy(
             counts["collision"] += int(info["collision"])
             counts["terminate"] += int(float(np.clip(actions[-1][5], -1, 1)) > 0.5)
             counts["close"] += int(any(float(a[4]) <= 0.5 for a in actions))
+            per_episode["success"].append(int(info["success"]))
+            per_episode["target"].append(int(target))
+            per_episode["any"].append(int(any_object))
             if on_episode is not None:
                 on_episode(index, bool(info["success"]))
     finally:
@@ -264,7 +278,8 @@ def play_policy(
         collisions=counts["collision"],
         respawns=counts["respawn"],
     )
-    return {"stats": stats, **{k: counts[k] for k in ("target", "any", "terminate", "close")}}
+    picked = {k: counts[k] for k in ("target", "any", "terminate", "close")}
+    return {"stats": stats, **picked, "per_episode": per_episode}
 
 
 def evaluate(
@@ -346,4 +361,5 @@ def evaluate(
         paired=paired,
         seed=seed,
         bin_trials=bin_trials,
+        per_episode=out["per_episode"],
     )
