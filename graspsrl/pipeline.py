@@ -38,9 +38,35 @@ STAGE_SECTIONS = ("collect", "srl", "rl")
 (``collect: {world: {...}}``) merged as a file's keys are."""
 
 MAIN_JOB: dict[str, dict[str, Any]] = {
-    "tiny": {"eval_episodes": 10},
-    "cpu": {"eval_episodes": 10},
-    "paper": {"eval_episodes": 10},
+    # ≤ 30 min on 2 cores, and an actor that learns (docs/results.md, "The main job"): 300
+    # scripted episodes; 1,000 FM+AE steps; D4PG from the dataset's replay with an unfiltered
+    # behaviour-cloning term (λ 10), 4 updates per online transition, 3,000 updates, one robot;
+    # 100 paired test bins for each of the four policies.
+    "tiny": {
+        "collect": {"episodes": 300},
+        "srl": {"steps": 1000, "batch_size": 16, "in_memory": True, "threads": 1},
+        "rl": {
+            "robots": 1,
+            "steps": 3000,
+            "warmup": 1000,
+            "updates_per_transition": 4.0,
+            "batch_size": 128,
+            "actor_hidden": (256, 256),
+            "critic_hidden": (256, 256),
+            "batch_norm": False,
+            "bc_weight": 10.0,
+            "bc_filter": False,
+            "scripted_horizon": 1500,
+            "eval_trials": 0,
+            "replay_capacity": 100_000,
+            "learner_threads": 1,
+            "checkpoint_every": 1000,
+            "log_every": 250,
+        },
+        "eval_episodes": 100,
+    },
+    "cpu": {"eval_episodes": 100},
+    "paper": {"eval_episodes": 100},
 }
 """The main job's own budget at each preset: its stage sections over the stage presets (which
 stay the smoke tests' and every other command's), and its test episodes. Then the file's
@@ -128,7 +154,6 @@ def run_pipeline(
     from graspsrl.datasets.preprocess import PreprocessConfig, preprocess
     from graspsrl.rl import new_run, rl_config
     from graspsrl.rl import train as rl_train
-    from graspsrl.rl.use.evaluate import evaluate as rl_evaluate
     from graspsrl.srl.config import srl_config
     from graspsrl.srl.train import train as srl_train
 
@@ -222,57 +247,38 @@ def run_pipeline(
         )
         done("random", steps=rres.steps, episodes=rres.episodes)
 
-    # rl eval (recorded into rl/episodes), the random encoder's actor and the scripted
-    # baselines on the same test bins
+    # rl eval (recorded into rl/episodes), the random encoder's actor (rl_random/episodes)
+    # and the scripted baselines, on the same test bins: episode k of each policy starts from
+    # the same seeded test bin. The evaluations are independent: cfg.workers processes play
+    # them side by side.
     tick = stage("eval")
     n = cfg.test_episodes
-    parts = 4 if cfg.random_encoder else 3
-
-    def on_eval(index: int, success: bool) -> None:
-        tick((index + 1) / (parts * n))
-
-    # Paired: episode k of each policy starts from the same seeded test bin.
-    actor = rl_evaluate(rl_run, episodes=n, seed=cfg.seed, on_episode=on_eval)
+    jobs = [("actor", str(rl_run), "actor", True)]
+    if cfg.random_encoder:
+        jobs.append(("random", str(random_run), "actor", True))
+    jobs += [(p, str(rl_run), p, False) for p in ("scripted", "scripted-clean")]
+    results = _evaluate_all(jobs, n, cfg.seed, cfg.workers, tick)
     reference: dict[str, Any] = {}
     if cfg.random_encoder:
         from graspsrl.rl.use.compare import compare
 
-        def on_random(index: int, success: bool) -> None:
-            tick((n + index + 1) / (parts * n))
-
-        rand = rl_evaluate(random_run, episodes=n, seed=cfg.seed, on_episode=on_random)
         paired = compare([str(rl_run / "episodes")], [str(random_run / "episodes")])
         reference = {
-            "random": rand.to_json(),
+            "random": results["random"],
             "learned_minus_random": {
                 k: paired[k]
                 for k in ("bins", "difference", "difference_ci95", "discordant")
                 if k in paired
             },
             # the two actors' 95 % intervals do not overlap: the learned one's lies above
-            "apart": actor.to_json()["ci95"][0] > rand.to_json()["ci95"][1],
+            "apart": results["actor"]["ci95"][0] > results["random"]["ci95"][1],
         }
-
-    def baseline_progress(k: int) -> Callable[[int, bool], None]:
-        return lambda i, s: tick(((parts - 2 + k) * n + i + 1) / (parts * n))
-
-    baselines = {
-        policy: rl_evaluate(
-            rl_run,
-            episodes=n,
-            policy=policy,
-            seed=cfg.seed,
-            record=False,
-            on_episode=baseline_progress(k),
-        ).to_json()
-        for k, policy in enumerate(("scripted", "scripted-clean"))
-    }
     done(
         "eval",
-        actor=actor.to_json(),
+        actor=results["actor"],
         **reference,
-        scripted=baselines["scripted"],
-        scripted_clean=baselines["scripted-clean"],
+        scripted=results["scripted"],
+        scripted_clean=results["scripted-clean"],
     )
 
     # export lerobot
@@ -289,6 +295,46 @@ def run_pipeline(
 
     (root / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary
+
+
+Job = tuple[str, str, str, bool]
+"""An evaluation of the final test: (name, RL run, policy, record)."""
+
+
+def _evaluate_one(job: Job, episodes: int, seed: int) -> dict[str, Any]:
+    """One evaluation's JSON (:meth:`graspsrl.rl.use.evaluate.EvalResult.to_json`), on one
+    torch thread (a worker process of :func:`_evaluate_all` is one core)."""
+    import torch
+
+    from graspsrl.rl.use.evaluate import evaluate
+
+    torch.set_num_threads(1)
+    _, run, policy, record = job
+    return evaluate(run, episodes=episodes, policy=policy, seed=seed, record=record).to_json()
+
+
+def _evaluate_all(
+    jobs: list[Job], episodes: int, seed: int, workers: int, tick: Callable[[float | None], None]
+) -> dict[str, dict[str, Any]]:
+    """Every job's JSON by name: in this process when ``workers`` is 1, else in up to
+    ``workers`` spawned processes side by side (a job's failure is raised here)."""
+    if workers <= 1 or len(jobs) == 1:
+        out = {}
+        for k, job in enumerate(jobs):
+            out[job[0]] = _evaluate_one(job, episodes, seed)
+            tick((k + 1) / len(jobs))
+        return out
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    out = {}
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=context) as pool:
+        futures = {pool.submit(_evaluate_one, job, episodes, seed): job[0] for job in jobs}
+        for k, future in enumerate(as_completed(futures)):
+            out[futures[future]] = future.result()
+            tick((k + 1) / len(jobs))
+    return out
 
 
 def _success_rate(data: Path) -> float:
