@@ -11,10 +11,12 @@ from graspsrl.datasets import open_dataset
 
 def test_pipeline_tiny_end_to_end(tmp_path):
     out = tmp_path / "demo"
+    job = tmp_path / "job.yaml"  # the main job's budget, shrunk: its replay needs no warmup
+    job.write_text("rl: {warmup: 16, batch_size: 16}\n")
     args = [
         sys.executable, "-m", "graspsrl", "pipeline", "--preset", "tiny", "--out", str(out),
         "--episodes", "4", "--srl-steps", "6", "--rl-steps", "40", "--eval-episodes", "2",
-        "--json",
+        "--config", str(job), "--json",
     ]  # fmt: skip
     res = subprocess.run(args, capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, res.stderr[-2000:]
@@ -32,6 +34,10 @@ def test_pipeline_tiny_end_to_end(tmp_path):
     assert summary["eval"]["apart"] is apart
     random_cfg = json.loads((out / "rl_random" / "config.json").read_text())
     assert random_cfg["encoder"]["kind"] == "random" and random_cfg["prefill"] is not None
+    # the file's settings over the main job's budget, in both runs' resolved configs
+    for run in ("rl", "rl_random"):
+        rl = json.loads((out / run / "config.json").read_text())["rl"]
+        assert rl["warmup"] == 16 and rl["batch_size"] == 16 and rl["bc_weight"] == 10.0
     # every artifact is there and readable through its stage's reader
     assert open_dataset(out / "data").levels == ("L3",)
     assert (out / "srl" / "checkpoint.safetensors").is_file()
