@@ -295,9 +295,10 @@ COMPARE_HELP = (
     "graspsrl compare --a REC... --b REC... [--by-run] [--resamples N] [--seed S]\n\n"
     "Each REC is an `rl eval` recording (RUN/episodes for an actor, RUN/episodes-POLICY for "
     "a script) or an evaluation's JSON with its per_episode outcomes (`rl eval --json` saved "
-    "to FILE.json, an experiment's ROOT/eval/*.json); bins are matched by their reset seed and the interval is a paired bootstrap "
-    "over bins. --by-run: each recording is one training run, and the interval includes the "
-    "spread between runs (with Welch's test over the runs)."
+    "to FILE.json, an experiment's ROOT/eval/*.json); bins are matched by their reset seed "
+    "and the interval is a paired bootstrap over bins. --by-run: each recording is one "
+    "training run, and the interval includes the spread between runs (with Welch's test "
+    "over the runs)."
 )
 
 
