@@ -5,7 +5,11 @@ title: "Round 19: FM+AE L3 and L0 D4PG in the v3 world, panel (c)'s cpu runs on 
 # trained for one is not trained again for the other), evaluated on 300 paired test bins of
 # seed 7 (the calibration's bins 0-299) beside the scripts and the expert on the same bins.
 # Round 19p evaluates the same runs under the paper's protocol.
-models: [fm_ae]
+models:
+  - {label: fm_ae, model: fm_ae}
+  # the reference a learned representation must beat: the same D4PG on an untrained encoder
+  # of the same (tiny) network, L3, one seed
+  - {label: random, model: random, srl: {network: tiny}, levels: [L3], seeds: [0]}
 levels: [L3, L0]
 algos: [d4pg]
 variants: [frozen]
