@@ -260,10 +260,38 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parall
     assert set(states.values()) == {"done"}
 
 
+def test_ray_backend_starts_a_cell_without_an_srl_stage_before_the_others_encoders(
+    tmp_path, panels, tiny_panel_data
+):
+    """A cell's RL task waits on its own encoder only: on a local Ray the random-encoder
+    cell (no SRL stage) starts its RL run while the FM+AE cell's encoder is still training,
+    rather than behind every SRL stage of the plan."""
+    import yaml
+
+    raw = yaml.safe_load(panels["fig_c"].read_text())
+    raw["models"] = ["fm_ae", {"label": "random", "model": "random"}]
+    raw["scales"]["tiny"]["srl"] = {"steps": 200}  # long enough to overlap the random cell
+    spec = tmp_path / "mixed.yaml"
+    spec.write_text(yaml.safe_dump(raw, sort_keys=False))
+    root = _with_data(tmp_path / "exp", tiny_panel_data)
+    cells = "fm_ae/L3/d4pg/frozen/s0,random/L3/d4pg/frozen/s0"
+    argv = [sys.executable, "-m", "graspsrl", "experiment", "run", str(spec), "--scale",
+            "tiny", "--cells", cells, "--root", str(root), "--backend", "ray"]  # fmt: skip
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    plan = Plan(load_experiment(spec), "tiny", root)
+    learned, random = (plan.configs(c) for c in load_experiment(spec).cells(cells.split(",")))
+    assert random.srl_dir is None and learned.srl_dir is not None
+    srl_done = (learned.srl_dir / ".graspsrl-done.json").stat().st_mtime_ns
+    assert (random.rl_dir / "config.json").stat().st_mtime_ns < srl_done  # no barrier
+    assert (learned.rl_dir / "config.json").stat().st_mtime_ns > srl_done  # its own encoder
+    assert learned.eval_file.is_file() and random.eval_file.is_file()
+
+
 ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
-          "round18p", "round19", "round19p")  # fmt: skip
+          "round18p", "round19", "round19p", "round20")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):

@@ -238,22 +238,28 @@ def _run_cells_on_ray(
         return None if path is None else str(path)
 
     @ray.remote(num_cpus=1)
-    def one(index: int) -> dict[str, Any]:
+    def one(index: int, _srl: str | None = None) -> dict[str, Any]:
         import torch
 
         torch.set_num_threads(1)
         return run_cell(plan, cells[index], lambda line: None, backend="inline")
 
-    # The SRL stages first, one task per distinct artifact: cells sharing one (fig_f's
-    # frozen and interleaved at a seed) must not train it twice at once.
-    first: dict[Path, int] = {}
+    # One SRL task per distinct artifact (cells sharing one, fig_f's frozen and interleaved at
+    # a seed, must not train it twice at once); a cell's RL task takes its SRL task's result
+    # as an argument, so Ray starts it as soon as that encoder is trained, and at once for a
+    # cell with no SRL stage (truth, random) or a trained one.
+    srl_refs: dict[Path, Any] = {}
     for i, cell in enumerate(cells):
         srl_dir = plan.configs(cell).srl_dir
-        if srl_dir is not None and not done_marker(srl_dir):
-            first.setdefault(srl_dir, i)
-    for path in ray.get([srl.remote(i) for i in first.values()]):
+        if srl_dir is not None and not done_marker(srl_dir) and srl_dir not in srl_refs:
+            srl_refs[srl_dir] = srl.remote(i)
+    refs = {}
+    for i, cell in enumerate(cells):
+        srl_dir = plan.configs(cell).srl_dir
+        after = srl_refs.get(srl_dir) if srl_dir is not None else None
+        refs[cell.id] = one.remote(i, after)
+    for path in ray.get(list(srl_refs.values())):
         say(f"srl: {path} done")
-    refs = {cells[i].id: one.remote(i) for i in range(len(cells))}
     out = {}
     for cid, ref in refs.items():
         out[cid] = ray.get(ref)
