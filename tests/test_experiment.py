@@ -235,57 +235,40 @@ def test_tiny_panel_end_to_end_survives_a_kill_and_reports(tmp_path, panels, tin
     assert "Not yet evaluated" in md and "`fm_ae/L1/d4pg/frozen/s0` (data)" in md  # data done
 
 
-def test_ray_backend_trains_a_shared_srl_artifact_once_then_runs_cells_in_parallel(
+def test_ray_backend_trains_a_shared_srl_artifact_once_and_starts_each_cell_on_its_own(
     tmp_path, panels, tiny_panel_data
 ):
     """fig_f's frozen and pure cells of one seed stand on one SRL artifact: on a local Ray
     it is trained once (one done marker, written before either RL stage), then both cells
-    run as parallel tasks and finish."""
-    root = _with_data(tmp_path / "exp", tiny_panel_data)
-    cells = "fm_ae/L3/d4pg/frozen/s0,fm_ae/L3/d4pg/pure/s0"
-    argv = [sys.executable, "-m", "graspsrl", "experiment", "run", str(panels["fig_f"]),
-            "--scale", "tiny", "--cells", cells, "--root", str(root),
-            "--backend", "ray"]  # fmt: skip
-    r = subprocess.run(argv, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    exp = load_experiment(panels["fig_f"])
-    plan = Plan(exp, "tiny", root)
-    frozen, pure = (plan.configs(c) for c in exp.cells(cells.split(",")))
-    assert frozen.srl_dir == pure.srl_dir and len(list((root / "srl").iterdir())) == 1
-    srl_done = (frozen.srl_dir / ".graspsrl-done.json").stat().st_mtime_ns
-    for c in (frozen, pure):
-        assert c.eval_file.is_file()
-        assert (c.rl_dir / "config.json").stat().st_mtime_ns > srl_done  # RL after the SRL
-    states = dict(cell_states(panels["fig_f"], scale="tiny", root=root, cells=cells.split(",")))
-    assert set(states.values()) == {"done"}
-
-
-def test_ray_backend_starts_a_cell_without_an_srl_stage_before_the_others_encoders(
-    tmp_path, panels, tiny_panel_data
-):
-    """A cell's RL task waits on its own encoder only: on a local Ray the random-encoder
-    cell (no SRL stage) starts its RL run while the FM+AE cell's encoder is still training,
+    run as parallel tasks and finish. A cell's RL task waits on its own encoder only: the
+    random-encoder cell (no SRL stage) starts its RL run while that encoder is training,
     rather than behind every SRL stage of the plan."""
     import yaml
 
-    raw = yaml.safe_load(panels["fig_c"].read_text())
+    raw = yaml.safe_load(panels["fig_f"].read_text())
     raw["models"] = ["fm_ae", {"label": "random", "model": "random"}]
     raw["scales"]["tiny"]["srl"] = {"steps": 200}  # long enough to overlap the random cell
     spec = tmp_path / "mixed.yaml"
     spec.write_text(yaml.safe_dump(raw, sort_keys=False))
     root = _with_data(tmp_path / "exp", tiny_panel_data)
-    cells = "fm_ae/L3/d4pg/frozen/s0,random/L3/d4pg/frozen/s0"
+    cells = "fm_ae/L3/d4pg/frozen/s0,fm_ae/L3/d4pg/pure/s0,random/L3/d4pg/frozen/s0"
     argv = [sys.executable, "-m", "graspsrl", "experiment", "run", str(spec), "--scale",
             "tiny", "--cells", cells, "--root", str(root), "--backend", "ray"]  # fmt: skip
     r = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    plan = Plan(load_experiment(spec), "tiny", root)
-    learned, random = (plan.configs(c) for c in load_experiment(spec).cells(cells.split(",")))
-    assert random.srl_dir is None and learned.srl_dir is not None
-    srl_done = (learned.srl_dir / ".graspsrl-done.json").stat().st_mtime_ns
+    exp = load_experiment(spec)
+    plan = Plan(exp, "tiny", root)
+    frozen, pure, random = (plan.configs(c) for c in exp.cells(cells.split(",")))
+    assert frozen.srl_dir == pure.srl_dir and len(list((root / "srl").iterdir())) == 1
+    assert random.srl_dir is None
+    srl_done = (frozen.srl_dir / ".graspsrl-done.json").stat().st_mtime_ns
+    for c in (frozen, pure):
+        assert c.eval_file.is_file()
+        assert (c.rl_dir / "config.json").stat().st_mtime_ns > srl_done  # RL after the SRL
     assert (random.rl_dir / "config.json").stat().st_mtime_ns < srl_done  # no barrier
-    assert (learned.rl_dir / "config.json").stat().st_mtime_ns > srl_done  # its own encoder
-    assert learned.eval_file.is_file() and random.eval_file.is_file()
+    assert random.eval_file.is_file()
+    states = dict(cell_states(spec, scale="tiny", root=root, cells=cells.split(",")))
+    assert set(states.values()) == {"done"}
 
 
 ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
