@@ -167,9 +167,9 @@ def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],
     for name, value in baselines.items():
         got = list((baseline_ci or {}).get(name, []))
         ci = f"[{got[0]:.1%}, {got[1]:.1%}]" if len(got) == 2 else "–"
-        lines.append(
-            f"| {name} (no learning) | – | {value:.1%} | {ci} | target | – | ~15% (text) |"
-        )
+        # the paper's text gives its scripted policy ~15 %; it has no privileged expert
+        paper = "–" if name == "expert" else "~15% (text)"
+        lines.append(f"| {name} (no learning) | – | {value:.1%} | {ci} | target | – | {paper} |")
     if unfinished:
         states = ", ".join(f"`{cid}` ({state})" for cid, state in unfinished.items())
         lines += ["", f"Not yet evaluated (last finished stage): {states}. Curves of RL runs "
