@@ -19,7 +19,7 @@ import types
 import typing
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 from graspsrl.errors import ConfigError
 
@@ -196,7 +196,7 @@ def replace(cfg: T, values: Mapping[str, Any], *, prefix: str = "") -> T:
     if callable(rebase):  # a versioned config: a version key selects that version's settings
         cfg = rebase(dict(values))
     hints = typing.get_type_hints(type(cfg))
-    fields = {f.name for f in dataclasses.fields(cfg)}
+    fields = {f.name for f in dataclasses.fields(cast(Any, cfg))}
     changes: dict[str, Any] = {}
     for key, value in values.items():
         if key not in fields:

@@ -413,8 +413,8 @@ def body_vertices(client: int, body: int) -> np.ndarray:
     scaled as loaded); a shape whose mesh gives no finite vertex (``random_urdfs/168``) is
     described by the 8 corners of its axis-aligned box instead."""
     _, vertices = p.getMeshData(body, -1, physicsClientId=client)
-    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
-    v = v[np.isfinite(v).all(axis=1)]
+    raw = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    v: np.ndarray = raw[np.isfinite(raw).all(axis=1)]
     if len(v) >= 4:
         return v
     lo, hi = (np.asarray(c) for c in p.getAABB(body, -1, physicsClientId=client))

@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -39,7 +42,11 @@ class BootstrapCI(NamedTuple):
 
 
 def paired_difference_ci(
-    a: Sequence[float], b: Sequence[float], *, resamples: int = 10_000, seed: int = 0
+    a: Sequence[float] | np.ndarray,
+    b: Sequence[float] | np.ndarray,
+    *,
+    resamples: int = 10_000,
+    seed: int = 0,
 ) -> BootstrapCI:
     """95 % interval of ``mean(a) - mean(b)`` by a paired bootstrap over the pairs (bins):
     ``scipy.stats.bootstrap(paired=True)``, percentile method, seeded. Data without spread

@@ -33,7 +33,7 @@ import shutil
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import zarr
@@ -42,6 +42,9 @@ from zarr.codecs import BloscCodec, Crc32cCodec
 from graspsrl.core.lock import check_fence
 from graspsrl.datasets import schema, store
 from graspsrl.errors import DatasetError
+
+if TYPE_CHECKING:
+    from zarr.core.array_spec import ArrayConfigParams
 
 _GROW_SLOTS = 64  # capacity grows by this many episode slots (one metadata write each time)
 
@@ -132,7 +135,7 @@ def episode_checksum(frames: dict[str, np.ndarray], n: int) -> int:
     return crc
 
 
-ALL_CHUNKS: dict[str, Any] = {"write_empty_chunks": True}
+ALL_CHUNKS: ArrayConfigParams = {"write_empty_chunks": True}
 """Runtime array config (``Array.with_config``, not stored) of every writer since format
 1.5: every chunk of a written slot is stored, empty ones too, so a missing chunk object is
 damage, never "all fill value" (see :mod:`~graspsrl.datasets.safety`)."""

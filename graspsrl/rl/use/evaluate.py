@@ -315,9 +315,10 @@ def evaluate(
             rl_run, Path(run) / CHECKPOINT_DIR, timings
         )
 
-        def act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
+        def actor_act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
             return actor.act(latent, state, noise=False)
 
+        act: Act = actor_act
     else:
         act, observe = baseline_acting(policy, seed)
     config = {
