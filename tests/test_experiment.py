@@ -293,6 +293,7 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     def configs(name, cell):
         exp = load_experiment(name)
         return Plan(exp, "cpu", tmp_path).configs(exp.cells([cell], "cpu")[0])
+
     r14, r15, r16 = (configs(n, "fm_aecpu/L3/d4pg/frozen/s0")
                      for n in ("round14", "round15", "round16"))  # fmt: skip
     assert r14.rl_dir == r15.rl_dir == r16.rl_dir and r15.eval_file != r16.eval_file
@@ -435,3 +436,38 @@ def test_only_cells_that_read_the_dataset_make_a_run_collect_it(tmp_path):
     # truth (prefilled by default), and any SRL model, read it
     assert needs_data(*cells("name: c\nmodels: [truth-scene, truth]\nlevels: [L3]\n"))
     assert needs_data(*cells("name: d\nprefill: false\nmodels: [fm_ae]\nlevels: [L3]\n"))
+
+
+def test_report_pairs_each_level_with_the_one_before_it(tmp_path):
+    """The report's level steps: L_k − L_(k−1) on the bins both played, each on its own rule,
+    with the bins only one side wins; an arm missing a level, or an evaluation without
+    per-episode outcomes, gives no step."""
+    from graspsrl.experiment.report import _steps_table, level_steps
+
+    seeds = list(range(100, 140))
+
+    def write(name, wins, per_episode=True):
+        path = tmp_path / f"{name}.json"
+        body = {"episodes": len(seeds), "successes": int(sum(wins))}
+        if per_episode:
+            body["per_episode"] = {"bin_seed": seeds, "success": wins}
+        path.write_text(json.dumps(body))
+        return path
+
+    l0 = write("l0", [1] * 20 + [0] * 20)  # 50 %
+    l1 = write("l1", [1] * 30 + [0] * 10)  # 75 %: wins bins 20-29 that L0 loses
+    l3 = write("l3", [1] * 40, per_episode=False)
+    files = {"m L0 d4pg frozen": [l0], "m L1 d4pg frozen": [l1], "m L3 d4pg frozen": [l3]}
+    levels_of = {g: ("m d4pg frozen", g.split()[1]) for g in files}
+    steps = level_steps(("L0", "L1", "L2", "L3"), files, levels_of)
+    assert [(s["higher"], s["lower"]) for s in steps] == [("L1", "L0")]  # no L2: no L3 step
+    step = steps[0]
+    assert step["bins"] == 40
+    assert step["difference"] == pytest.approx(0.25)
+    assert (step["discordant"]["only_a"], step["discordant"]["only_b"]) == (10, 0)
+    assert step["discordant"]["mcnemar_p"] == pytest.approx(2 * 0.5**10)
+    lo, hi = step["difference_ci95"]
+    assert 0.0 < lo < 0.25 < hi
+    table = _steps_table(steps)
+    assert "| m d4pg frozen | L1 − L0 | 40 | 75.0% / 50.0% | +25.0 |" in table
+    assert "10 / 0 |" in table

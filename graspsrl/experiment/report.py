@@ -36,6 +36,8 @@ def report(
     plan = Plan(exp, scale, Path(root))
     groups: dict[str, list[Path]] = {}
     finals: dict[str, list[dict[str, Any]]] = {}
+    eval_files: dict[str, list[Path]] = {}
+    levels_of: dict[str, tuple[str, str]] = {}  # group -> (its group less the level, level)
     unfinished: dict[str, str] = {}
     probes: dict[Path, dict[str, Any]] = {}
     for cell in exp.cells(scale=scale):
@@ -47,8 +49,10 @@ def report(
             continue
         if (c.rl_dir / "metrics.jsonl").is_file():
             groups.setdefault(cell.group, []).append(c.rl_dir)
+        levels_of[cell.group] = (f"{cell.model.label} {cell.algo} {cell.variant}", cell.level)
         if c.eval_file.is_file():
             finals.setdefault(cell.group, []).append(json.loads(c.eval_file.read_text()))
+            eval_files.setdefault(cell.group, []).append(c.eval_file)
         else:
             unfinished[cell.id] = plan.state(cell)
     if not groups:
@@ -88,12 +92,14 @@ def report(
             **seed_aggregate(success_rates(evals)),
         })  # fmt: skip
     md = _markdown(exp, scale, rows, baselines, Path(png), root, unfinished, baseline_ci)
+    steps = level_steps(exp.levels, eval_files, levels_of)
+    md += _steps_table(steps)
     md += markdown_section(rows)
     md += _probe_table(list(probes.values()))
     md_path = Path(out).with_suffix(".md")
     md_path.write_text(md)
     return {"png": str(png), "time_png": str(time_png), "markdown": str(md_path), "rows": rows,
-            "baselines": baselines,
+            "baselines": baselines, "level_steps": steps,
             "unfinished": unfinished, "probes": list(probes.values())}  # fmt: skip
 
 
@@ -101,6 +107,58 @@ def time_plot_path(out: str | Path) -> Path:
     """Where the report draws its wall-clock curves: ``OUT``'s name with ``-time`` added."""
     out = Path(out)
     return out.with_name(f"{out.stem}-time{out.suffix}")
+
+
+def level_steps(
+    levels: Sequence[str],
+    eval_files: Mapping[str, Sequence[Path]],
+    levels_of: Mapping[str, tuple[str, str]],
+) -> list[dict[str, Any]]:
+    """Each level against the level before it (in the experiment's order), paired on the
+    same test bins, for every arm (model, algo, variant) evaluated at both: the
+    :func:`~graspsrl.rl.use.compare.compare` of their evaluation files, each on its run's own
+    success rule (L0's any object). With two or more seeds on both sides each file is one run
+    (``by_run``: the interval spans the seeds too). Evaluations without per-episode outcomes
+    are left out."""
+    from graspsrl.errors import ConfigError
+    from graspsrl.rl.use.compare import compare
+
+    at: dict[tuple[str, str], str] = {v: g for g, v in levels_of.items() if g in eval_files}
+    out = []
+    arms = sorted({arm for arm, _ in at})
+    for arm in arms:
+        for lo, hi in itertools.pairwise(levels):
+            if (arm, lo) not in at or (arm, hi) not in at:
+                continue
+            a = [str(f) for f in eval_files[at[(arm, hi)]]]
+            b = [str(f) for f in eval_files[at[(arm, lo)]]]
+            try:
+                got = compare(a, b, runs=len(a) >= 2 and len(b) >= 2)
+            except ConfigError:  # an old evaluation without per-episode outcomes
+                continue
+            out.append({**got, "arm": arm, "higher": hi, "lower": lo})
+    return out
+
+
+def _steps_table(steps: Sequence[Mapping[str, Any]]) -> str:
+    """:func:`level_steps` as markdown: the step up each level makes, in points."""
+    if not steps:
+        return ""
+    lines = ["", "Each level against the one before it, paired on the same bins (each run's own "
+             "success rule: L0's is any object):", "",
+             "| arm | levels | bins | rates | difference (points) | 95 % CI | "
+             "bins only the higher level wins / only the lower |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for s in steps:
+        ci = s.get("difference_ci95_by_run") or s["difference_ci95"]
+        disc = s.get("discordant")
+        wins = "–" if disc is None else f"{disc['only_a']} / {disc['only_b']}"
+        lines.append(
+            f"| {s['arm']} | {s['higher']} − {s['lower']} | {s['bins']} | "
+            f"{s['a_rate']:.1%} / {s['b_rate']:.1%} | {100 * s['difference']:+.1f} | "
+            f"[{100 * ci[0]:+.1f}, {100 * ci[1]:+.1f}] | {wins} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def _probe_table(probes: list[dict[str, Any]]) -> str:
@@ -184,4 +242,12 @@ def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],
             sign = ">" if r["success_rate"] < prev["success_rate"] else "="
             text += f" {sign} {r['group']} ({r['success_rate']:.0%})"
         lines += ["", f"Measured ordering (point estimates): {text}"]
+    targets = sorted((r for r in rows if r.get("target_success_rate") is not None),
+                     key=lambda r: -r["target_success_rate"])  # fmt: skip
+    if targets and any(r.get("rule") != "target" for r in targets):
+        text = f"{targets[0]['group']} ({targets[0]['target_success_rate']:.0%})"
+        for prev, r in itertools.pairwise(targets):
+            sign = ">" if r["target_success_rate"] < prev["target_success_rate"] else "="
+            text += f" {sign} {r['group']} ({r['target_success_rate']:.0%})"
+        lines += ["", f"Ordering on target success, every cell on one rule: {text}"]
     return "\n".join(lines) + "\n"
