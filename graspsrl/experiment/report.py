@@ -161,6 +161,17 @@ def _steps_table(steps: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _ordering(rows: Sequence[Mapping[str, Any]], key: str) -> str:
+    """The rows' groups from the highest ``key`` rate down (``>`` or ``=`` between them)."""
+    ordered = sorted((r for r in rows if r.get(key) is not None), key=lambda r: -r[key])
+    if not ordered:
+        return ""
+    text = f"{ordered[0]['group']} ({ordered[0][key]:.0%})"
+    for prev, r in itertools.pairwise(ordered):
+        text += f" {'>' if r[key] < prev[key] else '='} {r['group']} ({r[key]:.0%})"
+    return text
+
+
 def _probe_table(probes: list[dict[str, Any]]) -> str:
     """The SRL runs' probes on the held-out probe dataset (``probe:``), as markdown."""
     if not probes:
@@ -234,20 +245,11 @@ def _markdown(exp: Experiment, scale: str, rows: list[dict[str, Any]],
                   "still training are drawn as far as they go."]  # fmt: skip
     if exp.paper_ordering:
         lines += ["", f"The paper's ordering: {exp.paper_ordering}"]
-    ordered = sorted((r for r in rows if r["success_rate"] is not None),
-                     key=lambda r: -r["success_rate"])  # fmt: skip
-    if ordered:
-        text = f"{ordered[0]['group']} ({ordered[0]['success_rate']:.0%})"
-        for prev, r in itertools.pairwise(ordered):
-            sign = ">" if r["success_rate"] < prev["success_rate"] else "="
-            text += f" {sign} {r['group']} ({r['success_rate']:.0%})"
+    text = _ordering(rows, "success_rate")
+    if text:
         lines += ["", f"Measured ordering (point estimates): {text}"]
-    targets = sorted((r for r in rows if r.get("target_success_rate") is not None),
-                     key=lambda r: -r["target_success_rate"])  # fmt: skip
-    if targets and any(r.get("rule") != "target" for r in targets):
-        text = f"{targets[0]['group']} ({targets[0]['target_success_rate']:.0%})"
-        for prev, r in itertools.pairwise(targets):
-            sign = ">" if r["target_success_rate"] < prev["target_success_rate"] else "="
-            text += f" {sign} {r['group']} ({r['target_success_rate']:.0%})"
+    if any(r.get("rule") != "target" for r in rows) and (
+        text := _ordering(rows, "target_success_rate")
+    ):
         lines += ["", f"Ordering on target success, every cell on one rule: {text}"]
     return "\n".join(lines) + "\n"
