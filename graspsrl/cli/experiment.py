@@ -1,4 +1,4 @@
-"""``graspsrl experiment run|report``: the paper's result panels (``experiments/*.yaml``)."""
+"""``graspsrl experiment run|report|archive``: the paper's panels (``experiments/*.yaml``)."""
 
 from __future__ import annotations
 
@@ -147,6 +147,40 @@ def report_cmd(
         return
     console.print(f"[green]wrote[/] {res['png']} and {res['markdown']}")
     console.print(Path(res["markdown"]).read_text())
+
+
+@experiment_app.command("archive")
+def archive_cmd(
+    name: str = typer.Argument(..., help="Experiment: fig_a … fig_f, baselines, or a YAML file."),
+    out: Path = typer.Option(..., "--out", "-o", help="Folder of the archive (added to if there)."),
+    scale: str = typer.Option("tiny", "--scale", help="tiny, cpu or paper."),
+    root: Path = typer.Option(Path("runs/experiments"), "--root", help=_ROOT_HELP),
+    verify: bool = typer.Option(
+        False, "--verify", help="Only check OUT's files against its manifest's SHA-256."
+    ),
+    json_out: bool = typer.Option(False, "--json", help="Print JSON."),
+) -> None:
+    """Copy the results (evaluations, curves, configs, baselines, probes; no weights, no data)
+    into OUT, small enough to commit: `report --root OUT` draws them on any machine."""
+    from graspsrl.errors import ArtifactError
+    from graspsrl.experiment.archive import archive, check_archive
+
+    if verify:
+        bad = check_archive(out)
+        if bad:
+            raise ArtifactError(f"{out}: {len(bad)} archived files missing or changed: "
+                                f"{', '.join(bad[:3])}{' …' if len(bad) > 3 else ''}")  # fmt: skip
+        console.print(f"[green]{out} is whole[/]")
+        return
+    res = archive(name, out, scale=scale, root=root)
+    if json_out:
+        print_json(res)
+        return
+    console.print(f"[green]archived[/] {len(res['cells'])} cells and {len(res['baselines'])} "
+                  f"baselines of {res['experiment']} ({scale}) in {out}: {len(res['files'])} "
+                  f"files")  # fmt: skip
+    if res["skipped"]:
+        console.print(f"  not evaluated yet, left out: {', '.join(res['skipped'])}")
 
 
 def register(app: typer.Typer) -> None:

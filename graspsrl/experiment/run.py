@@ -204,9 +204,12 @@ def run_experiment(
     todo = exp.cells(cells, scale)
     levels = sorted({c.level for c in todo if c.model.model not in BASELINE_MODELS} or {"L3"})
     data_backend = "ray" if backend == "ray" else "process"
-    if needs_data(exp, todo):
+    # a finished cell (its evaluation there, e.g. from an archive copied into a fresh root)
+    # needs no dataset: only the unfinished ones decide whether one is collected
+    unfinished = [c for c in todo if plan.state(c) != "done"]
+    if needs_data(exp, unfinished):
         ensure_data(plan, levels, workers, data_backend, say)
-    if plan.probe() and any(c.model.model not in BASELINE_MODELS for c in todo):
+    if plan.probe() and any(c.model.model not in BASELINE_MODELS for c in unfinished):
         ensure_data(plan, levels, workers, data_backend, say, cfg=plan.probe_config())
     results: dict[str, dict[str, Any]] = {}
     if backend == "ray":
