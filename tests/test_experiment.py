@@ -274,7 +274,7 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_and_starts_each_cell_on_i
 ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
-          "round18p", "round19", "round19p", "round20")  # fmt: skip
+          "round18p", "round19", "round19p", "round20", "round21")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -325,6 +325,12 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
         for cell in ("fm_ae/L3/d4pg/frozen/s0", "fm_ae/L0/d4pg/frozen/s1"):
             assert configs(n, cell).rl_dir == configs("fig_c", cell).rl_dir
     assert configs("round19p", "fm_ae/L3/d4pg/frozen/s0").protocol.bin_trials == 10
+    # round 21: round 17 with two robots in their own processes and twice the updates
+    r21 = configs("round21", "truth-scene-2r/L3/d4pg/frozen/s0")
+    assert (r21.rl.robots, r21.rl.steps, r17.rl.robots, r17.rl.steps) == (2, 12000, 1, 6000)
+    assert r21.rl.updates_per_transition == r17.rl.updates_per_transition == 1.0
+    assert r21.rl.scripted_horizon == r17.rl.scripted_horizon and r21.protocol == r17.protocol
+    assert load_experiment("round21").rl_backend == "process"
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
