@@ -106,3 +106,39 @@ def test_archive_errors_are_one_line(tmp_path):
                                                        "scale": "cpu"}))  # fmt: skip
     with pytest.raises(ArtifactError, match="archives fig_c at scale cpu, not arch"):
         archive(spec, tmp_path / "o", root=tmp_path)
+
+
+def test_an_experiment_draws_its_cells_snapshot_curves_and_archives_them(tmp_path):
+    from graspsrl.experiment import report, run_experiment
+
+    spec = tmp_path / "arch.yaml"
+    spec.write_text(SPEC.replace("log_every: 4}", "log_every: 4, snapshot_every: 6}\n"
+                                 "    curve_episodes: 2"))  # fmt: skip
+    root, out = tmp_path / "root", tmp_path / "archive"
+    said: list[str] = []
+    run_experiment(spec, root=root, cells=[S0], say=said.append)
+    assert any("curve, 2 paired test episodes a snapshot" in s for s in said)
+    c0 = Plan(load_experiment(spec), "tiny", root).configs(load_experiment(spec).cells([S0])[0])
+    assert c0.curve_file is not None and c0.curve_file.is_file()
+    points = json.loads(c0.curve_file.read_text())["points"]
+    assert [p["step"] for p in points] == [6, 12]
+    # the last snapshot is the final learner: its point is the final evaluation's first bins
+    final = json.loads(c0.eval_file.read_text())["per_episode"]
+    last = json.loads((c0.curve_file.with_suffix("") / "step_0000012.json").read_text())
+    assert last["per_episode"]["success"] == final["success"][:2]
+    # the same cell without snapshot_every has the same key: the run is found, not redone
+    (tmp_path / "plain.yaml").write_text(SPEC)
+    plain = load_experiment(tmp_path / "plain.yaml")
+    assert Plan(plain, "tiny", root).configs(plain.cells([S0])[0]).rl_dir == c0.rl_dir
+
+    got = archive(spec, out, root=root)
+    files = set(got["files"])
+    assert c0.curve_file.relative_to(root).as_posix() in files
+    assert (c0.curve_file.with_suffix("") / "step_0000006.json").relative_to(
+        root
+    ).as_posix() in files
+    shutil.rmtree(root)
+    res = report(spec, tmp_path / "arch.png", root=out)
+    assert res["curve_png"] is not None and (tmp_path / "arch-curve.png").stat().st_size > 10_000
+    md = (tmp_path / "arch.md").read_text()
+    assert "## Learning curves on paired test bins" in md and "| 12 |" in md

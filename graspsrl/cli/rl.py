@@ -237,13 +237,7 @@ def plot_cmd(
     from graspsrl.errors import ConfigError
     from graspsrl.rl.use.plot import plot_runs
 
-    lines = {}
-    for item in line or []:
-        name, _, value = item.rpartition("=")
-        try:
-            lines[name] = float(value)
-        except ValueError:
-            raise ConfigError(f"--line expects NAME=RATE, got {item!r}") from None
+    lines = _lines(line)
     if label and len(label) != len(runs):
         raise ConfigError(f"--label given {len(label)} times for {len(runs)} runs")
     path = plot_runs(
@@ -257,6 +251,78 @@ def plot_cmd(
         title=title,
     )
     console.print(f"[green]wrote[/] {path}")
+
+
+def _lines(items: list[str] | None) -> dict[str, float]:
+    """``--line NAME=RATE`` options as ``{NAME: RATE}`` (one-line ConfigError otherwise)."""
+    from graspsrl.errors import ConfigError
+
+    lines = {}
+    for item in items or []:
+        name, _, value = item.rpartition("=")
+        try:
+            lines[name] = float(value)
+        except ValueError:
+            raise ConfigError(f"--line expects NAME=RATE, got {item!r}") from None
+    return lines
+
+
+@rl_app.command("curve")
+def curve_cmd(
+    runs: list[Path] = typer.Argument(..., help="RL runs trained with snapshot_every > 0."),
+    episodes: int = typer.Option(50, "--episodes", "-n", help="Paired test bins a snapshot."),
+    seed: int = typer.Option(7, "--seed", help="Seed of the test bins (rl eval's)."),
+    bin_trials: int = typer.Option(
+        1, "--bin-trials", help="Trials per seeded bin (10: the paper's protocol)."
+    ),
+    every: int = typer.Option(1, "--every", help="Evaluate every N-th snapshot (the last always)."),
+    out: Path = typer.Option(None, "--out", "-o", help="PNG: rate against steps and minutes."),
+    line: list[str] = typer.Option(
+        None, "--line", help="Dashed baseline NAME=RATE (0..1), repeatable."
+    ),
+    label: list[str] = typer.Option(None, "--label", help="Legend label per run (in order)."),
+    rate: str = typer.Option(
+        "success_rate",
+        "--rate",
+        help="success_rate (each run's rule), target_success_rate or any_success_rate.",
+    ),
+    title: str = typer.Option(None, "--title", help="Figure title."),
+    as_json: bool = typer.Option(False, "--json", help="Print the curves as JSON on stdout."),
+) -> None:
+    """A learning curve with intervals: each kept snapshot's actor on the same paired test
+    bins (RUN/curve/n<N>-s<SEED>.json; a killed curve resumes)."""
+    from graspsrl.errors import ConfigError
+    from graspsrl.rl import read_run
+    from graspsrl.rl.use.curve import curve, plot_curves
+
+    if label and len(label) != len(runs):
+        raise ConfigError(f"--label given {len(label)} times for {len(runs)} runs")
+    lines = _lines(line)
+    for run in runs:
+        read_run(run)  # every path checked before the first snapshot is played
+    curves = {}
+    for k, run in enumerate(runs):
+        curves[label[k] if label else run.name] = curve(
+            run, episodes=episodes, seed=seed, bin_trials=bin_trials, every=every,
+            say=lambda text: console.print(text, highlight=False) if not as_json else None,
+        )  # fmt: skip
+    if out is not None:
+        path = plot_curves(curves, out, baselines=lines, rate=rate, title=title)
+        if not as_json:
+            console.print(f"[green]wrote[/] {path}")
+    if as_json:
+        print_json(curves)
+        return
+    for name, data in curves.items():
+        console.print(f"[bold]{name}[/] on {episodes} paired test bins (seed {seed}):")
+        for p in data["points"]:
+            lo, hi = p["ci95"]
+            console.print(
+                f"  step {p['step']:>7}  {p['time_s'] / 60:6.1f} min  "
+                f"{p['online_transitions']:>7} transitions  {p['success_rate']:6.1%} "
+                f"[{lo:.1%}, {hi:.1%}]",
+                highlight=False,
+            )
 
 
 @rl_app.command("diagnose")

@@ -138,6 +138,12 @@ def _evaluated(plan: Plan, scale: str) -> tuple[dict[str, dict[str, Any]], list[
         elif c.eval_file.is_file():
             runs = [rel(c.rl_dir / f) for f in RUN_FILES if (c.rl_dir / f).is_file()]
             result = json.loads(c.eval_file.read_text())
+            curve = c.curve_file
+            if curve is not None and curve.is_file():  # the summary and each point
+                runs += [
+                    rel(curve),
+                    *(rel(f) for f in sorted(curve.with_suffix("").glob("*.json"))),
+                ]
             found[cell.id] = {"files": [rel(c.eval_file), *probes, *runs],
                               "success_rate": result.get("success_rate"),
                               "episodes": result.get("episodes")}  # fmt: skip

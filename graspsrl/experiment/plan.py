@@ -129,7 +129,25 @@ class CellConfigs:
     """``extends``: the shorter run this one is trained on from (a copy of it)."""
     probe_files: tuple[Path, ...] = ()
     """The SRL run's probes on the held-out probe dataset, one per fit (``probe.fit``)."""
+    curve_episodes: int = 0
+    """``curve_episodes`` N: after its final evaluation the run's snapshots (``rl:
+    {snapshot_every: …}``) are each played on the first N of the same paired bins
+    (:func:`graspsrl.rl.use.curve.curve`); 0: no curve."""
 
+    @property
+    def curve_file(self) -> Path | None:
+        """The cell's curve (``RUN/curve/<tag>.json``), or None when it has none to draw."""
+        if self.curve_episodes < 1 or not getattr(self.rl, "snapshot_every", 0):
+            return None
+        from graspsrl.rl.use.curve import curve_path
+
+        p = self.protocol
+        return curve_path(self.rl_dir, self.curve_episodes, p.seed, p.bin_trials)
+
+
+UNKEYED_RL = ("snapshot_every",)
+"""RL fields that change what a run keeps, not what it learns: left out of its key, so that
+adding them keeps every earlier run's key (and an archive's paths) as they were."""
 
 PROBE_FITS = ("own", "train")
 """``probe.fit``: the probes fit on the probe dataset's own split, or on the train dataset."""
@@ -228,7 +246,8 @@ class Plan:
 
         def rl_key(cfg: Any, extends: int | None) -> str:
             more = {**extra, "extends": extends} if extends else extra
-            parts = ("rl", srl_key, data_key, to_dict(cfg), network, prefill)
+            keyed = {k: v for k, v in to_dict(cfg).items() if k not in UNKEYED_RL}
+            parts = ("rl", srl_key, data_key, keyed, network, prefill)
             return key_of(*parts, more) if more else key_of(*parts)
 
         extends = setting(layers, "extends")
@@ -267,6 +286,7 @@ class Plan:
             base_rl=base_rl,
             base_rl_dir=base_dir,
             probe_files=probes,
+            curve_episodes=int(setting(layers, "curve_episodes", 0)),
         )
 
     def protocols(self, cells: list[Cell] | None = None) -> list[Protocol]:

@@ -91,7 +91,9 @@ def report(
             "any_success_rate": anyobj / n if n else None,
             **seed_aggregate(success_rates(evals)),
         })  # fmt: skip
+    curves, curve_png = _draw_curves(plan, out, baselines)
     md = _markdown(exp, scale, rows, baselines, Path(png), root, unfinished, baseline_ci)
+    md += _curve_table(curves, curve_png)
     steps = level_steps(exp.levels, eval_files, levels_of)
     md += _steps_table(steps)
     md += markdown_section(rows)
@@ -100,7 +102,51 @@ def report(
     md_path.write_text(md)
     return {"png": str(png), "time_png": str(time_png), "markdown": str(md_path), "rows": rows,
             "baselines": baselines, "level_steps": steps,
+            "curve_png": None if curve_png is None else str(curve_png), "curves": curves,
             "unfinished": unfinished, "probes": list(probes.values())}  # fmt: skip
+
+
+def curve_plot_path(out: str | Path) -> Path:
+    """Where the report draws the snapshot curves: ``OUT``'s name with ``-curve`` added."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}-curve{out.suffix}")
+
+
+def _draw_curves(
+    plan: Plan, out: str | Path, baselines: Mapping[str, float]
+) -> tuple[dict[str, dict[str, Any]], Path | None]:
+    """The cells' snapshot curves (``curve_episodes``), by ``"<group> s<seed>"``, and their
+    figure at :func:`curve_plot_path` (None when no cell has one)."""
+    from graspsrl.rl.use.curve import plot_curves, read_curve
+
+    curves: dict[str, dict[str, Any]] = {}
+    for cell in plan.exp.cells(scale=plan.scale):
+        c = plan.configs(cell)
+        if c.curve_file is not None and c.curve_file.is_file():
+            curves[f"{cell.group} s{cell.seed}"] = read_curve(c.curve_file)
+    if not curves:
+        return curves, None
+    png = plot_curves(curves, curve_plot_path(out), baselines=baselines,
+                      title=f"{plan.exp.title} — scale {plan.scale}, snapshots")  # fmt: skip
+    return curves, png
+
+
+def _curve_table(curves: Mapping[str, dict[str, Any]], png: Path | None) -> str:
+    """The snapshot curves as markdown: one row a snapshot, its rate and Wilson interval."""
+    if not curves:
+        return ""
+    lines = ["", "## Learning curves on paired test bins", "",
+             f"Each kept snapshot's actor on the same paired test bins ![curves]({png.name})"
+             if png is not None else "", "",
+             "| run | learner step | minutes | online transitions | success | 95 % interval |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for name, data in curves.items():
+        for pt in data["points"]:
+            lo, hi = pt["ci95"]
+            lines.append(f"| {name} ({data['episodes']} bins) | {pt['step']} | "
+                         f"{pt['time_s'] / 60:.1f} | {pt['online_transitions']} | "
+                         f"{pt['success_rate']:.1%} | [{lo:.1%}, {hi:.1%}] |")  # fmt: skip
+    return "\n".join(lines) + "\n"
 
 
 def time_plot_path(out: str | Path) -> Path:

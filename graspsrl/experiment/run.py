@@ -19,7 +19,7 @@ from graspsrl.config import to_dict
 from graspsrl.core.files import write_json_atomic
 from graspsrl.core.lock import writer_locked
 from graspsrl.errors import ConfigError
-from graspsrl.experiment.plan import Plan, done_marker, load_experiment, mark_done
+from graspsrl.experiment.plan import CellConfigs, Plan, done_marker, load_experiment, mark_done
 from graspsrl.experiment.spec import BASELINE_MODELS, BASELINES, SCENE_MODELS, Cell, needs_data
 
 
@@ -134,6 +134,7 @@ def run_cell(plan: Plan, cell: Cell, say: Callable[[str], None], backend: str = 
 
     c = plan.configs(cell)
     if c.eval_file.is_file():
+        ensure_curve(c, cell, say)
         return dict(json.loads(c.eval_file.read_text()))
     ensure_srl(plan, cell, say)
     if cell.model.train == "srl":
@@ -154,7 +155,24 @@ def run_cell(plan: Plan, cell: Cell, say: Callable[[str], None], backend: str = 
     result.update(cell=cell.id, group=cell.group, rl_run=str(c.rl_dir))
     c.eval_file.parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(c.eval_file, result)
+    ensure_curve(c, cell, say)
     return result
+
+
+def ensure_curve(c: CellConfigs, cell: Cell, say: Callable[[str], None]) -> None:
+    """The cell's learning curve (``curve_episodes``), after its final evaluation: each
+    snapshot on the first ``curve_episodes`` of its paired bins; resumes where it stopped."""
+    from graspsrl.rl.loop.run_dir import list_snapshots
+    from graspsrl.rl.use.curve import curve
+
+    if c.curve_file is None or c.curve_file.is_file():
+        return
+    if not list_snapshots(c.rl_dir):  # trained before it kept snapshots: nothing to draw
+        say(f"{cell.id}: no snapshots in {c.rl_dir}, so no curve")
+        return
+    say(f"{cell.id}: curve, {c.curve_episodes} paired test episodes a snapshot")
+    p = c.protocol
+    curve(c.rl_dir, episodes=c.curve_episodes, seed=p.seed, bin_trials=p.bin_trials, say=say)
 
 
 def run_baselines(

@@ -43,7 +43,7 @@ BASELINES = ("scripted", "scripted-clean", "expert")
 """The policies every experiment reports beside its learned ones, on the same paired bins."""
 SCALE_KEYS = (
     "seeds", "dataset", "srl", "rl", "eval_episodes", "eval_seed", "eval_bin_trials", "probe",
-    "extends",
+    "extends", "curve_episodes",
 )  # fmt: skip
 """The keys a scale (``scales: {tiny: {...}}``) may set; ``dataset`` and ``probe`` are the
 experiment's alone, the others a model may set for its own cells too."""
@@ -244,7 +244,14 @@ def _model(entry: Any, path: Path) -> Model:
         train=str(entry.get("train", "rl")),
         settings={
             k: entry[k]
-            for k in ("seeds", "eval_episodes", "eval_seed", "eval_bin_trials", "extends")
+            for k in (
+                "seeds",
+                "eval_episodes",
+                "eval_seed",
+                "eval_bin_trials",
+                "extends",
+                "curve_episodes",
+            )
             if k in entry
         },  # fmt: skip
         scales=scales,

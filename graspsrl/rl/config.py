@@ -156,6 +156,12 @@ class RLConfig:
     """Evaluation episodes per robot on test objects, actor only and noise-free."""
     checkpoint_every: int = 10_000
     """Learner updates between two checkpoints (learner, replay and run state)."""
+    snapshot_every: int = 0
+    """Learner updates between two kept snapshots of the learner's weights
+    (``RUN/snapshots/step_NNNNNNN/``, a few MB each for a frozen-encoder run, no replay),
+    which ``graspsrl rl curve`` evaluates on paired test bins for a learning curve with
+    intervals; the last update always gets one. 0 (every preset): none kept. It changes
+    what a run keeps, not what it learns, so an experiment's run key leaves it out."""
     log_every: int = 500
     """Learner updates between two ``learner`` rows of ``metrics.jsonl``."""
     srl_weight_actor: float = 1.0
@@ -241,6 +247,7 @@ class RLConfig:
         )
         require(self.warmup >= 0, f"warmup must be >= 0, got {self.warmup}")
         require(self.eval_trials >= 0, f"eval_trials must be >= 0, got {self.eval_trials}")
+        require(self.snapshot_every >= 0, f"snapshot_every must be >= 0, got {self.snapshot_every}")
         frozen = self.variant == "frozen"
         capacity_field = "replay_capacity" if frozen else "image_replay_capacity"
         capacity = getattr(self, capacity_field)

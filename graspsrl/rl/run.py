@@ -49,6 +49,11 @@ REPLAY_DIR = "replay"
 REPLAY_FILE = "replay.safetensors"
 """The single-file replay of runs before segments (read, not written)."""
 STATE_FILE = "state.json"
+SNAPSHOT_DIR = "snapshots"
+"""The learner's kept weights, one ``step_NNNNNNN/`` each (``RLConfig.snapshot_every``)."""
+SNAPSHOT_FILE = "snapshot.json"
+"""A snapshot's step, run time and transitions, written last: a snapshot without it is
+incomplete (killed while written) and is skipped."""
 RANDOM_ENCODER_FILE = "random_encoder.safetensors"
 
 ENCODER_KINDS = ("srl", "random", "truth", "none")

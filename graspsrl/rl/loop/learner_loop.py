@@ -51,7 +51,7 @@ from graspsrl.rl.agent.adder import NStepAdder
 from graspsrl.rl.agent.learning import Learner
 from graspsrl.rl.agent.replay import RingReplay
 from graspsrl.rl.config import RLConfig, learner_threads
-from graspsrl.rl.loop.run_dir import write_checkpoint
+from graspsrl.rl.loop.run_dir import write_checkpoint, write_snapshot
 from graspsrl.rl.run import METRICS_FILE
 
 
@@ -212,6 +212,11 @@ class LearnerLoop:
             t1 = time.perf_counter()
             self.checkpoint()
             self.split["checkpoint"] += time.perf_counter() - t1
+        every = self.config.snapshot_every
+        if every and (step % every == 0 or step == self.config.steps):
+            t1 = time.perf_counter()
+            self.snapshot()
+            self.split["checkpoint"] += time.perf_counter() - t1
         if self.callback is not None:
             self.callback(self._progress(row))
 
@@ -274,6 +279,19 @@ class LearnerLoop:
         self.state["step"] = self.learner.steps
         self.state["elapsed_s"] = round(self.elapsed(), 3)
         write_checkpoint(self.run_dir, self.learner, self.replay, self.state)
+
+    def snapshot(self) -> None:
+        """The learner's weights at this update, kept (:func:`.run_dir.write_snapshot`)."""
+        write_snapshot(
+            self.run_dir,
+            self.learner,
+            {
+                "time_s": round(self.elapsed(), 3),
+                "transitions": self.replay.inserted,
+                "online_transitions": self.online_transitions,
+                "episodes": self.state["episodes"],
+            },
+        )
 
     def close(self) -> None:
         """Close ``metrics.jsonl`` and the TensorBoard mirror."""

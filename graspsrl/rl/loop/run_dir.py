@@ -37,6 +37,8 @@ from graspsrl.rl.run import (
     CONFIG_FILE,
     METRICS_FILE,
     REPLAY_DIR,
+    SNAPSHOT_DIR,
+    SNAPSHOT_FILE,
     STATE_FILE,
     RLRun,
     read_run,
@@ -97,6 +99,7 @@ def open_run(run: RLRun, out: Path, *, resume: bool) -> OpenedRun:
         state = json.loads((checkpoint / STATE_FILE).read_text())
         state["generation"] = int(state["generation"]) + 1
         trim_jsonl(out / METRICS_FILE, learner.steps)  # logged again after the checkpoint
+        drop_snapshots_after(out, learner.steps)  # taken again, on this resume's timeline
     else:
         if run.prefill is not None and dataset is None:  # killed before its first checkpoint
             dataset = open_dataset(run.prefill.url)
@@ -123,3 +126,39 @@ def write_checkpoint(
     replay.save_segments(tmp / REPLAY_DIR, previous=final / REPLAY_DIR)
     write_json_atomic(tmp / STATE_FILE, state)
     commit_dir(tmp, final)  # flushed, then swapped in whole
+
+
+def snapshot_path(run_dir: Path, step: int) -> Path:
+    """``RUN/snapshots/step_NNNNNNN``: the learner's weights kept at update ``step``."""
+    return run_dir / SNAPSHOT_DIR / f"step_{step:07d}"
+
+
+def write_snapshot(run_dir: Path, learner: Learner, info: dict[str, Any]) -> Path:
+    """The learner's weights (no replay) and ``info`` (its ``step``, the run's ``time_s``,
+    its transitions) at :func:`snapshot_path`, written into ``.tmp`` and swapped in whole;
+    ``snapshot.json`` is written last, so a snapshot without it is incomplete."""
+    final = snapshot_path(run_dir, learner.steps)
+    tmp = final.with_name(final.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    learner.save(tmp)
+    write_json_atomic(tmp / SNAPSHOT_FILE, {**info, "step": learner.steps})
+    commit_dir(tmp, final)
+    return final
+
+
+def list_snapshots(run_dir: Path) -> list[tuple[int, Path]]:
+    """The run's complete snapshots as ``(step, directory)``, by step."""
+    root = Path(run_dir) / SNAPSHOT_DIR
+    found = []
+    for d in root.glob("step_*") if root.is_dir() else ():
+        if d.is_dir() and d.name[5:].isdigit() and (d / SNAPSHOT_FILE).is_file():
+            found.append((int(d.name[5:]), d))
+    return sorted(found)
+
+
+def drop_snapshots_after(run_dir: Path, step: int) -> None:
+    """Remove the snapshots past ``step`` (a resumed run's checkpoint): they belong to the
+    killed run's lost updates, and the resumed run takes its own."""
+    for s, d in list_snapshots(run_dir):
+        if s > step:
+            shutil.rmtree(d)

@@ -292,8 +292,12 @@ def evaluate(
     paired: bool = True,
     bin_trials: int = 1,
     on_episode: Callable[[int, bool], None] | None = None,
+    checkpoint: str | Path | None = None,
 ) -> EvalResult:
     """Play ``episodes`` test episodes of ``policy`` in the world of RL run ``run``.
+
+    ``checkpoint``: the learner directory the actor is read from (default ``RUN/checkpoint``,
+    the run's newest; a snapshot ``RUN/snapshots/step_NNNNNNN`` for a learning curve).
 
     With ``record`` the episodes (frames, masks, actions, rewards, truth) are written as a
     graspsrl dataset at :func:`recording_dir` (``RUN/episodes`` for the actor, which
@@ -311,9 +315,8 @@ def evaluate(
     timings = Timings()
     learner_step = 0
     if policy == "actor":
-        actor, observe, learner_step = variant_of(rl_run).trained(
-            rl_run, Path(run) / CHECKPOINT_DIR, timings
-        )
+        learner_dir = Path(checkpoint) if checkpoint is not None else Path(run) / CHECKPOINT_DIR
+        actor, observe, learner_step = variant_of(rl_run).trained(rl_run, learner_dir, timings)
 
         def actor_act(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
             return actor.act(latent, state, noise=False)
@@ -328,6 +331,7 @@ def evaluate(
         "learner_step": learner_step,
         "paired": paired,
         "bin_trials": bin_trials,
+        **({"checkpoint": str(checkpoint)} if checkpoint is not None else {}),
     }
     final = recording_dir(run, policy, bin_trials)
     recover_swap(final)  # a swap was killed between its renames: the previous one is whole

@@ -1,0 +1,119 @@
+"""Snapshots of the learner every N updates, and the learning curve they give on paired bins."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from graspsrl.errors import ArtifactError, ConfigError
+from graspsrl.rl import Backend, new_run, rl_config, train
+from graspsrl.rl.loop.run_dir import list_snapshots, snapshot_path
+from graspsrl.rl.use.curve import curve, curve_path, read_curve
+from graspsrl.rl.use.evaluate import evaluate
+from tests.worlds import light_world
+
+
+def _graspsrl(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "graspsrl", *args], capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+
+
+def _config(**over: object) -> object:
+    return dataclasses.replace(
+        rl_config("tiny"), robots=1, steps=20, warmup=16, log_every=5, eval_every_attempts=50,
+        eval_trials=0, checkpoint_every=10, snapshot_every=8, **over,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def snap_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("curve") / "run"
+    train(new_run(_config(), "truth", world=light_world(), backend=Backend("inline")), out)
+    return out
+
+
+def test_snapshots_every_n_updates_and_the_last(snap_run: Path) -> None:
+    got = list_snapshots(snap_run)
+    assert [step for step, _ in got] == [8, 16, 20]  # every 8 updates, and the last
+    info = json.loads((snapshot_path(snap_run, 16) / "snapshot.json").read_text())
+    assert info["step"] == 16
+    assert info["time_s"] > 0 and info["transitions"] >= 16  # the warm-up came first
+    last = json.loads((snapshot_path(snap_run, 20) / "snapshot.json").read_text())
+    assert last["time_s"] >= info["time_s"] and last["transitions"] >= info["transitions"]
+    assert not (snapshot_path(snap_run, 8) / "replay").exists()  # weights only
+
+
+def test_curve_plays_each_snapshot_on_the_same_bins_and_resumes(snap_run: Path) -> None:
+    said: list[str] = []
+    got = curve(snap_run, episodes=2, seed=7, say=said.append)
+    assert [p["step"] for p in got["points"]] == [8, 16, 20]
+    assert len(said) == 3
+    for p in got["points"]:
+        assert p["episodes"] == 2 and 0.0 <= p["success_rate"] <= 1.0
+        assert p["ci95"][0] <= p["success_rate"] <= p["ci95"][1]
+    # the last snapshot is the final checkpoint's learner: the same outcome on every bin
+    final = evaluate(snap_run, episodes=2, seed=7, record=False).to_json()
+    point = json.loads((snap_run / "curve" / "n2-s7" / "step_0000020.json").read_text())
+    assert point["per_episode"] == final["per_episode"]
+    assert point["learner_step"] == final["learner_step"] == 20
+    bins = {tuple(json.loads(f.read_text())["per_episode"]["bin_seed"])
+            for f in (snap_run / "curve" / "n2-s7").glob("step_*.json")}  # fmt: skip
+    assert len(bins) == 1  # paired: every snapshot on the same bins
+    # a second call reads the points back instead of playing them, and keeps the file
+    before = curve_path(snap_run, 2, 7).read_bytes()
+    again = curve(snap_run, episodes=2, seed=7, say=said.append)
+    assert len(said) == 3 and again["points"] == got["points"]
+    assert curve_path(snap_run, 2, 7).read_bytes() == before
+    assert read_curve(curve_path(snap_run, 2, 7))["points"] == got["points"]
+    thin = curve(snap_run, episodes=2, seed=7, every=2)
+    assert [p["step"] for p in thin["points"]] == [8, 20]  # every other, and the last
+
+
+def test_resume_drops_the_snapshots_of_lost_updates(snap_run: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    shutil.copytree(snap_run, run)
+    shutil.copytree(snapshot_path(run, 20), snapshot_path(run, 999))  # past the checkpoint
+    shutil.rmtree(run / "curve")
+    train(new_run(_config(), "truth", world=light_world(), backend=Backend("inline")), run,
+          resume=True)  # fmt: skip
+    assert [step for step, _ in list_snapshots(run)] == [8, 16, 20]
+
+
+def test_curve_cli_draws_and_refuses_a_run_without_snapshots(
+    snap_run: Path, tmp_path: Path
+) -> None:
+    png = tmp_path / "curve.png"
+    res = _graspsrl("rl", "curve", str(snap_run), "-n", "2", "--out", str(png),
+                    "--line", "scripted=0.3", "--json")  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert png.stat().st_size > 10_000
+    assert [p["step"] for p in json.loads(res.stdout)["run"]["points"]] == [8, 16, 20]
+    bare = tmp_path / "bare"
+    cfg = dataclasses.replace(_config(), snapshot_every=0, steps=4, warmup=8)
+    train(new_run(cfg, "truth", world=light_world(), backend=Backend("inline")), bare)
+    res = _graspsrl("rl", "curve", str(bare), "-n", "2")
+    assert res.returncode != 0
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "snapshot_every" in lines[0], res.stderr
+    with pytest.raises(ArtifactError, match="no snapshots"):
+        curve(bare, episodes=2)
+
+
+def test_snapshot_every_is_checked_and_left_out_of_experiment_keys() -> None:
+    with pytest.raises(ConfigError, match="snapshot_every must be >= 0"):
+        dataclasses.replace(rl_config("tiny"), snapshot_every=-1)
+    from graspsrl.experiment.plan import Plan, load_experiment
+
+    exp = load_experiment("round21")
+    cell = exp.cells(scale="tiny")[0]
+    plain = Plan(exp, "tiny", Path("/nonexistent")).configs(cell)
+    kept = dataclasses.replace(exp, rl={**exp.rl, "snapshot_every": 10})
+    with_snaps = Plan(kept, "tiny", Path("/nonexistent")).configs(cell)
+    assert with_snaps.rl.snapshot_every == 10 and plain.rl.snapshot_every == 0
+    assert with_snaps.rl_dir == plain.rl_dir  # what a run keeps does not change its key
