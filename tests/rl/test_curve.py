@@ -79,7 +79,7 @@ def test_resume_drops_the_snapshots_of_lost_updates(snap_run: Path, tmp_path: Pa
     run = tmp_path / "run"
     shutil.copytree(snap_run, run)
     shutil.copytree(snapshot_path(run, 20), snapshot_path(run, 999))  # past the checkpoint
-    shutil.rmtree(run / "curve")
+    shutil.rmtree(run / "curve", ignore_errors=True)
     train(new_run(_config(), "truth", world=light_world(), backend=Backend("inline")), run,
           resume=True)  # fmt: skip
     assert [step for step, _ in list_snapshots(run)] == [8, 16, 20]
@@ -117,3 +117,18 @@ def test_snapshot_every_is_checked_and_left_out_of_experiment_keys() -> None:
     with_snaps = Plan(kept, "tiny", Path("/nonexistent")).configs(cell)
     assert with_snaps.rl.snapshot_every == 10 and plain.rl.snapshot_every == 0
     assert with_snaps.rl_dir == plain.rl_dir  # what a run keeps does not change its key
+
+
+def test_a_resumed_run_keeps_snapshots_when_the_caller_asks(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    bare = dataclasses.replace(_config(), snapshot_every=0, steps=4, warmup=8, checkpoint_every=4)
+    train(new_run(bare, "truth", world=light_world(), backend=Backend("inline")), run)
+    assert list_snapshots(run) == []
+    more = dataclasses.replace(bare, steps=12, snapshot_every=4)
+    train(new_run(more, "truth", world=light_world(), backend=Backend("inline")), run,
+          resume=True)  # fmt: skip
+    assert [step for step, _ in list_snapshots(run)] == [8, 12]
+    # resuming again without asking keeps the run's own setting
+    on = dataclasses.replace(bare, steps=16)
+    train(new_run(on, "truth", world=light_world(), backend=Backend("inline")), run, resume=True)
+    assert [step for step, _ in list_snapshots(run)] == [8, 12, 16]

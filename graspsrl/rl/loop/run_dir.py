@@ -64,7 +64,8 @@ def open_run(run: RLRun, out: Path, *, resume: bool) -> OpenedRun:
     nothing behind), draws its encoder if it is ``--encoder random``, and has its builder
     fill the replay; ``config.json`` is written once that is done, so a run killed during
     its prefill starts again from the beginning. A reopened run keeps its saved config (a
-    larger ``steps`` extends it; ``device`` and the backend are the caller's) and comes
+    larger ``steps`` extends it; ``device``, the backend and a nonzero ``snapshot_every``
+    are the caller's) and comes
     back from its checkpoint, if it has one, with fresh robot seeds (``generation`` + 1).
     """
     fresh = not (out / CONFIG_FILE).is_file()
@@ -79,7 +80,11 @@ def open_run(run: RLRun, out: Path, *, resume: bool) -> OpenedRun:
     else:
         saved = read_run(out)
         steps = max(run.rl.steps, saved.rl.steps)
-        rl = dataclasses.replace(saved.rl, steps=steps, device=run.rl.device)
+        # what the run keeps, not what it learns: the caller's snapshots if it asks for any
+        snapshots = run.rl.snapshot_every or saved.rl.snapshot_every
+        rl = dataclasses.replace(
+            saved.rl, steps=steps, device=run.rl.device, snapshot_every=snapshots
+        )
         run = dataclasses.replace(saved, rl=rl, backend=run.backend)
     checkpoint = out / CHECKPOINT_DIR
     recover_swap(checkpoint)  # a swap was interrupted: the previous one is whole
