@@ -274,7 +274,7 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_and_starts_each_cell_on_i
 ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
-          "round18p", "round19", "round19p", "round20", "round21")  # fmt: skip
+          "round18p", "round19", "round19p", "round20", "round21", "round22")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -331,6 +331,12 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     assert r21.rl.updates_per_transition == r17.rl.updates_per_transition == 1.0
     assert r21.rl.scripted_horizon == r17.rl.scripted_horizon and r21.protocol == r17.protocol
     assert load_experiment("round21").rl_backend == "process"
+    # round 22: round 21's run trained on to 24k updates from a copy, with snapshots
+    r21.rl_dir.mkdir(parents=True)
+    r22 = configs("round22", "truth-scene-2r-24k/L3/d4pg/frozen/s0")
+    assert r22.base_rl_dir == r21.rl_dir and r22.base_rl.steps == 12000 and r22.rl.steps == 24000
+    assert r22.rl.snapshot_every == 4000 and r22.curve_episodes == 100
+    assert r22.protocol == r21.protocol
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
