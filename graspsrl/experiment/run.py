@@ -113,12 +113,14 @@ def _train_rl(plan: Plan, cell: Cell, rl: Any, out: Path, backend: str) -> None:
 
 
 def _extend_from(base: Path, out: Path) -> None:
-    """Start run ``out`` as a copy of the finished run ``base`` (its checkpoint, config and
-    metrics; ``base``'s evaluation stays where it is)."""
+    """Start run ``out`` as a copy of the finished run ``base`` (its checkpoint, config,
+    metrics and snapshots; ``base``'s evaluation stays where it is)."""
     tmp = out.with_name(out.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    for name in ("checkpoint", "config.json", "metrics.jsonl", "random_encoder.safetensors"):
+    names = ("checkpoint", "config.json", "metrics.jsonl", "random_encoder.safetensors",
+             "snapshots")  # fmt: skip
+    for name in names:
         src = base / name
         if src.is_dir():
             shutil.copytree(src, tmp / name)
