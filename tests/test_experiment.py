@@ -3,6 +3,7 @@ end with a kill in the middle, the dry-run plan and the report."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -274,7 +275,8 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_and_starts_each_cell_on_i
 ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
-          "round18p", "round19", "round19p", "round20", "round21", "round22")  # fmt: skip
+          "round18p", "round19", "round19p", "round20", "round21", "round22",
+          "round23")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -337,6 +339,10 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     assert r22.base_rl_dir == r21.rl_dir and r22.base_rl.steps == 12000 and r22.rl.steps == 24000
     assert r22.rl.snapshot_every == 4000 and r22.curve_episodes == 100
     assert r22.protocol == r21.protocol
+    # round 23: round 21 with the BC term on the script's successful episodes only
+    r23 = configs("round23", "truth-scene-sbc/L3/d4pg/frozen/s0")
+    assert r23.rl == dataclasses.replace(r21.rl, bc_source="scripted-success", snapshot_every=4000)
+    assert r23.protocol == r21.protocol and r23.rl_dir != r21.rl_dir
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):

@@ -60,7 +60,7 @@ from graspsrl.core.levels import LEVELS as LEVELS  # re-export: one definition
 
 ALGOS = ("d4pg", "ddpg")
 VARIANTS = ("frozen", "interleaved", "pure")
-BC_SOURCES = ("all", "scripted")
+BC_SOURCES = ("all", "scripted", "scripted-success")
 """``bc_source`` values: which replay rows the behaviour-cloning term clones."""
 
 LATENT_DIM = 256
@@ -190,7 +190,10 @@ class RLConfig:
     """With ``bc_weight`` > 0, which replay rows the BC term clones: ``all`` (every row, the
     actor's own online transitions included) or ``scripted`` (only rows a scripted episode
     wrote: the ``--prefill`` dataset and the online scripted episodes, as Nair et al. clone
-    only their demonstrations; the mean is then over those rows)."""
+    only their demonstrations; the mean is then over those rows), or ``scripted-success``
+    (only the rows of scripted episodes that succeeded: success-filtered BC, so that the
+    actor copies what worked of the script's random yaws and offsets, not the script
+    itself; a replay saved before successes were marked has no such rows)."""
     truth_standardize: bool = False
     """``--encoder truth`` only: standardise each of the 12 truth dimensions by its mean and
     std over the ``--prefill`` dataset's frames (frozen at the run's start, stored in

@@ -719,15 +719,17 @@ def test_online_scripted_episodes_are_marked_and_only_they_are_cloned(tmp_path: 
             "next_state": rng.random((n, STATE_DIM)).astype(np.float32),
         }
 
-    def loop(cfg: RLConfig, name: str, flags: list[bool]) -> LearnerLoop:
+    def loop(
+        cfg: RLConfig, name: str, flags: list[bool], wins: list[bool] | None = None
+    ) -> LearnerLoop:
         torch.manual_seed(0)
         learner = make_learner(cfg, latent_dim=TRUTH_DIM)
         replay = Replay(64, warmup=0, seed=1, latent_dim=TRUTH_DIM)
         state = {"elapsed_s": 0.0, "latest_eval": [None], "episodes": 0, "attempts": [0]}
         (tmp_path / name).mkdir()
         driver = LearnerLoop(cfg, tmp_path / name, learner, replay, state, None)
-        for scripted, ep in zip(flags, eps, strict=True):
-            msg = {"event": "episode", "worker": 0, "attempt": 1, "success": False}
+        for scripted, won, ep in zip(flags, wins or [False] * len(flags), eps, strict=True):
+            msg = {"event": "episode", "worker": 0, "attempt": 1, "success": won}
             driver.handle({**msg, "scripted": scripted, "transitions": ep})
         for _ in range(5):
             driver.update()  # samples (marked where bc_source is scripted) and updates
@@ -752,6 +754,17 @@ def test_online_scripted_episodes_are_marked_and_only_they_are_cloned(tmp_path: 
     assert any(
         not torch.allclose(v, w[k]) for k, v in cloned_all.learner.actor.state_dict().items()
     )
+    # scripted-success: scripted episodes that all failed give no row to clone (as plain);
+    # one scripted success is cloned; an actor's success never is
+    success = dataclasses.replace(base, bc_weight=5.0, bc_source="scripted-success")
+    failed = loop(success, "f", [True, False, True], [False, True, False])
+    for k, v in failed.learner.actor.state_dict().items():
+        torch.testing.assert_close(v, plain.learner.actor.state_dict()[k])
+    assert failed.replay.scripted_rows == 9
+    won = loop(success, "w", [True, False, True], [True, True, False])
+    assert any(not torch.allclose(v, w[k]) for k, v in won.learner.actor.state_dict().items())
+    _, marks = won.replay.sample_marked(512, "scripted-success")
+    assert 0 < float(marks.mean()) < 1
 
 
 # -- truth-scene ---------------------------------------------------------------------------

@@ -230,6 +230,26 @@ def test_scripted_marks_follow_their_rows_through_the_ring_and_sampling() -> Non
     assert torch.equal(marks, ((batch.reward == 2) | (batch.reward == 3)).float())
 
 
+def test_success_marks_pick_the_scripted_episodes_that_succeeded(tmp_path: Path) -> None:
+    """bc_source scripted-success: only rows of scripted episodes that succeeded; an
+    actor's success and a scripted failure are not cloned; the bits survive a save."""
+    replay = _segmented(capacity=12)
+    replay.extend(transitions(0, 3), scripted=True, success=True)  # 0-2: cloned
+    replay.extend(transitions(3, 3), scripted=True)  # 3-5: a scripted failure
+    replay.extend(transitions(6, 3), success=True)  # 6-8: the actor's success
+    assert replay.scripted_rows == 6
+    batch, marks = replay.sample_marked(256, "scripted-success")
+    assert torch.equal(marks, (batch.reward <= 2).float())
+    assert 0 < marks.sum() < 256
+    batch, marks = replay.sample_marked(256, "scripted")
+    assert torch.equal(marks, (batch.reward <= 5).float())
+    replay.save_segments(tmp_path / "c1")
+    loaded = Replay.load_segments(tmp_path / "c1")
+    a, want = replay.sample_marked(256, "scripted-success")
+    b, got = loaded.sample_marked(256, "scripted-success")
+    assert torch.equal(a.reward, b.reward) and torch.equal(got, want)
+
+
 @pytest.mark.parametrize("layout", ["segments", "file"])
 def test_scripted_marks_survive_save_and_load(tmp_path: Path, layout: str) -> None:
     replay = _segmented(capacity=12)

@@ -64,11 +64,18 @@ class NStepAdder:
         self.n_step = n_step
         self.gamma = gamma
 
-    def add_episode(self, transitions: Mapping[str, np.ndarray], *, scripted: bool = False) -> int:
+    def add_episode(
+        self,
+        transitions: Mapping[str, np.ndarray],
+        *,
+        scripted: bool = False,
+        success: bool = False,
+    ) -> int:
         """Insert one episode's one-step transitions (N rows, in order); returns N.
 
-        ``scripted`` marks the rows as the scripted policy's (the replay's ``scripted`` mark).
+        ``scripted`` marks the rows as the scripted policy's, ``success`` as an episode's
+        that succeeded (the replay's ``scripted`` mark bits).
         """
         rows = n_step_transitions(transitions, self.n_step, self.gamma)
-        self.replay.extend(rows, scripted=scripted)
+        self.replay.extend(rows, scripted=scripted, success=success)
         return len(rows["reward"]) if rows else 0

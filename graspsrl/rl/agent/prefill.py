@@ -121,7 +121,7 @@ def prefill_replay(replay: RingReplay, run: RLRun, dataset: Any) -> RLRun:
     t0 = time.perf_counter()
     rule = bool(cfg.any_object_success)
     for ep in prefill_episodes(dataset, run.encoder, cfg.level, run.world, any_object=rule):
-        adder.add_episode(ep.transitions, scripted=True)
+        adder.add_episode(ep.transitions, scripted=True, success=bool(ep.success))
         episodes += 1
         successes += int(ep.success)
     record = Prefill(

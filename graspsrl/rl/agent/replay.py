@@ -39,9 +39,11 @@ metadata) is still written and read. Either way a resumed run samples exactly wh
 uninterrupted one would. No pickle: neither format has a code path for it.
 
 Beside the fields, every row carries a ``scripted`` mark (uint8, saved as the ``scripted``
-tensor of each segment or file): 1 where a scripted episode (the ``--prefill`` dataset or an
-online scripted episode) wrote it. ``bc_source: scripted`` clones only those rows. A replay
-saved before the marks existed still loads, with every mark 0 and ``marks_known`` False.
+tensor of each segment or file): bit 0 (:data:`MARK_SCRIPTED`) where a scripted episode (the
+``--prefill`` dataset or an online scripted episode) wrote it, bit 1 (:data:`MARK_SUCCESS`)
+where that episode succeeded. ``bc_source: scripted`` clones the rows with bit 0,
+``scripted-success`` those with both. A replay saved before the marks existed still loads,
+with every mark 0 and ``marks_known`` False; one saved before the success bit has it 0.
 """
 
 from __future__ import annotations
@@ -69,8 +71,13 @@ SEGMENT_BYTES = 16 * 2**20
 """Bytes of rows per segment file (≈ 8000 latent transitions, ≈ 42 L3 image transitions)."""
 INDEX_FILE = "index.json"
 SCRIPTED_KEY = "scripted"
-"""The per-row mark beside the fields in a saved replay: (N,) uint8, 1 = a scripted episode's
-row. Replays saved before it load with every mark 0 and ``marks_known`` False."""
+"""The per-row mark beside the fields in a saved replay: (N,) uint8, bit 0 = a scripted
+episode's row, bit 1 = an episode that succeeded. Replays saved before it load with every
+mark 0 and ``marks_known`` False."""
+MARK_SCRIPTED = 1
+MARK_SUCCESS = 2
+MARKS = {"scripted": MARK_SCRIPTED, "scripted-success": MARK_SCRIPTED | MARK_SUCCESS}
+"""The bits a row needs to be cloned under each ``bc_source`` that reads the marks."""
 
 
 class Batch(NamedTuple):
@@ -159,8 +166,9 @@ class RingReplay(Generic[B]):
             k: np.zeros((capacity, *shape), dtype=dtype) for k, (shape, dtype) in fields.items()
         }
         self._scripted = np.zeros(capacity, dtype=np.uint8)
-        """Per row: 1 if a scripted episode (the prefill, or an online scripted episode) wrote
-        it, else 0; stored beside the fields as ``scripted`` (see :meth:`sample_marked`)."""
+        """Per row: bit 0 if a scripted episode (the prefill, or an online scripted episode)
+        wrote it, bit 1 if its episode succeeded; stored beside the fields as ``scripted``
+        (see :meth:`sample_marked`)."""
         self.marks_known = True
         """False for a replay loaded from a file written before the marks existed."""
         self._cursor = 0  # next row to write
@@ -185,12 +193,15 @@ class RingReplay(Generic[B]):
         """Bytes one stored transition takes (every field)."""
         return sum(a[0].nbytes for a in self._data.values())
 
-    def extend(self, transitions: Mapping[str, Any], *, scripted: bool = False) -> None:
+    def extend(
+        self, transitions: Mapping[str, Any], *, scripted: bool = False, success: bool = False
+    ) -> None:
         """Insert one transition (each field's shape) or N of them (N, ...), by field name.
 
         The keys must be exactly the fields of ``batch_type`` (what a robot's episode
         message carries); ``add`` is the same with one argument per field. ``scripted``
-        marks the rows as the scripted policy's (:meth:`sample_marked` returns the marks).
+        marks the rows as the scripted policy's, ``success`` as an episode's that succeeded
+        (:meth:`sample_marked` returns the marks).
         """
         if set(transitions) != set(self._fields):
             raise ValueError(
@@ -220,7 +231,7 @@ class RingReplay(Generic[B]):
             arrays = {k: a[-self.capacity :] for k, a in arrays.items()}
         for k, a in arrays.items():
             self._data[k][rows] = a
-        self._scripted[rows] = int(scripted)
+        self._scripted[rows] = (MARK_SCRIPTED if scripted else 0) | (MARK_SUCCESS if success else 0)
         self._dirty.update(np.unique(rows // self.segment_rows).tolist())
         self._cursor = (self._cursor + n) % self.capacity
         self._size = min(self._size + n, self.capacity)
@@ -248,21 +259,24 @@ class RingReplay(Generic[B]):
         """``batch_size`` transitions drawn uniformly with replacement, as torch tensors."""
         return self.sample_marked(batch_size)[0]
 
-    def sample_marked(self, batch_size: int) -> tuple[B, torch.Tensor]:
-        """:meth:`sample` and the rows' scripted marks: ``(batch, (B,) float32 in {0, 1})``.
+    def sample_marked(self, batch_size: int, which: str = "scripted") -> tuple[B, torch.Tensor]:
+        """:meth:`sample` and the rows' marks: ``(batch, (B,) float32 in {0, 1})``, 1 where a
+        row has the bits of ``which`` (:data:`MARKS`: ``scripted``, ``scripted-success``).
 
         It draws the same rows as :meth:`sample` would from the same generator state.
         """
+        need = MARKS[which]
         if self._size == 0:
             raise ValueError("replay.sample: the replay is empty")
         idx = self.rng.integers(0, self._size, size=batch_size)  # (B,)
         batch: B = self.batch_type(*(torch.from_numpy(self._data[k][idx]) for k in self._fields))
-        return batch, torch.from_numpy(self._scripted[idx].astype(np.float32))
+        marks = (self._scripted[idx] & need) == need  # (B,) bool
+        return batch, torch.from_numpy(marks.astype(np.float32))
 
     @property
     def scripted_rows(self) -> int:
         """How many of the filled rows a scripted episode wrote."""
-        return int(self._scripted[: self._size].sum())
+        return int((self._scripted[: self._size] & MARK_SCRIPTED).sum())
 
     def _record(self) -> dict[str, Any]:
         """The JSON record of both formats: shape of the ring, cursor and sampling state."""

@@ -93,9 +93,11 @@ class LearnerLoop:
         state: dict[str, Any],
         callback: Callable[[TrainProgress], None] | None,
     ) -> None:
-        if config.bc_weight > 0 and config.bc_source == "scripted" and not replay.marks_known:
+        marked = config.bc_source in ("scripted", "scripted-success")
+        if config.bc_weight > 0 and marked and not replay.marks_known:
             raise ArtifactError(
-                f"bc_source scripted needs the replay's scripted marks; {run_dir}'s replay was "
+                f"bc_source {config.bc_source} needs the replay's scripted marks; {run_dir}'s "
+                "replay was "
                 "saved before they existed: start a new run"
             )
         self.config = config
@@ -132,9 +134,12 @@ class LearnerLoop:
         """Transitions the robots inserted (the curves' x-axis); prefill excluded."""
         return self.replay.inserted - self.prefill_transitions
 
-    def insert(self, transitions: dict[str, Any], *, scripted: bool = False) -> None:
-        """One episode's one-step transitions through the adder into the replay."""
-        self.adder.add_episode(transitions, scripted=scripted)
+    def insert(
+        self, transitions: dict[str, Any], *, scripted: bool = False, success: bool = False
+    ) -> None:
+        """One episode's one-step transitions through the adder into the replay, marked as a
+        scripted episode's and as a successful one's."""
+        self.adder.add_episode(transitions, scripted=scripted, success=success)
 
     def seed_window(self, episodes: int, successes: int) -> None:
         """Count ``episodes`` scripted episodes (a prefill) in the next learner row's mix."""
@@ -161,7 +166,9 @@ class LearnerLoop:
         if event == "want_weights":
             return [(worker, self.weights_message())]
         if event == "episode":
-            self.insert(msg["transitions"], scripted=bool(msg["scripted"]))
+            self.insert(
+                msg["transitions"], scripted=bool(msg["scripted"]), success=bool(msg["success"])
+            )
             self.state["episodes"] += 1
             self.state["attempts"][worker] = int(msg["attempt"])
             self._window["episodes"] += 1
@@ -197,8 +204,8 @@ class LearnerLoop:
 
     def update(self) -> None:
         t0 = time.perf_counter()
-        if self.config.bc_weight > 0 and self.config.bc_source == "scripted":
-            batch, marks = self.replay.sample_marked(self.config.batch_size)
+        if self.config.bc_weight > 0 and self.config.bc_source in ("scripted", "scripted-success"):
+            batch, marks = self.replay.sample_marked(self.config.batch_size, self.config.bc_source)
             metrics = self.learner.sgd_step(batch, bc_mask=marks)
         else:
             metrics = self.learner.sgd_step(self.replay.sample(self.config.batch_size))
