@@ -137,7 +137,7 @@ class CellConfigs:
     @property
     def curve_file(self) -> Path | None:
         """The cell's curve (``RUN/curve/<tag>.json``), or None when it has none to draw."""
-        if self.curve_episodes < 1 or not getattr(self.rl, "snapshot_every", 0):
+        if self.curve_episodes < 1 or not self.rl.snapshot_every:
             return None
         from graspsrl.rl.use.curve import curve_path
 

@@ -47,6 +47,9 @@ SCALE_KEYS = (
 )  # fmt: skip
 """The keys a scale (``scales: {tiny: {...}}``) may set; ``dataset`` and ``probe`` are the
 experiment's alone, the others a model may set for its own cells too."""
+MODEL_SETTINGS = ("seeds", "eval_episodes", "eval_seed", "eval_bin_trials", "extends",
+                  "curve_episodes")  # fmt: skip
+"""The scalar settings a model entry may give its own cells."""
 MODEL_KEYS = ("label", "model", "levels", "train", "scales", *(k for k in SCALE_KEYS
               if k not in ("dataset", "probe")))  # fmt: skip
 TOP_KEYS = (
@@ -242,18 +245,7 @@ def _model(entry: Any, path: Path) -> Model:
         rl=dict(entry.get("rl") or {}),
         levels=None if levels is None else tuple(str(lv) for lv in levels),
         train=str(entry.get("train", "rl")),
-        settings={
-            k: entry[k]
-            for k in (
-                "seeds",
-                "eval_episodes",
-                "eval_seed",
-                "eval_bin_trials",
-                "extends",
-                "curve_episodes",
-            )
-            if k in entry
-        },  # fmt: skip
+        settings={k: entry[k] for k in MODEL_SETTINGS if k in entry},  # fmt: skip
         scales=scales,
     )
 

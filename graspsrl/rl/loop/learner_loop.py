@@ -49,7 +49,7 @@ from graspsrl.core.tblog import MetricsLog
 from graspsrl.errors import ArtifactError
 from graspsrl.rl.agent.adder import NStepAdder
 from graspsrl.rl.agent.learning import Learner
-from graspsrl.rl.agent.replay import RingReplay
+from graspsrl.rl.agent.replay import MARKS, RingReplay
 from graspsrl.rl.config import RLConfig, learner_threads
 from graspsrl.rl.loop.run_dir import write_checkpoint, write_snapshot
 from graspsrl.rl.run import METRICS_FILE
@@ -93,8 +93,7 @@ class LearnerLoop:
         state: dict[str, Any],
         callback: Callable[[TrainProgress], None] | None,
     ) -> None:
-        marked = config.bc_source in ("scripted", "scripted-success")
-        if config.bc_weight > 0 and marked and not replay.marks_known:
+        if config.bc_weight > 0 and config.bc_source in MARKS and not replay.marks_known:
             raise ArtifactError(
                 f"bc_source {config.bc_source} needs the replay's scripted marks; {run_dir}'s "
                 "replay was "
@@ -204,7 +203,7 @@ class LearnerLoop:
 
     def update(self) -> None:
         t0 = time.perf_counter()
-        if self.config.bc_weight > 0 and self.config.bc_source in ("scripted", "scripted-success"):
+        if self.config.bc_weight > 0 and self.config.bc_source in MARKS:
             batch, marks = self.replay.sample_marked(self.config.batch_size, self.config.bc_source)
             metrics = self.learner.sgd_step(batch, bc_mask=marks)
         else:
