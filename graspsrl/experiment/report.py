@@ -91,7 +91,7 @@ def report(
             "any_success_rate": anyobj / n if n else None,
             **seed_aggregate(success_rates(evals)),
         })  # fmt: skip
-    curves, curve_png = _draw_curves(plan, out, baselines)
+    curves, curve_png = _draw_curves(plan, out)
     md = _markdown(exp, scale, rows, baselines, Path(png), root, unfinished, baseline_ci)
     md += _curve_table(curves, curve_png)
     steps = level_steps(exp.levels, eval_files, levels_of)
@@ -112,11 +112,11 @@ def curve_plot_path(out: str | Path) -> Path:
     return out.with_name(f"{out.stem}-curve{out.suffix}")
 
 
-def _draw_curves(
-    plan: Plan, out: str | Path, baselines: Mapping[str, float]
-) -> tuple[dict[str, dict[str, Any]], Path | None]:
+def _draw_curves(plan: Plan, out: str | Path) -> tuple[dict[str, dict[str, Any]], Path | None]:
     """The cells' snapshot curves (``curve_episodes``), by ``"<group> s<seed>"``, and their
-    figure at :func:`curve_plot_path` (None when no cell has one)."""
+    figure at :func:`curve_plot_path` (None when no cell has one). The dashed baselines are
+    each policy's rate on the same first N bins as the curves (from its per-episode
+    outcomes), not on all of the final evaluation's bins."""
     from graspsrl.rl.use.curve import plot_curves, read_curve
 
     curves: dict[str, dict[str, Any]] = {}
@@ -126,7 +126,15 @@ def _draw_curves(
             curves[f"{cell.group} s{cell.seed}"] = read_curve(c.curve_file)
     if not curves:
         return curves, None
-    png = plot_curves(curves, curve_plot_path(out), baselines=baselines,
+    n = min(int(data["episodes"]) for data in curves.values())
+    lines: dict[str, float] = {}
+    for policy in BASELINES:
+        path = plan.baseline_file(policy)
+        got = json.loads(path.read_text()) if path.is_file() else {}
+        outcomes = (got.get("per_episode") or {}).get("success") or []
+        if len(outcomes) >= n:
+            lines[f"{policy} (first {n} bins)"] = sum(outcomes[:n]) / n
+    png = plot_curves(curves, curve_plot_path(out), baselines=lines,
                       title=f"{plan.exp.title} — scale {plan.scale}, snapshots")  # fmt: skip
     return curves, png
 

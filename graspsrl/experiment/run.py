@@ -164,7 +164,7 @@ def run_cell(plan: Plan, cell: Cell, say: Callable[[str], None], backend: str = 
 def ensure_curve(c: CellConfigs, cell: Cell, say: Callable[[str], None]) -> None:
     """The cell's learning curve (``curve_episodes``), after its final evaluation: each
     snapshot on the first ``curve_episodes`` of its paired bins; resumes where it stopped."""
-    from graspsrl.rl.loop.run_dir import list_snapshots
+    from graspsrl.rl.run import list_snapshots
     from graspsrl.rl.use.curve import curve
 
     if c.curve_file is None or c.curve_file.is_file():

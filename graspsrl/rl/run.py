@@ -56,6 +56,23 @@ SNAPSHOT_FILE = "snapshot.json"
 incomplete (killed while written) and is skipped."""
 RANDOM_ENCODER_FILE = "random_encoder.safetensors"
 
+
+def snapshot_path(run_dir: str | Path, step: int) -> Path:
+    """``RUN/snapshots/step_NNNNNNN``: the learner's weights kept at update ``step``."""
+    return Path(run_dir) / SNAPSHOT_DIR / f"step_{step:07d}"
+
+
+def list_snapshots(run_dir: str | Path) -> list[tuple[int, Path]]:
+    """The run's complete snapshots (those with their ``snapshot.json``) as ``(step,
+    directory)``, by step."""
+    root = Path(run_dir) / SNAPSHOT_DIR
+    found = []
+    for d in root.glob("step_*") if root.is_dir() else ():
+        if d.is_dir() and d.name[5:].isdigit() and (d / SNAPSHOT_FILE).is_file():
+            found.append((int(d.name[5:]), d))
+    return sorted(found)
+
+
 ENCODER_KINDS = ("srl", "random", "truth", "none")
 """What stands in the latent's place: an SRL run's encoder, an untrained one, the ground
 truth, or nothing (``pure`` without an SRL run: its conv is :attr:`RLRun.network`)."""

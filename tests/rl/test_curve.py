@@ -13,7 +13,7 @@ import pytest
 
 from graspsrl.errors import ArtifactError, ConfigError
 from graspsrl.rl import Backend, new_run, rl_config, train
-from graspsrl.rl.loop.run_dir import list_snapshots, snapshot_path
+from graspsrl.rl.run import list_snapshots, snapshot_path
 from graspsrl.rl.use.curve import curve, curve_path, read_curve
 from graspsrl.rl.use.evaluate import evaluate
 from tests.worlds import light_world

@@ -37,11 +37,12 @@ from graspsrl.rl.run import (
     CONFIG_FILE,
     METRICS_FILE,
     REPLAY_DIR,
-    SNAPSHOT_DIR,
     SNAPSHOT_FILE,
     STATE_FILE,
     RLRun,
+    list_snapshots,
     read_run,
+    snapshot_path,
     write_run,
 )
 
@@ -133,11 +134,6 @@ def write_checkpoint(
     commit_dir(tmp, final)  # flushed, then swapped in whole
 
 
-def snapshot_path(run_dir: Path, step: int) -> Path:
-    """``RUN/snapshots/step_NNNNNNN``: the learner's weights kept at update ``step``."""
-    return run_dir / SNAPSHOT_DIR / f"step_{step:07d}"
-
-
 def write_snapshot(run_dir: Path, learner: Learner, info: dict[str, Any]) -> Path:
     """The learner's weights (no replay) and ``info`` (its ``step``, the run's ``time_s``,
     its transitions) at :func:`snapshot_path`, written into ``.tmp`` and swapped in whole;
@@ -149,16 +145,6 @@ def write_snapshot(run_dir: Path, learner: Learner, info: dict[str, Any]) -> Pat
     write_json_atomic(tmp / SNAPSHOT_FILE, {**info, "step": learner.steps})
     commit_dir(tmp, final)
     return final
-
-
-def list_snapshots(run_dir: Path) -> list[tuple[int, Path]]:
-    """The run's complete snapshots as ``(step, directory)``, by step."""
-    root = Path(run_dir) / SNAPSHOT_DIR
-    found = []
-    for d in root.glob("step_*") if root.is_dir() else ():
-        if d.is_dir() and d.name[5:].isdigit() and (d / SNAPSHOT_FILE).is_file():
-            found.append((int(d.name[5:]), d))
-    return sorted(found)
 
 
 def drop_snapshots_after(run_dir: Path, step: int) -> None:

@@ -26,8 +26,7 @@ from typing import Any
 
 from graspsrl.core.files import write_json_atomic
 from graspsrl.errors import ArtifactError, ConfigError
-from graspsrl.rl.loop.run_dir import list_snapshots
-from graspsrl.rl.run import SNAPSHOT_DIR, SNAPSHOT_FILE, read_run
+from graspsrl.rl.run import SNAPSHOT_DIR, SNAPSHOT_FILE, list_snapshots, read_run
 from graspsrl.versions import package_versions
 
 CURVE_DIR = "curve"
