@@ -276,7 +276,7 @@ ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "rou
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
           "round18p", "round19", "round19p", "round20", "round21", "round22",
-          "round23", "round23p")  # fmt: skip
+          "round23", "round23p", "round24")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -346,6 +346,10 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     r23p = configs("round23p", "truth-scene-sbc/L3/d4pg/frozen/s0")  # its runs, 30 x 10
     assert r23p.rl == r23.rl and r23p.rl_dir == r23.rl_dir and r23p.eval_file != r23.eval_file
     assert (r23p.protocol.bin_trials, r23p.protocol.episodes, r23p.curve_episodes) == (10, 300, 0)
+    # round 24: round 23 cloning every successful episode, the actor's own too
+    r24 = configs("round24", "truth-scene-sil/L3/d4pg/frozen/s0")
+    assert r24.rl == dataclasses.replace(r23.rl, bc_source="success")
+    assert r24.protocol == r23.protocol and r24.rl_dir != r23.rl_dir
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):

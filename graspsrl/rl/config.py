@@ -60,7 +60,7 @@ from graspsrl.core.levels import LEVELS as LEVELS  # re-export: one definition
 
 ALGOS = ("d4pg", "ddpg")
 VARIANTS = ("frozen", "interleaved", "pure")
-BC_SOURCES = ("all", "scripted", "scripted-success")
+BC_SOURCES = ("all", "scripted", "scripted-success", "success")
 """``bc_source`` values: which replay rows the behaviour-cloning term clones."""
 
 LATENT_DIM = 256
@@ -193,7 +193,10 @@ class RLConfig:
     only their demonstrations; the mean is then over those rows), or ``scripted-success``
     (only the rows of scripted episodes that succeeded: success-filtered BC, so that the
     actor copies what worked of the script's random yaws and offsets, not the script
-    itself; a replay saved before successes were marked has no such rows)."""
+    itself; a replay saved before successes were marked has no such rows), or ``success``
+    (the rows of every episode that succeeded, the script's and the actor's own:
+    self-imitation, Oh et al. 2018, "Self-Imitation Learning", so that the actor keeps
+    copying its own best grasps once the script stops exploring; still no expert)."""
     truth_standardize: bool = False
     """``--encoder truth`` only: standardise each of the 12 truth dimensions by its mean and
     std over the ``--prefill`` dataset's frames (frozen at the run's start, stored in

@@ -765,6 +765,12 @@ def test_online_scripted_episodes_are_marked_and_only_they_are_cloned(tmp_path: 
     assert any(not torch.allclose(v, w[k]) for k, v in won.learner.actor.state_dict().items())
     _, marks = won.replay.sample_marked(512, "scripted-success")
     assert 0 < float(marks.mean()) < 1
+    # success (self-imitation): the actor's own success is cloned, with no scripted success
+    own = dataclasses.replace(base, bc_weight=5.0, bc_source="success")
+    mine = loop(own, "s", [True, False, True], [False, True, False])
+    assert any(not torch.allclose(v, w[k]) for k, v in mine.learner.actor.state_dict().items())
+    _, marks = mine.replay.sample_marked(512, "success")
+    assert 0 < float(marks.mean()) < 1
 
 
 # -- truth-scene ---------------------------------------------------------------------------

@@ -243,10 +243,16 @@ def test_success_marks_pick_the_scripted_episodes_that_succeeded(tmp_path: Path)
     assert 0 < marks.sum() < 256
     batch, marks = replay.sample_marked(256, "scripted")
     assert torch.equal(marks, (batch.reward <= 5).float())
+    # bc_source success (self-imitation): every episode that succeeded, the actor's too
+    batch, marks = replay.sample_marked(256, "success")
+    assert torch.equal(marks, ((batch.reward <= 2) | (batch.reward >= 6)).float())
     replay.save_segments(tmp_path / "c1")
     loaded = Replay.load_segments(tmp_path / "c1")
     a, want = replay.sample_marked(256, "scripted-success")
     b, got = loaded.sample_marked(256, "scripted-success")
+    assert torch.equal(a.reward, b.reward) and torch.equal(got, want)
+    a, want = replay.sample_marked(256, "success")
+    b, got = loaded.sample_marked(256, "success")
     assert torch.equal(a.reward, b.reward) and torch.equal(got, want)
 
 

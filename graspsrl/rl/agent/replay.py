@@ -42,7 +42,8 @@ Beside the fields, every row carries a ``scripted`` mark (uint8, saved as the ``
 tensor of each segment or file): bit 0 (:data:`MARK_SCRIPTED`) where a scripted episode (the
 ``--prefill`` dataset or an online scripted episode) wrote it, bit 1 (:data:`MARK_SUCCESS`)
 where that episode succeeded. ``bc_source: scripted`` clones the rows with bit 0,
-``scripted-success`` those with both. A replay saved before the marks existed still loads,
+``scripted-success`` those with both, ``success`` those with bit 1 (any episode that
+succeeded, the actor's own included). A replay saved before the marks existed still loads,
 with every mark 0 and ``marks_known`` False; one saved before the success bit has it 0.
 """
 
@@ -76,7 +77,11 @@ episode's row, bit 1 = an episode that succeeded. Replays saved before it load w
 mark 0 and ``marks_known`` False."""
 MARK_SCRIPTED = 1
 MARK_SUCCESS = 2
-MARKS = {"scripted": MARK_SCRIPTED, "scripted-success": MARK_SCRIPTED | MARK_SUCCESS}
+MARKS = {
+    "scripted": MARK_SCRIPTED,
+    "scripted-success": MARK_SCRIPTED | MARK_SUCCESS,
+    "success": MARK_SUCCESS,
+}
 """The bits a row needs to be cloned under each ``bc_source`` that reads the marks."""
 
 
@@ -261,7 +266,8 @@ class RingReplay(Generic[B]):
 
     def sample_marked(self, batch_size: int, which: str = "scripted") -> tuple[B, torch.Tensor]:
         """:meth:`sample` and the rows' marks: ``(batch, (B,) float32 in {0, 1})``, 1 where a
-        row has the bits of ``which`` (:data:`MARKS`: ``scripted``, ``scripted-success``).
+        row has the bits of ``which`` (:data:`MARKS`: ``scripted``, ``scripted-success``,
+        ``success``).
 
         It draws the same rows as :meth:`sample` would from the same generator state.
         """
