@@ -115,6 +115,9 @@ ROWS: dict[str, dict[str, object]] = {
         "drop_margin": 0.04, "object_collision": "hull"},
     # fifth pass: a wider stroke still (Robotiq's 2F-140 opens 14 cm), and v3 denser
     "mu1.5-stroke12-scale0.9-n55-hull": {**V3_ROW, "stroke": 0.12},
+    # sixth pass: the frontier between the 11 cm stroke (the script 0.7 points over the
+    # fallback's 35 %) and the 12 cm one (the expert 1.7 points under its 80 %)
+    "mu1.5-stroke11.5-scale0.9-n55-hull": {**V3_ROW, "stroke": 0.115},
     "mu1.5-stroke13-scale0.9-n55-hull": {**V3_ROW, "stroke": 0.13},
     "mu1.5-stroke11-scale0.9-n62-hull": {**V3_ROW, "num_objects": 62},
 }  # fmt: skip

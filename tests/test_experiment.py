@@ -276,7 +276,7 @@ ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "rou
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
           "round18p", "round19", "round19p", "round20", "round21", "round22",
-          "round23", "round23p", "round24")  # fmt: skip
+          "round23", "round23p", "round24", "round25")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -350,6 +350,10 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     r24 = configs("round24", "truth-scene-sil/L3/d4pg/frozen/s0")
     assert r24.rl == dataclasses.replace(r23.rl, bc_source="success")
     assert r24.protocol == r23.protocol and r24.rl_dir != r23.rl_dir
+    # round 25: round 23 with the script exploring over all 12k updates
+    r25 = configs("round25", "truth-scene-sh12k/L3/d4pg/frozen/s0")
+    assert r25.rl == dataclasses.replace(r23.rl, scripted_horizon=12000)
+    assert r25.protocol == r23.protocol and r25.rl_dir != r23.rl_dir
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
