@@ -276,7 +276,8 @@ ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "rou
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
           "round18p", "round19", "round19p", "round20", "round21", "round22",
-          "round23", "round23p", "round24", "round25")  # fmt: skip
+          "round23", "round23p", "round24", "round25",
+          "round26")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -354,6 +355,10 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     r25 = configs("round25", "truth-scene-sh12k/L3/d4pg/frozen/s0")
     assert r25.rl == dataclasses.replace(r23.rl, scripted_horizon=12000)
     assert r25.protocol == r23.protocol and r25.rl_dir != r23.rl_dir
+    # round 26: round 23 with three times the weight on its BC term
+    r26 = configs("round26", "truth-scene-sbc3/L3/d4pg/frozen/s0")
+    assert r26.rl == dataclasses.replace(r23.rl, bc_weight=3.0)
+    assert r26.protocol == r23.protocol and r26.rl_dir != r23.rl_dir
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
