@@ -10,6 +10,7 @@ title: "Round 17: D4PG on the expert's inputs (truth-scene) in the v3 world, onl
 # driven inline with its learner on one core; 6k updates (≤ 60 min a run on this machine);
 # the final actor on 300 paired test bins of seed 7 (the calibration's bins 0-299), beside
 # the scripts and the expert on the same bins.
+dataset: {world: {world_version: v3}}  # measured in v3 (docs/world.md); v4 is the default now
 prefill: false
 rl_backend: inline
 eval_seed: 7

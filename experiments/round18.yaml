@@ -7,6 +7,7 @@ title: "Round 18: D4PG on the truth-plan state (truth-scene plus its geometry in
 # inputs. Nothing else changes: no prefill, no expert anywhere, the collected script (σ 0.05)
 # explores with a probability that decays from 1 to 0.05 over 3k learner updates, Q-filtered
 # BC (λ 1) on the script's rows, one robot inline, 6k updates, 300 paired test bins of seed 7.
+dataset: {world: {world_version: v3}}  # measured in v3 (docs/world.md); v4 is the default now
 prefill: false
 rl_backend: inline
 eval_seed: 7

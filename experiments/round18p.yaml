@@ -4,6 +4,7 @@ title: "Round 18 under the paper's protocol: its truth-plan runs, ten trials per
 # evaluated as the paper does: ten trials in each seeded bin of test objects, the pile
 # persisting between them (a grasped object leaves it), 30 bins = 300 trials of seed 7; the
 # scripts and the expert on the same bins.
+dataset: {world: {world_version: v3}}  # measured in v3 (docs/world.md); v4 is the default now
 prefill: false
 rl_backend: inline
 eval_seed: 7

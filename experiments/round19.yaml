@@ -5,6 +5,7 @@ title: "Round 19: FM+AE L3 and L0 D4PG in the v3 world, panel (c)'s cpu runs on 
 # trained for one is not trained again for the other), evaluated on 300 paired test bins of
 # seed 7 (the calibration's bins 0-299) beside the scripts and the expert on the same bins.
 # Round 19p evaluates the same runs under the paper's protocol.
+dataset: {world: {world_version: v3}}  # measured in v3 (docs/world.md); v4 is the default now
 models:
   - {label: fm_ae, model: fm_ae}
   # the reference a learned representation must beat: the same D4PG on an untrained encoder

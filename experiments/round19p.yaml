@@ -4,6 +4,7 @@ title: "Round 19 under the paper's protocol: its FM+AE L3 and L0 runs, ten trial
 # not trained again), evaluated as the paper does: ten trials in each seeded bin of test
 # objects, the pile persisting between them, 30 bins = 300 trials of seed 7; the scripts and
 # the expert on the same bins.
+dataset: {world: {world_version: v3}}  # measured in v3 (docs/world.md); v4 is the default now
 models: [fm_ae]
 levels: [L3, L0]
 algos: [d4pg]

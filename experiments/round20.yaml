@@ -10,6 +10,7 @@ title: "Round 20: truth-scene D4PG in v3 with wider exploration, 3-step returns 
 # Two arms differ in one thing: `wide` keeps round 17's Q-filtered BC on the script's rows,
 # `wide-nobc` has no BC term. No prefill, no expert anywhere; one robot inline on one core;
 # the final actor on the 300 paired test bins of seed 7, beside the scripts and the expert.
+dataset: {world: {world_version: v3}}  # measured in v3 (docs/world.md); v4 is the default now
 prefill: false
 rl_backend: inline
 eval_seed: 7

@@ -8,6 +8,7 @@ title: "Round 21: truth-scene D4PG in v3 with two robots (twice the transitions 
 # prefill and no expert anywhere, the collected script (σ 0.05) exploring with a probability
 # that decays from 1 to 0.05 over the first 3k updates, the Q-filtered BC term on its rows;
 # the final actor on the 300 paired test bins of seed 7, beside the scripts and the expert.
+dataset: {world: {world_version: v3}}  # measured in v3 (docs/world.md); v4 is the default now
 prefill: false
 rl_backend: process
 eval_seed: 7

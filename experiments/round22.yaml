@@ -9,6 +9,7 @@ title: "Round 22: round 21's truth-scene D4PG trained on from 12k to 24k updates
 # extension), the Q-filtered BC term on its rows; the final actor on the 300 paired test bins
 # of seed 7, beside the scripts and the expert. The extension keeps the learner's weights
 # every 4k updates, each played on the first 100 of those bins (the learning curve).
+dataset: {world: {world_version: v3}}  # measured in v3 (docs/world.md); v4 is the default now
 prefill: false
 rl_backend: process
 eval_seed: 7

@@ -12,6 +12,7 @@ title: "Round 23: round 21 cloning only the script's successful episodes (succes
 # (σ 0.05) exploring with a probability that decays from 1 to 0.05 over the first 3k updates;
 # the final actor on the same 300 paired test bins of seed 7, beside the scripts and the
 # expert, paired with round 21's.
+dataset: {world: {world_version: v3}}  # measured in v3 (docs/world.md); v4 is the default now
 prefill: false
 rl_backend: process
 eval_seed: 7

@@ -4,6 +4,7 @@ title: "Round 23 under the paper's protocol: its success-filtered BC runs, ten t
 # evaluated as the paper does: ten trials in each seeded bin of test objects, the pile
 # persisting between them (a grasped object leaves it), 30 bins = 300 trials of seed 7; the
 # scripts and the expert on the same bins. No curve: the snapshots' curves are round 23's.
+dataset: {world: {world_version: v3}}  # measured in v3 (docs/world.md); v4 is the default now
 prefill: false
 rl_backend: process
 eval_seed: 7

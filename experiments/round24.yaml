@@ -9,6 +9,7 @@ title: "Round 24: round 23 cloning every successful episode, the actor's own inc
 # grasps, better aimed than the script's, are never copied. Everything else is round 23's:
 # the 60-number truth-scene state, no prefill, no expert anywhere; the final actor on the same
 # 300 paired test bins of seed 7, beside the scripts and the expert, paired with round 23's.
+dataset: {world: {world_version: v3}}  # measured in v3 (docs/world.md); v4 is the default now
 prefill: false
 rl_backend: process
 eval_seed: 7

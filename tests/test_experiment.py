@@ -276,8 +276,7 @@ ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "rou
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
           "round18p", "round19", "round19p", "round20", "round21", "round22",
-          "round23", "round23p", "round24", "round25",
-          "round26")  # fmt: skip
+          "round23", "round23p", "round24", "round27")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -311,7 +310,8 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     assert r5.collect.world.gripper_force == 12.0 and r5.protocol.episodes == 100
     assert configs("round05", "truth/L3/d4pg/frozen/s0").protocol.episodes == 300
     assert configs("round01", "fm_ae/L3/d4pg/frozen/s0").collect.world.world_version == "legacy"
-    # round 17: truth-scene online in the default world, no prefill, nothing to collect
+    # round 17: truth-scene online in the v3 world (pinned: v4 is the default), no prefill,
+    # nothing to collect
     r17 = configs("round17", "truth-scene/L3/d4pg/frozen/s0")
     assert r17.collect.world.world_version == "v3" and r17.srl_dir is None
     assert r17.rl.bc_source == "scripted" and r17.rl.bc_filter and r17.protocol.episodes == 300
@@ -323,10 +323,13 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     r18p = configs("round18p", "truth-plan/L3/d4pg/frozen/s0")  # its runs, the paper's protocol
     assert r18p.rl_dir == r18.rl_dir and r18p.eval_file != r18.eval_file
     assert r18p.protocol.bin_trials == 10 and r18p.protocol.episodes == 300
-    # round 19 (and 19p): panel (c)'s cpu runs themselves, on 300 bins (and 30 x 10)
-    for n in ("round19", "round19p"):
-        for cell in ("fm_ae/L3/d4pg/frozen/s0", "fm_ae/L0/d4pg/frozen/s1"):
-            assert configs(n, cell).rl_dir == configs("fig_c", cell).rl_dir
+    # round 19 (and 19p): panel (c)'s cpu runs in v3, on 300 bins (and 30 x 10); fig_c itself
+    # follows the default world (v4), so its runs are others
+    for cell in ("fm_ae/L3/d4pg/frozen/s0", "fm_ae/L0/d4pg/frozen/s1"):
+        r19c, r19pc, fig = (configs(n, cell) for n in ("round19", "round19p", "fig_c"))
+        assert r19c.rl_dir == r19pc.rl_dir and r19c.collect.world.world_version == "v3"
+        assert fig.collect.world.world_version == "v4" and fig.rl_dir != r19c.rl_dir
+        assert fig.rl == r19c.rl and fig.srl == r19c.srl
     assert configs("round19p", "fm_ae/L3/d4pg/frozen/s0").protocol.bin_trials == 10
     # round 21: round 17 with two robots in their own processes and twice the updates
     r21 = configs("round21", "truth-scene-2r/L3/d4pg/frozen/s0")
@@ -351,14 +354,12 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     r24 = configs("round24", "truth-scene-sil/L3/d4pg/frozen/s0")
     assert r24.rl == dataclasses.replace(r23.rl, bc_source="success")
     assert r24.protocol == r23.protocol and r24.rl_dir != r23.rl_dir
-    # round 25: round 23 with the script exploring over all 12k updates
-    r25 = configs("round25", "truth-scene-sh12k/L3/d4pg/frozen/s0")
-    assert r25.rl == dataclasses.replace(r23.rl, scripted_horizon=12000)
-    assert r25.protocol == r23.protocol and r25.rl_dir != r23.rl_dir
-    # round 26: round 23 with three times the weight on its BC term
-    r26 = configs("round26", "truth-scene-sbc3/L3/d4pg/frozen/s0")
-    assert r26.rl == dataclasses.replace(r23.rl, bc_weight=3.0)
-    assert r26.protocol == r23.protocol and r26.rl_dir != r23.rl_dir
+    # round 27: round 23 unchanged, in the v4 world (the default): other runs, other bins' world
+    r27 = configs("round27", "truth-scene-sbc/L3/d4pg/frozen/s0")
+    assert r27.rl == r23.rl and r27.protocol == r23.protocol and r27.rl_dir != r23.rl_dir
+    assert r27.collect.world.world_version == "v4" and r23.collect.world.world_version == "v3"
+    assert r27.collect.world == dataclasses.replace(r23.collect.world, world_version="v4",
+                                                    stroke=0.115)  # fmt: skip
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):

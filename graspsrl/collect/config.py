@@ -9,9 +9,11 @@ outcome in all three (``tests/collect/test_presets_same_task.py``).
 **World versions** (:data:`WORLD_VERSIONS`), stored as ``world_version`` in every world config
 (and so in every dataset, card and run config):
 
-- ``v3`` (the default): the world calibrated so that grasping skill pays — a privileged expert
-  far above the paper's blind script (``docs/world.md``): v2 with pads at μ 1.5, an 11 cm
-  stroke, objects at 0.9 of their size, 55 of them, colliding as their convex hulls;
+- ``v4`` (the default): the world calibrated so that grasping skill pays — a privileged expert
+  far above the paper's blind script (``docs/world.md``): v3 with an 11.5 cm stroke, the
+  calibration's first row to hold the issue's fallback (the expert ≥ 80 %, the script ≤ 35 %);
+- ``v3``: v2 with pads at μ 1.5, an 11 cm stroke, objects at 0.9 of their size, 55 of them,
+  colliding as their convex hulls (the script 0.7 points over the fallback's 35 %);
 - ``v2``: the first calibrated world (35 objects, an 8.5 cm stroke, objects at 0.8, pads at
   μ 1.0, shipped collision meshes), where the script was at 49 %;
 - ``v1``: the world before (8 N grip, pads at friction 0.4, fingertips down to 3.5 cm, objects as
@@ -91,8 +93,13 @@ V3: dict[str, Any] = {
 55 of them, colliding as their hulls (the calibration's row
 ``mu1.5-stroke11-scale0.9-n55-hull``, ``docs/world.md``)."""
 
-DEFAULT_WORLD_VERSION = "v3"
+V4: dict[str, Any] = {**V3, "stroke": 0.115}
+"""The v4 world's physical settings: v3 with an 11.5 cm stroke (the calibration's row
+``mu1.5-stroke11.5-scale0.9-n55-hull``, ``docs/world.md``)."""
+
+DEFAULT_WORLD_VERSION = "v4"
 WORLD_VERSIONS: dict[str, dict[str, Any]] = {
+    "v4": V4,
     "v3": V3,
     "v2": V2,
     "v1": V1,
@@ -109,7 +116,7 @@ class WorldConfig:
 
     split: str = "train"
     """Which object set fills the bin: ``train`` (200 objects) or ``test`` (100)."""
-    num_objects: int = V3["num_objects"]
+    num_objects: int = V4["num_objects"]
     """Objects dropped into the bin when it is (re)filled [count]: the bin's density."""
     max_steps: int = 15
     """T: an episode is truncated after this many actions."""
@@ -163,45 +170,45 @@ class WorldConfig:
     legacy world's). A substep costs ~0.6× as much with 10; the scripted success stays in the
     paper's range (22.0 % on train and on test objects against 16.3 % with 50, 300 episodes
     each: see ``world``'s calibration)."""
-    gripper_force: float = V3["gripper_force"]
+    gripper_force: float = V4["gripper_force"]
     """Force of each finger's position motor [N] (a Robotiq 2F-85 closes with 20–235 N)."""
-    finger_friction: float = V3["finger_friction"]
+    finger_friction: float = V4["finger_friction"]
     """Lateral friction coefficient of the finger pads (dimensionless, ≤ 1.5 for a rubber pad);
     pybullet combines it with the object's 1.0 by multiplication."""
-    pad_spinning_friction: float = V3["pad_spinning_friction"]
+    pad_spinning_friction: float = V4["pad_spinning_friction"]
     """Torsional (spinning) friction of the finger pads [m]: resists an object turning about
     the closing axis between the pads (v1: 0.002)."""
-    table_level: float = V3["table_level"]
+    table_level: float = V4["table_level"]
     """Lowest tool-point (fingertip) height above the bin floor that an action reaches [m]
     (the workspace's ``z_low``: action ``z = -1``)."""
-    stroke: float = V3["stroke"]
+    stroke: float = V4["stroke"]
     """Full opening of the parallel gripper between the pads [m] (each finger travels half)."""
-    pad_width: float = V3["pad_width"]
+    pad_width: float = V4["pad_width"]
     """Width of each finger pad across the closing direction [m] (its contact face is
     ``pad_width`` × 6.5 cm)."""
-    object_scale: float = V3["object_scale"]
+    object_scale: float = V4["object_scale"]
     """Uniform scale of every object (pybullet's ``globalScaling``; 1.0 = the ``random_urdfs``
     as shipped, whose tumbled boxes span ~12–16 cm against an 8.5 cm stroke). Masses stay as
     the URDFs give them (0.1 kg)."""
-    object_selection: str = V3["object_selection"]
+    object_selection: str = V4["object_selection"]
     """Which ``random_urdfs`` shapes may enter the split (before the seeded 200/100 cut):
     ``all``; ``fits`` (a shape whose narrowest horizontal width, lying on its thinnest axis
     at ``object_scale``, leaves ≥ 1 cm a side inside ``stroke``); or ``elongated`` (one that
     fits so across its narrow axis, and whose widest horizontal width is wider than
     ``stroke``: it can be grasped at some yaws only)."""
-    drop_mode: str = V3["drop_mode"]
+    drop_mode: str = V4["drop_mode"]
     """How objects are dropped into the bin: ``tumbled`` (a uniformly random orientation) or
     ``settled`` (lying on the thinnest principal axis at a random yaw)."""
-    drop_margin: float = V3["drop_margin"]
+    drop_margin: float = V4["drop_margin"]
     """Distance from each wall's inner face inside which no object is dropped [m]: drops are
     uniform over the bin's 44 cm inside less this margin a side (0.06: over the middle 32 cm;
     smaller margins leave more of the pile against the walls)."""
-    target_min_pixels: int = V3["target_min_pixels"]
+    target_min_pixels: int = V4["target_min_pixels"]
     """The target is drawn among the objects with at least this many pixels [px] in a 64×64
     ray-cast segmentation of the fixed camera (the same at every preset and renderer; 10 px
     ≈ 0.24 % of the view, ~1.3 cm² of a top face; 0 = among all objects, as in v1). If no
     object has that many, the most visible one is the target."""
-    object_collision: str = V3["object_collision"]
+    object_collision: str = V4["object_collision"]
     """How objects collide: ``mesh`` (pybullet's convex shape of every vertex of the shipped
     ``.obj``, ~200, most inside it) or ``hull`` (the same convex shape from its ~65 hull
     vertices: the same geometry, a cheaper contact query; ``bench/world_speed.py --collision``
@@ -336,7 +343,7 @@ def world_config(
     """The world of a preset: ``cpu``/``paper`` (360², EGL), ``tiny`` (the same world at 128²).
 
     ``tiny`` renders with TinyRenderer (at 128² it is cheaper than EGL). ``version`` names the
-    world (:data:`WORLD_VERSIONS`: ``v2`` default, ``v1``, ``legacy``); ``legacy=True`` is
+    world (:data:`WORLD_VERSIONS`: ``v4`` default, ``v3``, ``v2``, ``v1``, ``legacy``); ``legacy=True`` is
     ``version="legacy"``: v1 with the old simulation settings (:data:`LEGACY`).
     """
     check_preset(preset)

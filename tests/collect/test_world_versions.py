@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from graspsrl.collect import WorldConfig, world_config
-from graspsrl.collect.config import COLLISIONS, V1, V2, V3, WORLD_VERSIONS, world_from_file
+from graspsrl.collect.config import COLLISIONS, V1, V2, V3, V4, WORLD_VERSIONS, world_from_file
 from graspsrl.config import from_dict, replace, to_dict
 from graspsrl.errors import ConfigError, DatasetError
 
@@ -30,21 +30,26 @@ def test_every_world_constant_is_a_documented_field():
 
 
 def test_named_versions():
-    assert set(WORLD_VERSIONS) == {"v3", "v2", "v1", "legacy"}
-    assert world_config("tiny").world_version == "v3"
+    assert set(WORLD_VERSIONS) == {"v4", "v3", "v2", "v1", "legacy"}
+    assert world_config("tiny").world_version == "v4"
     v1 = world_config("cpu", version="v1")
     assert (v1.gripper_force, v1.finger_friction, v1.table_level, v1.num_objects) == (
         8.0, 0.4, 0.035, 20)  # fmt: skip
     legacy = world_config("cpu", legacy=True)
     assert legacy.world_version == "legacy" and legacy.solver_iterations == 50
     assert legacy.renderer == "tiny" and legacy.gripper_force == V1["gripper_force"]
-    v3 = world_config("paper")
+    v4 = world_config("paper")
+    assert all(getattr(v4, k) == v for k, v in V4.items())
+    assert v4.num_objects == 55 and v4.stroke == 0.115 and v4.object_collision == "hull"
+    # v4 is v3 with an 11.5 cm stroke (the calibration's row mu1.5-stroke11.5-scale0.9-n55-hull)
+    assert {k: v for k, v in V4.items() if V3[k] != v} == {"stroke": 0.115}
+    v3 = world_config("paper", version="v3")
     assert all(getattr(v3, k) == v for k, v in V3.items())
-    assert v3.num_objects == 55 and v3.stroke == 0.11 and v3.object_collision == "hull"
+    assert v3.world_version == "v3" and v3.stroke == 0.11 and v3.finger_friction == 1.5
     v2 = world_config("paper", version="v2")
     assert all(getattr(v2, k) == v for k, v in V2.items()) and v2.object_collision == "mesh"
     # the dataclass's own defaults are the default version's
-    assert all(getattr(WorldConfig(), k) == v for k, v in V3.items())
+    assert all(getattr(WorldConfig(), k) == v for k, v in V4.items())
     with pytest.raises(ConfigError, match="unknown world version 'v9'"):
         world_config("tiny", version="v9")
 
@@ -89,7 +94,7 @@ def test_prefill_from_another_world_version_is_refused():
 
     old = to_dict(world_config("tiny", version="v1"))
     old.pop("world_version")
-    with pytest.raises(DatasetError, match="collected in world v1, the run's world is v3"):
+    with pytest.raises(DatasetError, match="collected in world v1, the run's world is v4"):
         check_world(old, world_config("tiny"), "DS", format_version=(1, 2))
     check_world(old, world_config("tiny", version="v1"), "DS", format_version=(1, 2))
     with pytest.raises(DatasetError, match="world legacy"):

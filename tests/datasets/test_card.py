@@ -33,7 +33,7 @@ def test_the_collected_card_describes_the_store(tiny_dataset) -> None:
     assert f"**{ok}/{n} = " in text and "95% Wilson interval" in text
     world = ds.meta["config"]["world"]
     assert content_digest(ds) in text and f'"num_objects": {world["num_objects"]}' in text
-    assert world["world_version"] == "v3" and world["num_objects"] == 55
+    assert world["world_version"] == "v4" and world["num_objects"] == 55
     assert "random_urdfs" in text and ds.meta["versions"]["zarr"] in text
     snippet = text.split("```python")[1].split("```")[0].strip().splitlines()
     assert len(snippet) == 5 and "open_dataset" in snippet[1]

@@ -87,7 +87,7 @@ def test_each_episode_records_its_policy_and_the_world_version(tmp_path: Path) -
                         policy="expert,scripted-clean", seed=3)  # fmt: skip
     collect(cfg, out)
     ds = open_dataset(out)
-    assert ds.world_version == "v3" and ds.meta["world_version"] == "v3"
+    assert ds.world_version == "v4" and ds.meta["world_version"] == "v4"
     assert ds.policies == [{"name": "expert", "noise": 0.0}, {"name": "scripted-clean",
                                                               "noise": 0.0}]  # fmt: skip
     labels = [e.policy for e in ds.episodes]
