@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's world figures, from the default (v3) world: one cpu-preset test episode, seed 0.
+# The README's world figures, from the default (v4) world: one cpu-preset test episode, seed 0.
 #   docs/camera.png  the first frame, each body's mask tinted, the target outlined
 #   docs/levels.png  L0-L3 of that frame
 set -euo pipefail

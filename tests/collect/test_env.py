@@ -250,7 +250,7 @@ def test_a_world_without_images_plays_the_same_episode_with_black_frames():
     for render in (True, False):
         env = ClutterGraspEnv(config=dataclasses.replace(light_world(), render_images=render))
         try:
-            obs, info = env.reset(seed=11)
+            obs, info = env.reset(seed=12)  # a whole grasp and lift (7 steps) in v4
             agent, rows = make_policy("scripted-clean", env, 0), []
             done = False
             while not done:
@@ -263,6 +263,6 @@ def test_a_world_without_images_plays_the_same_episode_with_black_frames():
         finally:
             env.close()
     (seen, seen_obs), (blind, blind_obs) = runs
-    assert blind == seen and len(seen) >= 3
+    assert blind == seen and len(seen) >= 3 and seen[-1][0] > 0.9  # the target held at the end
     assert seen_obs["rgb"].any() and not blind_obs["rgb"].any() and not blind_obs["mask"].any()
     np.testing.assert_array_equal(blind_obs["state"], seen_obs["state"])
