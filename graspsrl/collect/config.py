@@ -343,8 +343,9 @@ def world_config(
     """The world of a preset: ``cpu``/``paper`` (360², EGL), ``tiny`` (the same world at 128²).
 
     ``tiny`` renders with TinyRenderer (at 128² it is cheaper than EGL). ``version`` names the
-    world (:data:`WORLD_VERSIONS`: ``v4`` default, ``v3``, ``v2``, ``v1``, ``legacy``); ``legacy=True`` is
-    ``version="legacy"``: v1 with the old simulation settings (:data:`LEGACY`).
+    world (:data:`WORLD_VERSIONS`: ``v4`` default, ``v3``, ``v2``, ``v1``, ``legacy``);
+    ``legacy=True`` is ``version="legacy"``: v1 with the old simulation settings
+    (:data:`LEGACY`).
     """
     check_preset(preset)
     if legacy:
