@@ -11,7 +11,8 @@ outcome in all three (``tests/collect/test_presets_same_task.py``).
 
 - ``v4`` (the default): the world calibrated so that grasping skill pays — a privileged expert
   far above the paper's blind script (``docs/world.md``): v3 with an 11.5 cm stroke, the
-  calibration's first row to hold the issue's fallback (the expert ≥ 80 %, the script ≤ 35 %);
+  calibration's row that holds the issue's fallback at its edge (over 600 test bins the expert
+  at 80.5 %, the script at 35.0 %, the noise-free script at 37.8 %);
 - ``v3``: v2 with pads at μ 1.5, an 11 cm stroke, objects at 0.9 of their size, 55 of them,
   colliding as their convex hulls (the script 0.7 points over the fallback's 35 %);
 - ``v2``: the first calibrated world (35 objects, an 8.5 cm stroke, objects at 0.8, pads at
