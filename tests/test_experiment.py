@@ -276,7 +276,7 @@ ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "rou
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
           "round18p", "round19", "round19p", "round20", "round21", "round22",
-          "round23", "round23p", "round24", "round27", "round28")  # fmt: skip
+          "round23", "round23p", "round24", "round27", "round27p", "round28")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -360,6 +360,10 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     assert r27.collect.world.world_version == "v4" and r23.collect.world.world_version == "v3"
     assert r27.collect.world == dataclasses.replace(r23.collect.world, world_version="v4",
                                                     stroke=0.115)  # fmt: skip
+    r27p = configs("round27p", "truth-scene-sbc/L3/d4pg/frozen/s0")  # its runs, 30 x 10
+    assert r27p.rl == r27.rl and r27p.rl_dir == r27.rl_dir and r27p.eval_file != r27.eval_file
+    assert (r27p.protocol.bin_trials, r27p.protocol.episodes) == (10, 300)
+    assert r27p.collect.world == r27.collect.world
     # round 28: round 27 with the script exploring over all 12k updates, the rest the same
     r28 = configs("round28", "truth-scene-sh12k/L3/d4pg/frozen/s0")
     assert r28.rl == dataclasses.replace(r27.rl, scripted_horizon=12000)
