@@ -116,8 +116,16 @@ def test_an_experiment_draws_its_cells_snapshot_curves_and_archives_them(tmp_pat
                                  "    curve_episodes: 2"))  # fmt: skip
     root, out = tmp_path / "root", tmp_path / "archive"
     said: list[str] = []
-    run_experiment(spec, root=root, cells=[S0], say=said.append)
+    # without the baselines first (--no-baselines): the cell is done, no script has played
+    got = run_experiment(spec, root=root, cells=[S0], say=said.append, baselines=False)
+    assert got["baselines"] == {} and not any(s.startswith("baseline:") for s in said)
+    assert not list((root / "eval").glob("*scripted*")) and got["cells"][S0]["episodes"] > 0
     assert any("curve, 2 paired test episodes a snapshot" in s for s in said)
+    said.clear()  # then with them: the cell is reused, only the baselines are evaluated
+    got = run_experiment(spec, root=root, cells=[S0], say=said.append)
+    assert sorted(got["baselines"]) == ["expert", "scripted", "scripted-clean"]
+    assert [s.split(",")[0] for s in said] == [
+        "baseline: scripted", "baseline: scripted-clean", "baseline: expert"]  # fmt: skip
     c0 = Plan(load_experiment(spec), "tiny", root).configs(load_experiment(spec).cells([S0])[0])
     assert c0.curve_file is not None and c0.curve_file.is_file()
     points = json.loads(c0.curve_file.read_text())["points"]

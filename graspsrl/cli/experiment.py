@@ -43,6 +43,11 @@ def run_cmd(
     address: str = typer.Option(None, "--address", help="With --backend ray: auto or ray://…"),
     workers: int = typer.Option(2, "--workers", help="Collection/preprocessing workers."),
     root: Path = typer.Option(Path("runs/experiments"), "--root", help=_ROOT_HELP),
+    baselines: bool = typer.Option(
+        True, "--baselines/--no-baselines",
+        help="Evaluate both scripts and the expert on the cells' bins (once per world and "
+        "protocol in ROOT); --no-baselines leaves them for a later run.",
+    ),
     dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan and CPU/GPU-hours."),
     json_out: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
@@ -67,7 +72,7 @@ def run_cmd(
 
         result = run_experiment(
             name, scale=scale, root=root, cells=selected, backend=backend, workers=workers,
-            address=address, say=say,
+            address=address, say=say, baselines=baselines,
         )  # fmt: skip
     if json_out:
         print_json(result)

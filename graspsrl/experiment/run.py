@@ -178,17 +178,24 @@ def ensure_curve(c: CellConfigs, cell: Cell, say: Callable[[str], None]) -> None
 
 
 def run_baselines(
-    plan: Plan, any_run: Path, say: Callable[[str], None], cells: Sequence[Cell] | None = None
+    plan: Plan,
+    any_run: Path,
+    say: Callable[[str], None],
+    cells: Sequence[Cell] | None = None,
+    evaluate: bool = True,
 ) -> dict[str, dict]:
     """The world's policies (:data:`BASELINES`: both scripts and the expert, the world's
     ceiling) on the same paired bins as ``cells`` (once per world and protocol). Keyed by
-    policy, or ``policy@n…-s…`` for every protocol after the first."""
+    policy, or ``policy@n…-s…`` for every protocol after the first. ``evaluate=False``
+    evaluates none: only those already under the plan's root are returned."""
     from graspsrl.rl.use.evaluate import evaluate as rl_evaluate
 
     out = {}
     for i, p in enumerate(plan.protocols(list(cells) if cells is not None else None)):
         for policy in BASELINES:
             path = plan.baseline_file(policy, p)
+            if not path.is_file() and not evaluate:
+                continue
             if not path.is_file():
                 say(f"baseline: {policy}, {p.episodes} paired test episodes ({p.tag})")
                 res = rl_evaluate(any_run, episodes=p.episodes, policy=policy, seed=p.seed,
@@ -210,8 +217,13 @@ def run_experiment(
     workers: int = 2,
     address: str | None = None,
     say: Callable[[str], None] = lambda line: None,
+    baselines: bool = True,
 ) -> dict[str, Any]:
     """Run every missing stage of the experiment's cells; returns ``{"cells": {...}}``.
+
+    ``baselines``: then evaluate both scripts and the expert on the RL cells' bins (once per
+    world and protocol under ``root``; ``False`` leaves them for a later run, and the result's
+    ``"baselines"`` holds only those already there).
 
     ``backend``: ``process`` runs the cells one after another (each stage with its own
     worker processes); ``ray`` runs independent cells in parallel as Ray tasks (the dataset
@@ -238,11 +250,11 @@ def run_experiment(
         for cell in todo:
             results[cell.id] = run_cell(plan, cell, say)
     rl_cells = [c for c in todo if c.model.train == "rl"]
-    baselines = {}
+    done: dict[str, dict] = {}
     if rl_cells:
         any_run = plan.configs(rl_cells[0]).rl_dir
-        baselines = run_baselines(plan, any_run, say, rl_cells)
-    return {"experiment": exp.name, "scale": scale, "cells": results, "baselines": baselines}
+        done = run_baselines(plan, any_run, say, rl_cells, evaluate=baselines)
+    return {"experiment": exp.name, "scale": scale, "cells": results, "baselines": done}
 
 
 def _run_cells_on_ray(
