@@ -213,6 +213,11 @@ def eval_cmd(
         f"mean length {s.mean_length:.2f}",
         highlight=False,
     )
+    if result.outcomes is not None:  # how the failures end
+        console.print(
+            "  outcomes: " + ", ".join(f"{k} {v}" for k, v in result.outcomes.items()),
+            highlight=False,
+        )
 
 
 @rl_app.command("plot")

@@ -120,6 +120,7 @@ def rollout_cmd(
                 "bin_trials": bin_trials,
                 "seed": seed,
                 "world_version": cfg.world_version,
+                "outcomes": out["outcomes"],
                 "per_episode": out["per_episode"],
             }
         )

@@ -864,3 +864,38 @@ def test_a_recording_of_a_world_without_images_renders_its_frames(tmp_path: Path
         assert got["blind"][key] == got["plain"][key]
     ds = open_dataset(str(tmp_path / "rec"))
     assert ds.frame(ds.episodes[0].start)["rgb"].any()
+
+
+def test_eval_classes_each_episode_as_the_world_calibration_does(truth_prefill_run: Path) -> None:
+    """``rl eval`` keeps each episode's outcome class (success, empty, other, lost, collision)
+    and their counts; they are what ``classify`` (the world calibration's rule) gives on the
+    steps of the same script played by hand in the same bins of the same world."""
+    from graspsrl.collect import ClutterGraspEnv
+    from graspsrl.collect.policies import bin_seed as seed_of
+    from graspsrl.collect.policies import make_policy
+    from graspsrl.collect.rollout import OUTCOMES, classify
+    from graspsrl.rl.run import read_run
+
+    got = evaluate(truth_prefill_run, episodes=4, seed=5, policy="scripted-clean", record=False)
+    j = got.to_json()
+    classes = j["per_episode"]["outcome"]
+    assert len(classes) == 4 and set(classes) <= set(OUTCOMES)
+    assert j["outcomes"] == {c: classes.count(c) for c in OUTCOMES}
+    assert j["outcomes"]["success"] == got.stats.successes
+    assert j["outcomes"]["collision"] == got.stats.collisions
+    world = dataclasses.replace(read_run(truth_prefill_run).world, split="test")
+    env = ClutterGraspEnv(config=world)
+    script = make_policy("scripted-clean", None, 5 + 1)  # as rl eval seeds it: once
+    by_hand = []
+    try:
+        for k in range(4):
+            obs, info = env.reset(seed=seed_of(5, k))
+            steps, done = [], False
+            while not done:
+                obs, _, terminated, truncated, info = env.step(script.act(obs, info))
+                steps.append(info)
+                done = terminated or truncated
+            by_hand.append(classify(steps))
+    finally:
+        env.close()
+    assert by_hand == classes

@@ -38,6 +38,7 @@ from graspsrl.collect import (
     RolloutStats,
     WorldConfig,
 )
+from graspsrl.collect.rollout import OUTCOMES, classify
 from graspsrl.config import require
 from graspsrl.core.files import recover_swap, swap_dir
 from graspsrl.datasets.recorder import EpisodeRecorder
@@ -97,7 +98,12 @@ class EvalResult:
     """Trials played in each seeded bin (1: a fresh bin per episode; 10: the paper's)."""
     per_episode: dict[str, list[Any]] | None = None
     """Each episode's bin seed and 0/1 outcomes (``success``, ``target``, ``any``), in order
-    (:func:`play_policy`); ``graspsrl compare`` pairs eval JSONs by them."""
+    (:func:`play_policy`), and its ``outcome`` class; ``graspsrl compare`` pairs eval JSONs
+    by them."""
+    outcomes: dict[str, int] | None = None
+    """Episodes per outcome class (:data:`graspsrl.collect.rollout.OUTCOMES`: success, an
+    empty close, another object held, the target lost after it was held, a collision with the
+    bin), classed from each step's info as the world calibration classes the scripts'."""
 
     def to_json(self) -> dict[str, Any]:
         from graspsrl.core.stats import wilson_interval
@@ -116,6 +122,7 @@ class EvalResult:
             "paired": self.paired,
             "seed": self.seed,
             "bin_trials": self.bin_trials,
+            **({"outcomes": self.outcomes} if self.outcomes is not None else {}),
             **({"per_episode": self.per_episode} if self.per_episode is not None else {}),
         }
 
@@ -220,9 +227,12 @@ def play_policy(
     timings = timings if timings is not None else Timings()
     actions: list[np.ndarray] = []
 
+    seen: list[dict[str, Any]] = []  # the infos each action was chosen on, this episode
+
     def acting(o: Any, i: Any, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
         a = act(o, i, latent, state)
         actions.append(np.asarray(a))
+        seen.append(i)
         return a
 
     base_env = ClutterGraspEnv(config=world)
@@ -236,7 +246,10 @@ def play_policy(
     counts = dict.fromkeys(
         ("success", "target", "any", "steps", "collision", "respawn", "terminate", "close"), 0
     )
-    per_episode: dict[str, list[Any]] = {k: [] for k in ("bin_seed", "success", "target", "any")}
+    per_episode: dict[str, list[Any]] = {
+        k: [] for k in ("bin_seed", "success", "target", "any", "outcome")
+    }
+    classes = dict.fromkeys(OUTCOMES, 0)
     start = time.perf_counter()
     try:
         for index in range(episodes):
@@ -252,6 +265,7 @@ def play_policy(
             counts["respawn"] += int(info["respawned"])
             before = timings.steps
             actions.clear()
+            seen.clear()
             _, info = play_episode(env, obs, info, acting, observe, timings, record=False)
             if writer is not None:
                 writer.append(env.episode())
@@ -266,6 +280,9 @@ def play_policy(
             per_episode["success"].append(int(info["success"]))
             per_episode["target"].append(int(target))
             per_episode["any"].append(int(any_object))
+            outcome = classify([*seen[1:], info])  # every step's info: seen[0] is the reset's
+            per_episode["outcome"].append(outcome)
+            classes[outcome] += 1
             if on_episode is not None:
                 on_episode(index, bool(info["success"]))
     finally:
@@ -279,7 +296,7 @@ def play_policy(
         respawns=counts["respawn"],
     )
     picked = {k: counts[k] for k in ("target", "any", "terminate", "close")}
-    return {"stats": stats, **picked, "per_episode": per_episode}
+    return {"stats": stats, **picked, "outcomes": classes, "per_episode": per_episode}
 
 
 def evaluate(
@@ -367,4 +384,5 @@ def evaluate(
         seed=seed,
         bin_trials=bin_trials,
         per_episode=out["per_episode"],
+        outcomes=out["outcomes"],
     )
