@@ -11,6 +11,8 @@ whether a clear top-down grasp of the target exists (the reachable share).
     python scripts/world_calibration.py run --stage confirm --rows a,b,c --bins 300
     python scripts/world_calibration.py report > table.md
     python scripts/world_calibration.py frontier     # docs/world_frontier.png
+    # a row's records as evaluation JSONs, paired by `graspsrl compare` with an RL run's
+    python scripts/world_calibration.py evals --stage confirm --rows a --to runs/cal_evals
     # the paper's protocol: 10 trials in each of 30 bins, the pile persisting, cpu preset
     python scripts/world_calibration.py run --stage protocol-cpu --rows v2 --bins 30 \
         --bin-trials 10 --preset cpu
@@ -292,6 +294,43 @@ def frontier(stage: str, out_png: str, min_bins: int, overlay: str | None = None
     print(out_png)
 
 
+def evals(stage: str, row: str, to: str) -> list[str]:
+    """Write each policy's records of ``row`` in ``stage`` as an evaluation JSON that
+    ``graspsrl compare`` pairs bin by bin with ``rl eval``'s and an experiment's
+    (``per_episode``: each episode's bin seed ``bin_seed(SEED, bin)``, 0/1 outcome and class,
+    in bin and trial order); ``TO/<stage>.<row>.<policy>.json``. Returns the paths."""
+    from graspsrl.collect.policies import bin_seed
+    from graspsrl.collect.rollout import OUTCOMES
+    from graspsrl.core.files import write_json_atomic
+
+    written = []
+    for policy in POLICIES:
+        path = Path(OUT) / stage / f"{row}.{policy}.jsonl"
+        if not path.is_file():
+            continue
+        recs = sorted(map(json.loads, path.read_text().splitlines()),
+                      key=lambda r: (r["bin"], r.get("trial", 0)))  # fmt: skip
+        trials = {r.get("trial", 0) for r in recs}
+        wins = [int(bool(r["success"])) for r in recs]
+        n, k = len(recs), sum(wins)
+        body = {
+            "policy": policy, "source": f"world calibration {stage}/{row}", "episodes": n,
+            "successes": k, "success_rate": k / n, "ci95": list(_wilson(k, n)),
+            "target_success_rate": k / n, "target_ci95": list(_wilson(k, n)),
+            "collisions": sum(r["outcome"] == "collision" for r in recs),
+            "outcomes": {c: sum(r["outcome"] == c for r in recs) for c in OUTCOMES},
+            "paired": True, "seed": SEED, "bin_trials": len(trials),
+            "per_episode": {"bin_seed": [int(bin_seed(SEED, r["bin"])) for r in recs],
+                            "success": wins, "target": wins,
+                            "outcome": [r["outcome"] for r in recs]},
+        }  # fmt: skip
+        out = Path(to) / f"{stage}.{row}.{policy}.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(out, body)
+        written.append(str(out))
+    return written
+
+
 def main() -> None:
     global OUT
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -324,6 +363,11 @@ def main() -> None:
     f.add_argument("--png", default="docs/world_frontier.png")
     f.add_argument("--min-bins", type=int, default=60)
     f.add_argument("--overlay", default=None, help="a second stage drawn in red (e.g. confirm)")
+    v = sub.add_parser("evals", help="a row's records as evaluation JSONs for graspsrl compare")
+    v.add_argument("--stage", default="confirm")
+    v.add_argument("--rows", required=True)
+    v.add_argument("--out", default=OUT)
+    v.add_argument("--to", required=True, help="folder of the JSONs")
     args = ap.parse_args()
     OUT = args.out
     if args.cmd == "run":
@@ -342,6 +386,12 @@ def main() -> None:
             args.stage, rows, args.bins, args.workers, policies, args.preset, args.bin_trials,
             args.split, args.first_bin,
         )  # fmt: skip
+    elif args.cmd == "evals":
+        for row in args.rows.split(","):
+            got = evals(args.stage, row, args.to)
+            if not got:
+                sys.exit(f"error: no records of row {row!r} in {Path(OUT) / args.stage}")
+            print("\n".join(got))
     elif args.cmd == "frontier":
         frontier(args.stage, args.png, args.min_bins, args.overlay)
     else:
