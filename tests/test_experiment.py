@@ -515,3 +515,31 @@ def test_report_pairs_each_level_with_the_one_before_it(tmp_path):
     table = _steps_table(steps)
     assert "| m d4pg frozen | L1 − L0 | 40 | 75.0% / 50.0% | +25.0 |" in table
     assert "10 / 0 |" in table
+
+
+def test_world_calibration_records_pair_as_evaluations(tmp_path):
+    """``scripts/world_calibration.py evals`` writes a row's records as evaluation JSONs:
+    each episode's bin seed is ``bin_seed(7, bin)``, the bins ``rl eval --seed 7`` plays, and
+    ``graspsrl compare`` pairs them (a side with itself: no difference, every bin paired)."""
+    from graspsrl.collect.policies import bin_seed
+
+    repo = Path(__file__).resolve().parents[1]
+    row, data = "mu1.5-stroke11.5-scale0.9-n55-hull", repo / "docs/data/world_calibration"
+    argv = [sys.executable, str(repo / "scripts/world_calibration.py"), "evals", "--stage",
+            "confirm", "--rows", row, "--out", str(data), "--to", str(tmp_path)]  # fmt: skip
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    lines = (data / f"confirm/{row}.scripted.jsonl").read_text().splitlines()
+    recs = [json.loads(x) for x in lines]
+    got = json.loads((tmp_path / f"confirm.{row}.scripted.json").read_text())
+    assert got["episodes"] == len(recs) == 300 and got["bin_trials"] == 1
+    assert got["successes"] == sum(x["success"] for x in recs)
+    by_bin = {x["bin"]: x for x in recs}
+    per = got["per_episode"]
+    assert per["bin_seed"][:3] == [bin_seed(7, b) for b in range(3)]
+    assert per["outcome"][5] == by_bin[5]["outcome"]
+    a = str(tmp_path / f"confirm.{row}.scripted.json")
+    r = subprocess.run([sys.executable, "-m", "graspsrl", "compare", "--a", a, "--b", a],
+                       capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["bins"] == 300 and json.loads(r.stdout)["difference"] == 0

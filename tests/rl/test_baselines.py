@@ -899,3 +899,35 @@ def test_eval_classes_each_episode_as_the_world_calibration_does(truth_prefill_r
     finally:
         env.close()
     assert by_hand == classes
+
+
+def test_wall_failures_bands_an_evaluations_episodes_by_the_walls(
+    truth_prefill_run: Path, tmp_path: Path
+) -> None:
+    """``scripts/wall_failures.py`` reads an ``rl eval`` recording and its JSON: every episode
+    falls in one band of the target's distance to the nearest wall, with its outcome class."""
+    import subprocess
+    import sys
+
+    from graspsrl.collect.rollout import OUTCOMES
+    from graspsrl.rl.use.evaluate import recording_dir
+
+    got = evaluate(truth_prefill_run, episodes=3, seed=6, policy="scripted")
+    path = tmp_path / "eval.json"
+    path.write_text(json.dumps(got.to_json()))
+    script = Path(__file__).resolve().parents[2] / "scripts" / "wall_failures.py"
+    rec = recording_dir(truth_prefill_run, "scripted")
+    r = subprocess.run([sys.executable, str(script), str(rec), str(path), "--bands", "5"],
+                       capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    bands = out["bands_cm"]
+    assert list(bands) == ["[0, 5)", "[5, inf)"] and out["episodes"] == 3
+    assert sum(b["episodes"] for b in bands.values()) == 3
+    for c in OUTCOMES:
+        assert sum(b[c] for b in bands.values()) == got.outcomes[c]
+    assert out["collisions"]["n"] == got.outcomes["collision"]
+    path.write_text(json.dumps({"per_episode": {"outcome": ["success"]}}))  # another eval's
+    r = subprocess.run([sys.executable, str(script), str(rec), str(path)],
+                       capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert r.returncode != 0 and "not the same evaluation" in r.stderr
