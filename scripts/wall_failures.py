@@ -8,15 +8,19 @@ the same run (its ``per_episode.outcome`` classes: success, empty, other, lost, 
 bands the episodes by how far the target's base lay from the nearest inner wall of the bin
 at the episode's start (cm; the bin is :data:`graspsrl.collect.world.BIN_INNER` wide, centred
 at :data:`~graspsrl.collect.world.BIN_CENTER`). Prints one JSON object: for each band
-``[lo, hi)`` the episodes, their outcome classes and success rate; and for the collisions, the
+``[lo, hi)`` the episodes, their outcome classes and success rate; for the collisions, the
 tool's distance to the nearest wall at the episode's end (cm, median and range) and the last
-action's height command (``z``, -1 is the workspace's floor).
+action's height command (``z``, -1 is the workspace's floor); and for the episodes whose
+target lay nearer a wall than the last band edge (8 cm by default), the angle at the first
+close between the direction the fingers open along and that wall's normal (deg; 0: the
+fingers open towards the wall, 90: along it), each episode's with its outcome.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -31,6 +35,23 @@ def wall_distance(x: float, y: float) -> float:
     """Distance [m] from ``(x, y)`` to the nearest inner wall of the bin (negative: outside)."""
     half = BIN_INNER / 2
     return float(half - max(abs(x - BIN_CENTER[0]), abs(y - BIN_CENTER[1])))
+
+
+def nearest_wall(x: float, y: float) -> np.ndarray:
+    """The unit normal (2,) of the bin wall nearest ``(x, y)``: along x or along y."""
+    dx, dy = abs(x - BIN_CENTER[0]), abs(y - BIN_CENTER[1])
+    return np.array([1.0, 0.0]) if dx >= dy else np.array([0.0, 1.0])
+
+
+def close_angle(actions: np.ndarray, gripper_pose: np.ndarray, normal: np.ndarray) -> float:
+    """Degrees [0, 90] between the fingers' opening direction at the first close (the wrist
+    yaw after the first action with ``g <= 0.5``, else the last) and ``normal``. ``actions``
+    (T, 6) are the actions taken, ``gripper_pose`` (T + 1, 4) the tool's pose at each frame."""
+    closes = [k for k in range(len(actions)) if actions[k][4] <= 0.5]
+    k = closes[0] if closes else len(actions) - 1
+    yaw = float(gripper_pose[min(k + 1, len(gripper_pose) - 1)][3])
+    opening = np.array([-math.sin(yaw), math.cos(yaw)])  # the closing direction of the pads
+    return math.degrees(math.acos(min(1.0, abs(float(opening @ normal)))))
 
 
 def main() -> None:
@@ -49,10 +70,15 @@ def main() -> None:
     edges = [0.0, *(float(e) for e in args.bands.split(",")), float("inf")]
     bands = {f"[{lo:g}, {hi:g})": {"episodes": 0, **dict.fromkeys(OUTCOMES, 0)}
              for lo, hi in zip(edges[:-1], edges[1:], strict=True)}  # fmt: skip
-    tool_cm, z_cmd = [], []
+    tool_cm, z_cmd, angles = [], [], []
     for i, outcome in enumerate(outcomes):
         a = ds.episode_arrays(i)
-        d = 100 * wall_distance(*a["truth/target_pose"][0][:2])
+        x, y = (float(v) for v in a["truth/target_pose"][0][:2])
+        d = 100 * wall_distance(x, y)
+        if d < edges[-2]:
+            taken = a["action"][:-1]  # the last row is s_T's, with no action
+            angle = close_angle(taken, a["truth/gripper_pose"], nearest_wall(x, y))
+            angles.append([round(angle), outcome])
         for (lo, hi), key in zip(zip(edges[:-1], edges[1:], strict=True), bands, strict=True):
             if lo <= d < hi or (lo == 0.0 and d < 0):
                 bands[key]["episodes"] += 1
@@ -72,6 +98,12 @@ def main() -> None:
                                 "min": round(min(tool_cm), 1), "max": round(max(tool_cm), 1)}
             if tool_cm else None,
             "last_z_command_median": round(float(np.median(z_cmd)), 3) if z_cmd else None,
+        },  # fmt: skip
+        "near_wall_close_angle_deg": {
+            "target_to_wall_below_cm": edges[-2],
+            "by_outcome_median": {c: round(float(np.median([g for g, o in angles if o == c])))
+                                  for c in OUTCOMES if any(o == c for _, o in angles)},
+            "episodes": angles,
         },  # fmt: skip
     }
     print(json.dumps(out, indent=1))
