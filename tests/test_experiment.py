@@ -275,8 +275,8 @@ def test_ray_backend_trains_a_shared_srl_artifact_once_and_starts_each_cell_on_i
 ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "round07",
           "round08", "round09", "round09_seed8", "round09_seed9", "round10", "round11",
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
-          "round18p", "round19", "round19p", "round20", "round21", "round22",
-          "round23", "round23p", "round24", "round27", "round27p", "round28")  # fmt: skip
+          "round18p", "round19", "round19p", "round20", "round21", "round22", "round23",
+          "round23p", "round24", "round27", "round27p", "round28", "round29")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -369,6 +369,11 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     assert r28.rl == dataclasses.replace(r27.rl, scripted_horizon=12000)
     assert r28.protocol == r27.protocol and r28.collect.world == r27.collect.world
     assert r28.rl_dir != r27.rl_dir
+    # round 29: round 27 with a quarter of the actor's episodes turning the wrist 90 degrees
+    r29 = configs("round29", "truth-scene-turn/L3/d4pg/frozen/s0")
+    assert r29.rl == dataclasses.replace(r27.rl, yaw_turn_prob=0.25)
+    assert r29.protocol == r27.protocol and r29.collect.world == r27.collect.world
+    assert r29.rl_dir != r27.rl_dir
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):

@@ -149,6 +149,11 @@ UNKEYED_RL = ("snapshot_every",)
 """RL fields that change what a run keeps, not what it learns: left out of its key, so that
 adding them keeps every earlier run's key (and an archive's paths) as they were."""
 
+KEYED_WHEN_SET_RL = {"yaw_turn_prob": 0.0}
+"""RL fields added after runs were keyed, with the value that plays as before them: at that
+value a field is left out of the run's key (every earlier key, and an archive's paths, hold);
+set to anything else, it keys the run."""
+
 PROBE_FITS = ("own", "train")
 """``probe.fit``: the probes fit on the probe dataset's own split, or on the train dataset."""
 
@@ -246,7 +251,10 @@ class Plan:
 
         def rl_key(cfg: Any, extends: int | None) -> str:
             more = {**extra, "extends": extends} if extends else extra
-            keyed = {k: v for k, v in to_dict(cfg).items() if k not in UNKEYED_RL}
+            keyed = {
+                k: v for k, v in to_dict(cfg).items()
+                if k not in UNKEYED_RL and KEYED_WHEN_SET_RL.get(k, object()) != v
+            }  # fmt: skip
             parts = ("rl", srl_key, data_key, keyed, network, prefill)
             return key_of(*parts, more) if more else key_of(*parts)
 

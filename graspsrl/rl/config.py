@@ -142,6 +142,15 @@ class RLConfig:
     """BatchNorm on every FC layer but the last, as the paper states; False drops it."""
     noise_sigma: float = 0.05
     """Std of the Gaussian noise added to every action (scripted and actor), in action units."""
+    yaw_turn_prob: float = 0.0
+    """Probability that a training episode of the actor's own (not the script's) turns the
+    wrist a quarter turn from what the actor asks, at every step of the episode: the parallel
+    gripper's other grasp axis (the yaw action is ±90° at ±1, a half turn is the same grasp,
+    so the turn is ``a_yaw + 1`` wrapped into [-1, 1)). Structured exploration of the yaw,
+    with no expert: near a wall the actor's own yaw opens the fingers towards it (see
+    docs/results.md), and Gaussian noise of σ 0.05 (4.5°) never tries the other axis. The
+    stored transition holds the turned action. Not in the paper: 0 (off) in every preset;
+    at 0 no draw is made, so a run's episodes are as before the field."""
     scripted_start: float = 1.0
     """Probability of choosing the scripted policy for an episode at learner step 0."""
     scripted_end: float = 0.05
@@ -294,7 +303,7 @@ class RLConfig:
             f"bc_source must be one of {', '.join(BC_SOURCES)}, got {self.bc_source!r}",
         )
         require(self.noise_sigma >= 0, f"noise_sigma must be >= 0, got {self.noise_sigma}")
-        for name in ("scripted_start", "scripted_end"):
+        for name in ("scripted_start", "scripted_end", "yaw_turn_prob"):
             value = getattr(self, name)
             require(0.0 <= value <= 1.0, f"{name} must be a probability, got {value}")
 

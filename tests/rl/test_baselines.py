@@ -931,3 +931,38 @@ def test_wall_failures_bands_an_evaluations_episodes_by_the_walls(
     r = subprocess.run([sys.executable, str(script), str(rec), str(path)],
                        capture_output=True, text=True, timeout=120)  # fmt: skip
     assert r.returncode != 0 and "not the same evaluation" in r.stderr
+
+
+def test_yaw_turn_explores_the_other_grasp_axis_and_keys_only_when_set(tmp_path: Path) -> None:
+    """``yaw_turn_prob``: an actor's training episode turns the wrist a quarter turn from what
+    the actor asks, at every step, and stores the turned action (at 1: every episode; at 0:
+    none). At its default it leaves a run's experiment key as before the field."""
+    from graspsrl.experiment import Plan, load_experiment
+    from graspsrl.rl.agent.acting import turn_yaw
+    from graspsrl.rl.loop.robots import RLRobot
+
+    assert turn_yaw(np.array([0, 0, 0, 0.5, 1, 0]))[3] == -0.5
+    assert turn_yaw(np.array([0, 0, 0, -0.5, 1, 0]))[3] == 0.5
+    assert turn_yaw(np.array([0, 0, 0, 0.0, 1, 0]))[3] == -1.0  # +-90 deg: one grasp
+    assert turn_yaw(np.array([0, 0, 0, 1.0, 1, 0]))[3] == 0.0
+    with pytest.raises(ConfigError, match="yaw_turn_prob must be a probability"):
+        small_config(yaw_turn_prob=1.5)
+    for prob in (1.0, 0.0):
+        cfg = small_config(scripted_start=0.0, scripted_end=0.0, noise_sigma=0.0,
+                           yaw_turn_prob=prob)  # fmt: skip
+        robot = RLRobot(new_run(cfg, "truth", world=LIGHT, backend=Backend("inline")), 0)
+        try:
+            ep = robot.run_episode()
+            assert not ep.scripted and ep.length >= 1
+            t = ep.transitions
+            for latent, state, stored in zip(t["latent"], t["state"], t["action"], strict=True):
+                asked = robot.policy.act(latent, state, noise=False)
+                want = turn_yaw(asked) if prob else asked
+                np.testing.assert_allclose(stored, np.clip(want, -1, 1), atol=1e-6)
+        finally:
+            robot.env.close()
+    # the field keys a run only when set: round 27's archived runs keep their keys
+    exp = load_experiment("round27")
+    plan = Plan(exp, "cpu", tmp_path)
+    cell = exp.cells(["truth-scene-sbc/L3/d4pg/frozen/s0"], "cpu")[0]
+    assert plan.configs(cell).rl_dir.name.endswith("-8ac34d40a693")  # docs/data/experiments

@@ -74,6 +74,15 @@ def perturb(action: np.ndarray, sigma: float, rng: np.random.Generator) -> np.nd
     return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
+def turn_yaw(action: np.ndarray) -> np.ndarray:
+    """The same action with the wrist a quarter turn away: ``(A,) -> (A,)`` float32, the yaw
+    (index 3; ±1 is ±90°, and a half turn is the same parallel grasp) moved by +1 and wrapped
+    into [-1, 1)."""
+    a = np.array(action, dtype=np.float32)
+    a[3] = np.float32((float(a[3]) + 2.0) % 2.0 - 1.0)
+    return a
+
+
 class ActorPolicy:
     """``π_actor`` for one robot: an eval-mode :class:`Actor` refreshed with learner weights.
 

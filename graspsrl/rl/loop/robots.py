@@ -13,8 +13,10 @@ paper) and, for the evaluation protocol, a test world (test objects). Each train
 episode is played by the scripted policy or the actor
 (:func:`~graspsrl.rl.agent.acting.use_scripted`, drawn once per episode from the schedule at
 the learner step of the weights it holds), with σ-noise on either
-(:class:`~graspsrl.collect.ScriptedPolicy` adds its own σ = 0.05). Every step becomes one
-replay transition; the terminal step (grasp attempt, collision, or step 15) has discount 0.
+(:class:`~graspsrl.collect.ScriptedPolicy` adds its own σ = 0.05); with ``yaw_turn_prob`` an
+actor's episode may turn its wrist a quarter turn at every step (the other grasp axis).
+Every step becomes one replay transition; the terminal step (grasp attempt, collision, or
+step 15) has discount 0.
 
 :func:`run_robot` is the worker function a backend runs
 (``target(index, payload, outbox, inbox)``, see :mod:`graspsrl.core.pool`): it plays
@@ -50,7 +52,14 @@ import numpy as np
 import torch
 
 from graspsrl.collect import ClutterGraspEnv, ScriptedPolicy
-from graspsrl.rl.agent.acting import Info, Obs, outcomes, play_episode, use_scripted
+from graspsrl.rl.agent.acting import (
+    Info,
+    Obs,
+    outcomes,
+    play_episode,
+    turn_yaw,
+    use_scripted,
+)
 from graspsrl.rl.agent.encoders import Timings
 from graspsrl.rl.agent.variants import variant_of
 from graspsrl.rl.run import RLRun
@@ -152,11 +161,17 @@ class RLRobot:
         else:
             obs, info = self.env.reset()
         scripted = use_scripted(self.choice_rng, self.policy.learner_step, self.config)
+        turn = (  # no draw at 0: a run without the turn plays the episodes it always did
+            not scripted
+            and self.config.yaw_turn_prob > 0
+            and bool(self.choice_rng.random() < self.config.yaw_turn_prob)
+        )
 
         def act(o: Obs, i: Info, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
             if scripted:
                 return self.scripted.act(o, i)  # σ = 0.05 noise included
-            return self.policy.act(latent, state, noise=True)
+            action = self.policy.act(latent, state, noise=True)
+            return turn_yaw(action) if turn else action
 
         transitions, info = play_episode(
             self.env, obs, info, act, self.observe, self.timings, obs_key=self.obs_key
