@@ -151,6 +151,15 @@ class RLConfig:
     docs/results.md), and Gaussian noise of σ 0.05 (4.5°) never tries the other axis. The
     stored transition holds the turned action. Not in the paper: 0 (off) in every preset;
     at 0 no draw is made, so a run's episodes are as before the field."""
+    bc_turned: bool = False
+    """With ``yaw_turn_prob`` > 0: the turned episodes' rows carry the replay's scripted mark
+    (bit 0) as an exploring policy's do, so that ``bc_source: scripted`` or
+    ``scripted-success`` clones them too (Q-filtered). A deterministic policy gradient only
+    follows Q's slope at the actor's own yaw, and the turn's yaw lies a quarter turn away (the
+    other grasp axis): the BC term is what can carry the actor across. The episodes still
+    count as the actor's in ``scripted_fraction``; ``turned_fraction`` and
+    ``turned_success_rate`` in the learner rows count them. Not in the paper: False (off) in
+    every preset."""
     scripted_start: float = 1.0
     """Probability of choosing the scripted policy for an episode at learner step 0."""
     scripted_end: float = 0.05
@@ -306,6 +315,10 @@ class RLConfig:
         for name in ("scripted_start", "scripted_end", "yaw_turn_prob"):
             value = getattr(self, name)
             require(0.0 <= value <= 1.0, f"{name} must be a probability, got {value}")
+        require(
+            not self.bc_turned or self.yaw_turn_prob > 0,
+            "bc_turned needs yaw_turn_prob > 0 (there are no turned episodes to clone)",
+        )
 
     def _check_variant(self) -> None:
         for name in ("srl_weight_actor", "srl_weight_critic"):

@@ -699,25 +699,31 @@ def test_the_replay_marks_prefilled_rows_scripted_and_actor_rows_not(
     assert last["replay_scripted_fraction"] == pytest.approx(total / last["replay_size"], abs=1e-4)
 
 
+def _random_episode(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
+    """One made-up truth-state episode of ``n`` transitions (the last terminal)."""
+    from graspsrl.rl.agent.networks import ACTION_DIM, STATE_DIM
+
+    return {
+        "latent": rng.normal(size=(n, TRUTH_DIM)).astype(np.float32),
+        "state": rng.random((n, STATE_DIM)).astype(np.float32),
+        "action": rng.uniform(-1, 1, (n, ACTION_DIM)).astype(np.float32),
+        "reward": np.full(n, -0.05, np.float32),
+        "discount": np.r_[np.ones(n - 1), 0.0].astype(np.float32),
+        "next_latent": rng.normal(size=(n, TRUTH_DIM)).astype(np.float32),
+        "next_state": rng.random((n, STATE_DIM)).astype(np.float32),
+    }
+
+
 def test_online_scripted_episodes_are_marked_and_only_they_are_cloned(tmp_path: Path) -> None:
     """LearnerLoop marks an episode's rows by its ``scripted`` flag; with bc_source scripted
     and no marked row in the replay the actor learns exactly as without the BC term."""
     from graspsrl.rl import make_learner
-    from graspsrl.rl.agent.networks import ACTION_DIM, STATE_DIM
     from graspsrl.rl.loop.learner_loop import LearnerLoop
 
     rng = np.random.default_rng(0)
 
     def episode(n: int) -> dict[str, np.ndarray]:
-        return {
-            "latent": rng.normal(size=(n, TRUTH_DIM)).astype(np.float32),
-            "state": rng.random((n, STATE_DIM)).astype(np.float32),
-            "action": rng.uniform(-1, 1, (n, ACTION_DIM)).astype(np.float32),
-            "reward": np.full(n, -0.05, np.float32),
-            "discount": np.r_[np.ones(n - 1), 0.0].astype(np.float32),
-            "next_latent": rng.normal(size=(n, TRUTH_DIM)).astype(np.float32),
-            "next_state": rng.random((n, STATE_DIM)).astype(np.float32),
-        }
+        return _random_episode(rng, n)
 
     def loop(
         cfg: RLConfig, name: str, flags: list[bool], wins: list[bool] | None = None
@@ -771,6 +777,50 @@ def test_online_scripted_episodes_are_marked_and_only_they_are_cloned(tmp_path: 
     assert any(not torch.allclose(v, w[k]) for k, v in mine.learner.actor.state_dict().items())
     _, marks = mine.replay.sample_marked(512, "success")
     assert 0 < float(marks.mean()) < 1
+
+
+def test_bc_turned_marks_the_turned_episodes_as_exploring_and_counts_them(tmp_path: Path) -> None:
+    """``bc_turned``: a turned episode's rows carry the scripted mark (so ``scripted-success``
+    clones a turned success), an unturned actor episode's do not, and without the field a
+    turned episode stays unmarked; the learner row counts the turned episodes and their
+    successes. The field needs ``yaw_turn_prob`` > 0."""
+    from graspsrl.rl import make_learner
+    from graspsrl.rl.loop.learner_loop import LearnerLoop
+
+    with pytest.raises(ConfigError, match="bc_turned needs yaw_turn_prob"):
+        small_config(bc_turned=True)
+    rng = np.random.default_rng(0)
+
+    def episode(n: int) -> dict[str, np.ndarray]:
+        return _random_episode(rng, n)
+
+    # (scripted, turned, success, rows): a script's failure, a turned success, an actor's
+    # success, a turned failure
+    plays = [(True, False, False, 4), (False, True, True, 3), (False, False, True, 5),
+             (False, True, False, 2)]  # fmt: skip
+    eps = [episode(n) for *_, n in plays]
+    for flag in (True, False):
+        cfg = small_config(bc_weight=1.0, bc_source="scripted-success", yaw_turn_prob=0.5,
+                           bc_turned=flag, log_every=1, checkpoint_every=1000)  # fmt: skip
+        learner = make_learner(cfg, latent_dim=TRUTH_DIM)
+        replay = Replay(64, warmup=0, seed=1, latent_dim=TRUTH_DIM)
+        state = {"elapsed_s": 0.0, "latest_eval": [None], "episodes": 0, "attempts": [0]}
+        (tmp_path / str(flag)).mkdir()
+        driver = LearnerLoop(cfg, tmp_path / str(flag), learner, replay, state, None)
+        for (scripted, turned, won, _), ep in zip(plays, eps, strict=True):
+            msg = {"event": "episode", "worker": 0, "attempt": 1, "success": won}
+            driver.handle({**msg, "scripted": scripted, "turned": turned, "transitions": ep})
+        assert replay.scripted_rows == (4 + 3 + 2 if flag else 4)
+        _, marks = replay.sample_marked(512, "scripted-success")
+        # only the turned success's 3 rows of 14 are cloned with the field; none without
+        assert float(marks.mean()) == (pytest.approx(3 / 14, abs=0.06) if flag else 0.0)
+        driver.update()
+        driver.close()
+        rows = [json.loads(x) for x in (tmp_path / str(flag) / "metrics.jsonl").read_text()
+                .splitlines()]  # fmt: skip
+        row = [r for r in rows if r["event"] == "learner"][0]
+        assert row["scripted_fraction"] == 0.25 and row["turned_fraction"] == 0.5
+        assert row["turned_success_rate"] == 0.5
 
 
 # -- truth-scene ---------------------------------------------------------------------------
@@ -953,7 +1003,7 @@ def test_yaw_turn_explores_the_other_grasp_axis_and_keys_only_when_set(tmp_path:
         robot = RLRobot(new_run(cfg, "truth", world=LIGHT, backend=Backend("inline")), 0)
         try:
             ep = robot.run_episode()
-            assert not ep.scripted and ep.length >= 1
+            assert not ep.scripted and ep.length >= 1 and ep.turned == bool(prob)
             t = ep.transitions
             for latent, state, stored in zip(t["latent"], t["state"], t["action"], strict=True):
                 asked = robot.policy.act(latent, state, noise=False)

@@ -17,11 +17,15 @@ updates it allows), so a run is repeatable.
 
     {"event": "learner", "step", "time_s", "transitions", "online_transitions",
      "prefill_transitions", "episodes", "replay_size", "replay_scripted_fraction",
-     "train_success_rate", "scripted_fraction", "updates_per_s", "transitions_per_s",
-     "time_split", "critic_loss", "actor_loss", "q", "target_q"}       every log_every
+     "train_success_rate", "scripted_fraction", "turned_fraction", "turned_success_rate",
+     "updates_per_s", "transitions_per_s", "time_split", "critic_loss", "actor_loss", "q",
+     "target_q"}                                                       every log_every
 
-``replay_scripted_fraction`` is the share of the replay's rows a scripted episode wrote
-(prefill included); ``scripted_fraction`` the share of the window's online episodes.
+``replay_scripted_fraction`` is the share of the replay's rows that carry the scripted mark
+(prefill included; with ``bc_turned`` the turned episodes' too); ``scripted_fraction`` the
+share of the window's online episodes the script played, ``turned_fraction`` the share the
+actor played turned (``yaw_turn_prob``) and ``turned_success_rate`` how many of those
+succeeded (None without one).
     {"event": "eval", "step" (learner step of the weights), "worker", "attempt",
      "successes", "target_successes", "any_successes", "trials", "online_transitions",
      "success_rate", "mean_success_rate" (mean of each robot's latest), "time_s"}
@@ -106,12 +110,11 @@ class LearnerLoop:
         self.state = state
         self.callback = callback
         self.start = time.perf_counter() - float(state["elapsed_s"])
-        self._window = {"episodes": 0, "successes": 0, "scripted": 0}
+        self._window = _empty_window()
         prefill = state.get("prefill")
         if prefill and learner.steps == 0:  # prefilled episodes: scripted experience in the mix
             episodes = int(prefill["episodes"])
-            self._window = {"episodes": episodes, "successes": int(prefill["successes"])}
-            self._window["scripted"] = episodes
+            self._window = _empty_window(episodes, int(prefill["successes"]), episodes)
         self.timings: dict[int, dict[str, float]] = {}
         self.split = dict.fromkeys(("update", "handle", "wait", "checkpoint"), 0.0)
         """Seconds of the driver's time per part since the last learner row."""
@@ -142,7 +145,7 @@ class LearnerLoop:
 
     def seed_window(self, episodes: int, successes: int) -> None:
         """Count ``episodes`` scripted episodes (a prefill) in the next learner row's mix."""
-        self._window = {"episodes": episodes, "successes": successes, "scripted": episodes}
+        self._window = _empty_window(episodes, successes, episodes)
 
     @property
     def finished(self) -> bool:
@@ -165,14 +168,16 @@ class LearnerLoop:
         if event == "want_weights":
             return [(worker, self.weights_message())]
         if event == "episode":
-            self.insert(
-                msg["transitions"], scripted=bool(msg["scripted"]), success=bool(msg["success"])
-            )
+            turned = bool(msg.get("turned", False))
+            explored = bool(msg["scripted"]) or (turned and self.config.bc_turned)
+            self.insert(msg["transitions"], scripted=explored, success=bool(msg["success"]))
             self.state["episodes"] += 1
             self.state["attempts"][worker] = int(msg["attempt"])
             self._window["episodes"] += 1
             self._window["successes"] += int(msg["success"])
             self._window["scripted"] += int(msg["scripted"])
+            self._window["turned"] += int(turned)
+            self._window["turned_successes"] += int(turned and bool(msg["success"]))
         elif event == "eval":
             rate = msg["successes"] / msg["trials"]
             self.state["latest_eval"][worker] = rate
@@ -249,12 +254,14 @@ class LearnerLoop:
             ),
             "train_success_rate": w["successes"] / w["episodes"] if w["episodes"] else None,
             "scripted_fraction": w["scripted"] / w["episodes"] if w["episodes"] else None,
+            "turned_fraction": w["turned"] / w["episodes"] if w["episodes"] else None,
+            "turned_success_rate": w["turned_successes"] / w["turned"] if w["turned"] else None,
             "updates_per_s": round((step - step_mark) / window_s, 3),
             "transitions_per_s": round((self.online_transitions - online_mark) / window_s, 3),
             "time_split": split,
             **metrics,
         }
-        self._window = {"episodes": 0, "successes": 0, "scripted": 0}
+        self._window = _empty_window()
         self.split = dict.fromkeys(self.split, 0.0)
         self._mark = (now, step, self.online_transitions)
         return row
@@ -422,6 +429,18 @@ class LearnerLoop:
             "time_s": round(self.elapsed(), 3),
         }
         self.write(row)
+
+
+def _empty_window(episodes: int = 0, successes: int = 0, scripted: int = 0) -> dict[str, int]:
+    """The episode counts of the next ``learner`` row: episodes, successes, the script's, and
+    the actor's turned ones (``yaw_turn_prob``) with their successes."""
+    return {
+        "episodes": episodes,
+        "successes": successes,
+        "scripted": scripted,
+        "turned": 0,
+        "turned_successes": 0,
+    }
 
 
 class _Reader:

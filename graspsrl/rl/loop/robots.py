@@ -23,7 +23,7 @@ step 15) has discount 0.
 episodes until it reads ``{"event": "stop"}``. Messages it sends::
 
     {"event": "want_weights", "worker"}                       ask for the newest actor
-    {"event": "episode", "worker", "attempt", "success", "scripted", "length",
+    {"event": "episode", "worker", "attempt", "success", "scripted", "turned", "length",
      "collision", "transitions": {field: (N, ...)}}           one training episode
                        (float32; images uint8 (N, C, 128, 128))
     {"event": "eval", "worker", "attempt", "learner_step", "successes", "trials"}
@@ -75,6 +75,8 @@ class Episode(NamedTuple):
     scripted: bool
     length: int
     collision: bool
+    turned: bool = False
+    """The actor's episode turned its wrist a quarter turn (``yaw_turn_prob``)."""
 
 
 class RLRobot:
@@ -128,6 +130,7 @@ class RLRobot:
                 "attempt": self.attempts,
                 "success": episode.success,
                 "scripted": episode.scripted,
+                "turned": episode.turned,
                 "length": episode.length,
                 "collision": episode.collision,
                 "transitions": episode.transitions,
@@ -180,7 +183,7 @@ class RLRobot:
         self.attempts += 1
         self._steps_since_refresh += length
         return Episode(
-            transitions, bool(info["success"]), scripted, length, bool(info["collision"])
+            transitions, bool(info["success"]), scripted, length, bool(info["collision"]), turn
         )
 
     def evaluate(self, trials: int) -> dict[str, int]:
