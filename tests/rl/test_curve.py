@@ -103,6 +103,20 @@ def test_curve_cli_draws_and_refuses_a_run_without_snapshots(
     assert len(lines) == 1 and "snapshot_every" in lines[0], res.stderr
     with pytest.raises(ArtifactError, match="no snapshots"):
         curve(bare, episodes=2)
+    # an archive keeps the run's config, metrics and curve, not its weights: the curve
+    # it played is read back (and drawn), one it did not play is still refused
+    kept = tmp_path / "archived"
+    kept.mkdir()
+    for name in ("config.json", "metrics.jsonl"):
+        shutil.copy(snap_run / name, kept / name)
+    played = curve(snap_run, episodes=2, seed=7)
+    (kept / "curve").mkdir()
+    shutil.copy(curve_path(snap_run, 2, 7), curve_path(kept, 2, 7))
+    assert curve(kept, episodes=2, seed=7)["points"] == played["points"]
+    res = _graspsrl("rl", "curve", str(kept), "-n", "2", "--out", str(tmp_path / "k.png"))
+    assert res.returncode == 0 and (tmp_path / "k.png").stat().st_size > 10_000, res.stderr
+    with pytest.raises(ArtifactError, match="no snapshots"):
+        curve(kept, episodes=3, seed=7)
 
 
 def test_snapshot_every_is_checked_and_left_out_of_experiment_keys() -> None:

@@ -78,7 +78,8 @@ def curve(
     wall-clock seconds, resumes summed), ``transitions`` and ``online_transitions``, and the
     evaluation's ``success_rate`` (the run's rule) with its Wilson ``ci95``, and the
     target and any-object rates with theirs. Points already played are read back, not
-    played again.
+    played again; a run without its snapshots (an experiment's archive keeps none) gives the
+    curve it already played at these settings.
     """
     from graspsrl.rl.use.evaluate import check_bin_trials, evaluate
 
@@ -89,6 +90,11 @@ def curve(
     check_bin_trials(bin_trials, True, episodes)
     read_run(run)  # a missing or foreign directory fails here, in one line
     found = list_snapshots(Path(run))
+    played = curve_path(run, episodes, seed, bin_trials)
+    if not found and played.is_file():  # an archived run (no weights): its curve as played
+        kept = read_curve(played)
+        if kept.get("every", 1) == every:
+            return kept
     if not found:
         raise ArtifactError(
             f"RL run {run} has no {SNAPSHOT_DIR}/: train it with --set snapshot_every=N "
