@@ -20,38 +20,23 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from graspsrl.collect.rollout import OUTCOMES
-from graspsrl.collect.world import BIN_CENTER, BIN_INNER
+from graspsrl.collect.world import close_angle, wall_distance, wall_normal
 from graspsrl.datasets import open_dataset
 
 
-def wall_distance(x: float, y: float) -> float:
-    """Distance [m] from ``(x, y)`` to the nearest inner wall of the bin (negative: outside)."""
-    half = BIN_INNER / 2
-    return float(half - max(abs(x - BIN_CENTER[0]), abs(y - BIN_CENTER[1])))
-
-
-def nearest_wall(x: float, y: float) -> np.ndarray:
-    """The unit normal (2,) of the bin wall nearest ``(x, y)``: along x or along y."""
-    dx, dy = abs(x - BIN_CENTER[0]), abs(y - BIN_CENTER[1])
-    return np.array([1.0, 0.0]) if dx >= dy else np.array([0.0, 1.0])
-
-
-def close_angle(actions: np.ndarray, gripper_pose: np.ndarray, normal: np.ndarray) -> float:
+def first_close_angle(actions: np.ndarray, gripper_pose: np.ndarray, normal: np.ndarray) -> float:
     """Degrees [0, 90] between the fingers' opening direction at the first close (the wrist
     yaw after the first action with ``g <= 0.5``, else the last) and ``normal``. ``actions``
     (T, 6) are the actions taken, ``gripper_pose`` (T + 1, 4) the tool's pose at each frame."""
     closes = [k for k in range(len(actions)) if actions[k][4] <= 0.5]
     k = closes[0] if closes else len(actions) - 1
-    yaw = float(gripper_pose[min(k + 1, len(gripper_pose) - 1)][3])
-    opening = np.array([-math.sin(yaw), math.cos(yaw)])  # the closing direction of the pads
-    return math.degrees(math.acos(min(1.0, abs(float(opening @ normal)))))
+    return close_angle(float(gripper_pose[min(k + 1, len(gripper_pose) - 1)][3]), normal)
 
 
 def main() -> None:
@@ -77,7 +62,7 @@ def main() -> None:
         d = 100 * wall_distance(x, y)
         if d < edges[-2]:
             taken = a["action"][:-1]  # the last row is s_T's, with no action
-            angle = close_angle(taken, a["truth/gripper_pose"], nearest_wall(x, y))
+            angle = first_close_angle(taken, a["truth/gripper_pose"], wall_normal(x, y))
             angles.append([round(angle), outcome])
         for (lo, hi), key in zip(zip(edges[:-1], edges[1:], strict=True), bands, strict=True):
             if lo <= d < hi or (lo == 0.0 and d < 0):

@@ -363,13 +363,17 @@ def behaviour_cmd(
 
 COMPARE_HELP = (
     "Paired comparison of two sides on the bins both played (JSON on stdout).\n\n"
-    "graspsrl compare --a REC... --b REC... [--by-run] [--resamples N] [--seed S]\n\n"
+    "graspsrl compare --a REC... --b REC... [--by-run] [--resamples N] [--seed S] "
+    "[--bands CM,CM [--walls FILE.json...]]\n\n"
     "Each REC is an `rl eval` recording (RUN/episodes for an actor, RUN/episodes-POLICY for "
     "a script) or an evaluation's JSON with its per_episode outcomes (`rl eval --json` saved "
     "to FILE.json, an experiment's ROOT/eval/*.json); bins are matched by their reset seed "
     "and the interval is a paired bootstrap over bins. --by-run: each recording is one "
     "training run, and the interval includes the spread between runs (with Welch's test "
-    "over the runs)."
+    "over the runs). --bands 4,8: the same comparison within bands of the target's start "
+    "distance to the bin's nearest wall [cm], read from the evaluation JSONs that keep "
+    "per_episode.wall_cm (either side's, or --walls FILE.json: one evaluation of the same "
+    "bins)."
 )
 
 
@@ -377,8 +381,8 @@ def compare_cmd(ctx: typer.Context) -> None:
     from graspsrl.errors import ConfigError
     from graspsrl.rl.use.compare import compare
 
-    sides: dict[str, list[str]] = {"--a": [], "--b": []}
-    options = {"--resamples": "10000", "--seed": "0"}
+    sides: dict[str, list[str]] = {"--a": [], "--b": [], "--walls": []}
+    options = {"--resamples": "10000", "--seed": "0", "--bands": ""}
     by_run, current = False, None
     args = list(ctx.args)
     while args:
@@ -393,7 +397,8 @@ def compare_cmd(ctx: typer.Context) -> None:
             by_run = True
         elif arg.startswith("-"):
             raise ConfigError(
-                f"unknown option {arg!r}; known: --a, --b, --by-run, --resamples, --seed"
+                f"unknown option {arg!r}; known: --a, --b, --by-run, --resamples, --seed, "
+                "--bands, --walls"
             )
         elif current is None:
             raise ConfigError(f"{arg!r}: name the side first (--a REC... --b REC...)")
@@ -403,7 +408,18 @@ def compare_cmd(ctx: typer.Context) -> None:
         resamples, seed = int(options["--resamples"]), int(options["--seed"])
     except ValueError:
         raise ConfigError("--resamples and --seed take whole numbers") from None
-    out = compare(sides["--a"], sides["--b"], resamples=resamples, seed=seed, runs=by_run)
+    bands = None
+    if options["--bands"]:
+        try:
+            bands = [float(x) for x in options["--bands"].split(",")]
+        except ValueError:
+            raise ConfigError(
+                f"--bands takes band edges in cm, comma-separated, got {options['--bands']!r}"
+            ) from None
+    elif sides["--walls"]:
+        raise ConfigError("--walls names where the bins' wall distances come from: add --bands")
+    out = compare(sides["--a"], sides["--b"], resamples=resamples, seed=seed, runs=by_run,
+                  bands=bands, walls=sides["--walls"])  # fmt: skip
     print(json.dumps(out))
 
 

@@ -136,6 +136,27 @@ def inside_bin(position: tuple[float, float, float] | np.ndarray) -> bool:
     return dx <= half and dy <= half and FLOOR_Z - 0.02 <= position[2] <= FLOOR_Z + 0.6
 
 
+def wall_distance(x: float, y: float) -> float:
+    """Distance [m] from the point ``(x, y)`` [m, world] to the nearest inner wall of the bin
+    (negative: outside it)."""
+    half = BIN_INNER / 2
+    return float(half - max(abs(x - BIN_CENTER[0]), abs(y - BIN_CENTER[1])))
+
+
+def wall_normal(x: float, y: float) -> np.ndarray:
+    """The unit normal (2,) of the inner wall nearest ``(x, y)`` [m, world]: along x or y."""
+    dx, dy = abs(x - BIN_CENTER[0]), abs(y - BIN_CENTER[1])
+    return np.array([1.0, 0.0]) if dx >= dy else np.array([0.0, 1.0])
+
+
+def close_angle(yaw: float, normal: np.ndarray) -> float:
+    """Degrees [0, 90] between the direction a wrist at ``yaw`` [rad] opens the fingers along
+    (the pads' closing direction, the tool's y axis) and a wall's ``normal`` (2,): 0 opens
+    towards the wall, 90 along it."""
+    opening = np.array([-np.sin(yaw), np.cos(yaw)])
+    return float(np.degrees(np.arccos(min(1.0, abs(float(opening @ normal))))))
+
+
 # --- camera ---------------------------------------------------------------------------------
 
 CAMERA_EYE = (0.98, 0.0, 0.80)

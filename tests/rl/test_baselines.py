@@ -921,6 +921,7 @@ def test_eval_classes_each_episode_as_the_world_calibration_does(truth_prefill_r
     and their counts; they are what ``classify`` (the world calibration's rule) gives on the
     steps of the same script played by hand in the same bins of the same world."""
     from graspsrl.collect import ClutterGraspEnv
+    from graspsrl.collect import world as world_mod
     from graspsrl.collect.policies import bin_seed as seed_of
     from graspsrl.collect.policies import make_policy
     from graspsrl.collect.rollout import OUTCOMES, classify
@@ -936,19 +937,34 @@ def test_eval_classes_each_episode_as_the_world_calibration_does(truth_prefill_r
     world = dataclasses.replace(read_run(truth_prefill_run).world, split="test")
     env = ClutterGraspEnv(config=world)
     script = make_policy("scripted-clean", None, 5 + 1)  # as rl eval seeds it: once
-    by_hand = []
+    by_hand, walls, angles = [], [], []
     try:
         for k in range(4):
             obs, info = env.reset(seed=seed_of(5, k))
-            steps, done = [], False
+            x, y = (float(v) for v in info["target_pose"][:2])
+            half = world_mod.BIN_INNER / 2  # the nearest inner wall, from the bin's geometry
+            walls.append(round(100 * (half - max(abs(x - 0.48), abs(y - 0.0))), 1))
+            normal = np.array([1.0, 0.0]) if abs(x - 0.48) >= abs(y) else np.array([0.0, 1.0])
+            steps, done, angle = [], False, None
             while not done:
-                obs, _, terminated, truncated, info = env.step(script.act(obs, info))
+                action = script.act(obs, info)
+                obs, _, terminated, truncated, info = env.step(action)
+                if angle is None and action[4] <= 0.5:  # the first close: the wrist's yaw now
+                    yaw = float(info["gripper_pose"][3])
+                    cos = abs(-np.sin(yaw) * normal[0] + np.cos(yaw) * normal[1])
+                    angle = round(float(np.degrees(np.arccos(min(1.0, cos)))), 1)
                 steps.append(info)
                 done = terminated or truncated
             by_hand.append(classify(steps))
+            angles.append(angle)
     finally:
         env.close()
     assert by_hand == classes
+    # each episode's walls: the target's start distance to the nearest wall, and the angle of
+    # the fingers' opening to that wall's normal at the first close
+    assert j["per_episode"]["wall_cm"] == walls
+    assert j["per_episode"]["close_angle_deg"] == angles
+    assert all(a is None or 0.0 <= a <= 90.0 for a in angles) and any(a is not None for a in angles)
 
 
 def test_wall_failures_bands_an_evaluations_episodes_by_the_walls(

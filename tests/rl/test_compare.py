@@ -119,6 +119,50 @@ def test_compare_refuses_bad_input_in_one_line(
         assert err.startswith("error: ") and message in err and len(err.splitlines()) == 1
 
 
+def test_compare_bands_the_bins_by_the_targets_distance_to_a_wall(
+    recordings: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--bands``: each bin falls in one band of its ``wall_cm`` (kept by the evaluation's
+    JSON, a property of the bin), and each band's rates are those of its bins; a side without
+    the distances takes them from ``--walls``."""
+    a_json = json.loads(recordings["scripted.json"].read_text())
+    b_json = json.loads(recordings["scripted-clean.json"].read_text())
+    walls = a_json["per_episode"]["wall_cm"]
+    assert walls == b_json["per_episode"]["wall_cm"]  # the same bins, whatever the policy
+    assert len(walls) == 4 and all(-5.0 < w < 25.0 for w in walls)
+    edge = float(sorted(walls)[1]) + 0.05  # two bins below, two above
+    got = paired_compare.compare([str(recordings["scripted.json"])],
+                                 [str(recordings["scripted-clean"])], bands=[edge])  # fmt: skip
+    low, high = got["wall_bands"]
+    assert low["band_cm"] == [None, edge] and high["band_cm"] == [edge, None]
+    assert low["bins"] + high["bins"] == got["bins"] == 4 and low["bins"] == 2
+    wins_a = np.array(a_json["per_episode"]["success"], float)
+    wins_b = np.array(b_json["per_episode"]["success"], float)
+    near = np.array(walls) < edge
+    for row, where in ((low, near), (high, ~near)):
+        assert row["a_rate"] == pytest.approx(wins_a[where].mean(), abs=1e-4)
+        assert row["b_rate"] == pytest.approx(wins_b[where].mean(), abs=1e-4)
+        lo, hi = row["difference_ci95"]
+        assert lo <= row["difference"] <= hi
+    # two recordings (no JSON on either side): the distances come from --walls
+    argv = ["compare", "--a", str(recordings["scripted"]), "--b",
+            str(recordings["scripted-clean"]), "--bands", f"{edge}"]  # fmt: skip
+    main([*argv, "--walls", str(recordings["scripted.json"])])
+    assert json.loads(capsys.readouterr().out)["wall_bands"] == got["wall_bands"]
+    for extra, message in (
+        ([], "have no wall_cm"),
+        (["--walls", str(recordings["scripted.json"]), "--bands", "8,4"], "ascending"),
+    ):
+        with pytest.raises(SystemExit) as exc:
+            main([*argv, *extra])
+        err = capsys.readouterr().err.strip()
+        assert exc.value.code != 0 and message in err and len(err.splitlines()) == 1
+    with pytest.raises(SystemExit):
+        main(["compare", "--a", str(recordings["scripted"]), "--b", str(recordings["scripted"]),
+              "--walls", str(recordings["scripted.json"])])  # fmt: skip
+    assert "add --bands" in capsys.readouterr().err
+
+
 def test_behaviour_reads_a_recording(
     recordings: dict[str, Path], capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -21,6 +21,13 @@ its trials won; every recording compared must use the same protocol.
 - ``discordant``: where each side played each bin once, the bins only ``a`` wins and only
   ``b`` wins, with McNemar's exact two-sided p-value (a binomial test on those bins).
 
+``--bands 4,8`` adds ``wall_bands``: the same comparison within bands of the target's
+start distance to the bin's nearest wall (below 4 cm, 4–8 cm, beyond; each band's bins,
+rates, and paired difference with its interval over the band's bins). The distances come from
+the evaluation JSONs that keep ``per_episode.wall_cm`` (``rl eval --json``), on either side or
+named with ``--walls FILE.json``: it is a property of the bin, so one evaluation of the same
+bins serves every policy, the scripts' older records included.
+
 ``--by-run`` treats each recording as one training run and adds the spread between runs,
 which the bins' interval leaves out (two training seeds of one configuration can differ by
 5 points on the same bins). It needs every recording to cover the common bins, and adds:
@@ -161,6 +168,82 @@ def mcnemar_p(b: int, c: int) -> float:
     return mcnemar_exact(b, c)
 
 
+def wall_cm(urls: Sequence[str]) -> dict[int, float]:
+    """Bin seed → the target's start distance to the bin's nearest wall [cm], from every
+    evaluation JSON in ``urls`` that keeps ``per_episode.wall_cm`` (recordings and older
+    JSONs have none and are passed over). It is a property of the bin, the same for every
+    policy; a bin given two distances (another world) is an error. With ``bin_trials`` K > 1
+    a bin's distance is its first trial's."""
+    from graspsrl.config import load_file
+
+    out: dict[int, float] = {}
+    for u in urls:
+        if not str(u).endswith(".json"):
+            continue
+        data = load_file(u)
+        per = data.get("per_episode") or {}
+        walls, seeds = per.get("wall_cm"), per.get("bin_seed")
+        if not walls or not seeds:
+            continue
+        k = int(data.get("bin_trials", 1))
+        for seed, cm in zip(seeds[::k], walls[::k], strict=True):
+            if seed is None or cm is None:
+                continue
+            if int(seed) in out and abs(out[int(seed)] - float(cm)) > 0.05:
+                raise ConfigError(
+                    f"{u}: bin {seed} has its target {cm} cm from a wall, another file "
+                    f"{out[int(seed)]} cm: not the same world"
+                )
+            out[int(seed)] = float(cm)
+    return out
+
+
+def banded(
+    wa: np.ndarray,
+    wb: np.ndarray,
+    common: list[int],
+    walls: dict[int, float],
+    edges: Sequence[float],
+    resamples: int,
+    seed: int,
+) -> list[dict[str, Any]]:
+    """The comparison within each band ``[lo, hi)`` of the bins' ``wall_cm`` (band edges
+    ``edges`` [cm], ascending; the first band starts at −∞, the last ends at +∞): its bins,
+    both sides' rates and the paired difference with its bootstrap interval over the band's
+    bins."""
+    from graspsrl.core.stats import paired_difference_ci
+
+    missing = [k for k in common if k not in walls]
+    if missing:
+        raise ConfigError(
+            f"{len(missing)} of the {len(common)} common bins have no wall_cm: name an "
+            "evaluation JSON of the same bins that keeps it (rl eval --json, after 2026-12-25) "
+            "with --walls"
+        )
+    cuts = [float(e) for e in edges]
+    if not cuts or any(b <= a for a, b in zip(cuts[:-1], cuts[1:], strict=False)):
+        raise ConfigError(f"--bands takes ascending band edges in cm, got {list(edges)}")
+    lows, highs = [-np.inf, *cuts], [*cuts, np.inf]
+    cm = np.array([walls[k] for k in common])
+    out = []
+    for lo, hi in zip(lows, highs, strict=True):
+        inside = (cm >= lo) & (cm < hi)
+        row: dict[str, Any] = {"band_cm": [None if lo == -np.inf else lo,
+                                           None if hi == np.inf else hi],
+                               "bins": int(inside.sum())}  # fmt: skip
+        if inside.any():
+            xa, xb = wa[inside], wb[inside]
+            lo_ci, hi_ci, _ = paired_difference_ci(xa, xb, resamples=resamples, seed=seed)
+            row |= {
+                "a_rate": round(float(xa.mean()), 4),
+                "b_rate": round(float(xb.mean()), 4),
+                "difference": round(float(xa.mean() - xb.mean()), 4),
+                "difference_ci95": [round(float(lo_ci), 4), round(float(hi_ci), 4)],
+            }
+        out.append(row)
+    return out
+
+
 def compare(
     a: Sequence[str],
     b: Sequence[str],
@@ -168,9 +251,13 @@ def compare(
     resamples: int = 10_000,
     seed: int = 0,
     runs: bool = False,
+    bands: Sequence[float] | None = None,
+    walls: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Side ``a`` against side ``b`` (recordings) on their common bins; see the module doc.
-    ``runs``: each recording is one training run (``--by-run``)."""
+    ``runs``: each recording is one training run (``--by-run``). ``bands`` (edges in cm):
+    also compare within bands of the target's distance to the nearest wall, read from the
+    evaluation JSONs among ``a``, ``b`` and ``walls`` (:func:`wall_cm`)."""
     if not a or not b:
         raise ConfigError("compare needs recordings on both sides: --a REC... --b REC...")
     if resamples < 100:
@@ -208,4 +295,7 @@ def compare(
     if runs:
         ma, mb = run_matrix(a, runs_a, common), run_matrix(b, runs_b, common)
         out |= by_run(ma, mb, resamples, rng)
+    if bands is not None:
+        where = wall_cm([*a, *b, *walls])
+        out["wall_bands"] = banded(wa, wb, common, where, bands, resamples, seed)
     return out

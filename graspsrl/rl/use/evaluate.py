@@ -69,6 +69,25 @@ def check_bin_trials(
     require(paired or bin_trials == 1, f"{bins} > 1 needs paired bins, not --persistent")
 
 
+def _wall_geometry(
+    seen: list[dict[str, Any]], last: dict[str, Any], actions: list[np.ndarray]
+) -> tuple[float, float | None]:
+    """An episode's ``wall_cm``: the target's start distance to the bin's nearest inner wall
+    [cm, 0.1] (a property of the bin), and ``close_angle_deg``: the angle [deg, 0–90] between
+    the fingers' opening direction at the first close (the wrist's yaw once the first action
+    with ``g`` ≤ 0.5 is done) and that wall's normal, None when no action closed. ``seen`` are
+    the infos each action was chosen on (``seen[0]`` the reset's), ``last`` the final one."""
+    from graspsrl.collect.world import close_angle, wall_distance, wall_normal
+
+    x, y = (float(v) for v in seen[0]["target_pose"][:2])
+    wall_cm = round(100 * wall_distance(x, y), 1)
+    closes = [k for k, a in enumerate(actions) if float(a[4]) <= 0.5]
+    if not closes:
+        return wall_cm, None
+    after = [*seen[1:], last][closes[0]]
+    return wall_cm, round(close_angle(float(after["gripper_pose"][3]), wall_normal(x, y)), 1)
+
+
 def bin_seed(seed: int, k: int) -> int:
     """The reset seed of paired bin ``k`` (the same for every policy evaluated)."""
     return int(np.random.SeedSequence([int(seed), int(k)]).generate_state(1)[0])
@@ -99,7 +118,10 @@ class EvalResult:
     per_episode: dict[str, list[Any]] | None = None
     """Each episode's bin seed and 0/1 outcomes (``success``, ``target``, ``any``), in order
     (:func:`play_policy`), and its ``outcome`` class; ``graspsrl compare`` pairs eval JSONs
-    by them."""
+    by them. ``wall_cm`` is the target's start distance to the bin's nearest inner wall [cm]
+    and ``close_angle_deg`` the angle between the fingers' opening direction at the first
+    close and that wall's normal [deg; 0: towards the wall, 90: along it; None: no close];
+    ``graspsrl compare --bands`` splits the bins by ``wall_cm``."""
     outcomes: dict[str, int] | None = None
     """Episodes per outcome class (:data:`graspsrl.collect.rollout.OUTCOMES`: success, an
     empty close, another object held, the target lost after it was held, a collision with the
@@ -215,9 +237,11 @@ def play_policy(
     """The one episode loop of ``rl eval`` and ``graspsrl rollout``: play ``episodes``.
 
     Returns ``{"stats": RolloutStats, "target", "any", "terminate", "close"}`` (counts) and
-    ``"per_episode"``: ``{"bin_seed", "success", "target", "any"}``, one entry per episode in
-    order (the seed of the bin it was played in, None when unpaired; 0/1 outcomes), which
-    ``graspsrl compare`` pairs bin by bin as it pairs recordings.
+    ``"per_episode"``: ``{"bin_seed", "success", "target", "any", "outcome", "wall_cm",
+    "close_angle_deg"}``, one entry per episode in order (the seed of the bin it was played
+    in, None when unpaired; 0/1 outcomes; the outcome class; the walls' geometry, see
+    :class:`EvalResult`), which ``graspsrl compare`` pairs bin by bin as it pairs
+    recordings.
     ``record_to`` writes the episodes as a graspsrl dataset there. ``bin_trials`` K plays K
     episodes in each seeded bin (see the module doc); ``paired`` is needed for K > 1.
     """
@@ -247,8 +271,9 @@ def play_policy(
         ("success", "target", "any", "steps", "collision", "respawn", "terminate", "close"), 0
     )
     per_episode: dict[str, list[Any]] = {
-        k: [] for k in ("bin_seed", "success", "target", "any", "outcome")
-    }
+        k: [] for k in ("bin_seed", "success", "target", "any", "outcome", "wall_cm",
+                        "close_angle_deg")
+    }  # fmt: skip
     classes = dict.fromkeys(OUTCOMES, 0)
     start = time.perf_counter()
     try:
@@ -282,6 +307,9 @@ def play_policy(
             per_episode["any"].append(int(any_object))
             outcome = classify([*seen[1:], info])  # every step's info: seen[0] is the reset's
             per_episode["outcome"].append(outcome)
+            wall_cm, angle = _wall_geometry(seen, info, actions)
+            per_episode["wall_cm"].append(wall_cm)
+            per_episode["close_angle_deg"].append(angle)
             classes[outcome] += 1
             if on_episode is not None:
                 on_episode(index, bool(info["success"]))
