@@ -39,6 +39,7 @@ from graspsrl.collect import (
     WorldConfig,
 )
 from graspsrl.collect.rollout import OUTCOMES, classify
+from graspsrl.collect.world import close_angle, wall_distance, wall_normal
 from graspsrl.config import require
 from graspsrl.core.files import recover_swap, swap_dir
 from graspsrl.datasets.recorder import EpisodeRecorder
@@ -77,8 +78,6 @@ def _wall_geometry(
     the fingers' opening direction at the first close (the wrist's yaw once the first action
     with ``g`` ≤ 0.5 is done) and that wall's normal, None when no action closed. ``seen`` are
     the infos each action was chosen on (``seen[0]`` the reset's), ``last`` the final one."""
-    from graspsrl.collect.world import close_angle, wall_distance, wall_normal
-
     x, y = (float(v) for v in seen[0]["target_pose"][:2])
     wall_cm = round(100 * wall_distance(x, y), 1)
     closes = [k for k, a in enumerate(actions) if float(a[4]) <= 0.5]
