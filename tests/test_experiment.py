@@ -277,7 +277,7 @@ ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "rou
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
           "round18p", "round19", "round19p", "round20", "round21", "round22", "round23",
           "round23p", "round24", "round27", "round27p", "round28", "round29",
-          "round30")  # fmt: skip
+          "round30", "round31")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -380,6 +380,11 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     assert r30.rl == dataclasses.replace(r29.rl, bc_turned=True)
     assert r30.protocol == r29.protocol and r30.collect.world == r29.collect.world
     assert r30.rl_dir != r29.rl_dir
+    # round 31 (uses the expert, labelled): round 27 with the expert exploring in its place
+    r31 = configs("round31", "expert-explores-truth-scene/L3/d4pg/frozen/s0")
+    assert r31.rl == dataclasses.replace(r27.rl, explore_policy="expert")
+    assert r31.protocol == r27.protocol and r31.collect.world == r27.collect.world
+    assert r31.rl_dir != r27.rl_dir
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):

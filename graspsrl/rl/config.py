@@ -62,6 +62,8 @@ ALGOS = ("d4pg", "ddpg")
 VARIANTS = ("frozen", "interleaved", "pure")
 BC_SOURCES = ("all", "scripted", "scripted-success", "success")
 """``bc_source`` values: which replay rows the behaviour-cloning term clones."""
+EXPLORE_POLICIES = ("scripted", "expert")
+"""``explore_policy`` values: which policy plays the schedule's exploring episodes."""
 
 LATENT_DIM = 256
 """Size of the SRL encoder's latent mean (the paper: 256)."""
@@ -160,6 +162,17 @@ class RLConfig:
     count as the actor's in ``scripted_fraction``; ``turned_fraction`` and
     ``turned_success_rate`` in the learner rows count them. Not in the paper: False (off) in
     every preset."""
+    explore_policy: str = "scripted"
+    """The policy that plays the exploring episodes the schedule draws (``scripted_start`` →
+    ``scripted_end``): ``scripted``, the paper's π_scripted (σ 0.05 built in), or ``expert``,
+    the world's privileged grasp planner (:class:`~graspsrl.collect.ExpertPolicy`, which reads
+    the ground truth, with σ ``noise_sigma`` on its actions). Its episodes carry the replay's
+    scripted mark (bit 0) as the script's do, so ``prefill``-free BC with ``bc_source:
+    scripted-success`` clones the expert's successes, and ``scripted_fraction`` counts them.
+    ``expert`` is not in the paper and breaks the rule that a learner goes past its *weak*
+    exploration policy: an arm that sets it uses the expert and must be labelled as such (it
+    measures whether the learner can hold the expert's skill, not whether it can find it).
+    ``scripted`` in every preset."""
     scripted_start: float = 1.0
     """Probability of choosing the scripted policy for an episode at learner step 0."""
     scripted_end: float = 0.05
@@ -315,6 +328,11 @@ class RLConfig:
         for name in ("scripted_start", "scripted_end", "yaw_turn_prob"):
             value = getattr(self, name)
             require(0.0 <= value <= 1.0, f"{name} must be a probability, got {value}")
+        require(
+            self.explore_policy in EXPLORE_POLICIES,
+            f"explore_policy must be one of {', '.join(EXPLORE_POLICIES)}, "
+            f"got {self.explore_policy!r}",
+        )
         require(
             not self.bc_turned or self.yaw_turn_prob > 0,
             "bc_turned needs yaw_turn_prob > 0 (there are no turned episodes to clone)",

@@ -1032,3 +1032,50 @@ def test_yaw_turn_explores_the_other_grasp_axis_and_keys_only_when_set(tmp_path:
     plan = Plan(exp, "cpu", tmp_path)
     cell = exp.cells(["truth-scene-sbc/L3/d4pg/frozen/s0"], "cpu")[0]
     assert plan.configs(cell).rl_dir.name.endswith("-8ac34d40a693")  # docs/data/experiments
+
+
+def test_explore_policy_expert_plays_the_experts_actions_and_keys_only_when_set(
+    tmp_path: Path,
+) -> None:
+    """``explore_policy: expert``: a robot's exploring episode is the privileged expert's,
+    action for action (the same env seed, the expert seeded as the script would be, with σ
+    ``noise_sigma``), and it is an exploring (scripted-marked) episode. A bad value is one
+    line; the default leaves a run's experiment key as before the field."""
+    from graspsrl.collect import ClutterGraspEnv, ExpertPolicy, ScriptedPolicy
+    from graspsrl.experiment import Plan, load_experiment
+    from graspsrl.rl.loop.robots import RLRobot
+
+    with pytest.raises(ConfigError, match="explore_policy must be one of scripted, expert"):
+        small_config(explore_policy="oracle")
+    cfg = small_config(scripted_start=1.0, scripted_end=1.0, noise_sigma=0.05,
+                       explore_policy="expert")  # fmt: skip
+    robot = RLRobot(new_run(cfg, "truth", world=LIGHT, backend=Backend("inline")), 0)
+    twin = ClutterGraspEnv(config=robot.world)
+    try:
+        assert isinstance(robot.scripted, ExpertPolicy) and robot.scripted.noise_std == 0.05
+        ep = robot.run_episode()
+        assert ep.scripted and ep.length >= 1
+        seed = np.random.SeedSequence(cfg.seed, spawn_key=(0, 0)).spawn(5)[1]
+        expert = ExpertPolicy(twin, seed=int(seed.generate_state(1)[0]), noise_std=0.05)
+        obs, info = twin.reset(seed=robot._env_seed)
+        played = []
+        for _ in range(ep.length):
+            action = expert.act(obs, info)
+            played.append(action)
+            obs, _, terminated, truncated, info = twin.step(action)
+            if terminated or truncated:
+                break
+        np.testing.assert_allclose(ep.transitions["action"], np.stack(played), atol=1e-6)
+        assert ep.success == bool(info["success"])
+    finally:
+        robot.env.close()
+        twin.close()
+    default = RLRobot(new_run(small_config(), "truth", world=LIGHT, backend=Backend("inline")), 0)
+    try:
+        assert isinstance(default.scripted, ScriptedPolicy)
+    finally:
+        default.env.close()
+    exp = load_experiment("round27")
+    cell = exp.cells(["truth-scene-sbc/L3/d4pg/frozen/s0"], "cpu")[0]
+    plan = Plan(exp, "cpu", tmp_path)
+    assert plan.configs(cell).rl_dir.name.endswith("-8ac34d40a693")  # the default: unkeyed

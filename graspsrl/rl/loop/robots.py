@@ -13,7 +13,9 @@ paper) and, for the evaluation protocol, a test world (test objects). Each train
 episode is played by the scripted policy or the actor
 (:func:`~graspsrl.rl.agent.acting.use_scripted`, drawn once per episode from the schedule at
 the learner step of the weights it holds), with σ-noise on either
-(:class:`~graspsrl.collect.ScriptedPolicy` adds its own σ = 0.05); with ``yaw_turn_prob`` an
+(:class:`~graspsrl.collect.ScriptedPolicy` adds its own σ = 0.05; ``explore_policy: expert``
+plays the privileged :class:`~graspsrl.collect.ExpertPolicy` in its place, a labelled arm's
+choice); with ``yaw_turn_prob`` an
 actor's episode may turn its wrist a quarter turn at every step (the other grasp axis).
 Every step becomes one replay transition; the terminal step (grasp attempt, collision, or
 step 15) has discount 0.
@@ -51,7 +53,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
-from graspsrl.collect import ClutterGraspEnv, ScriptedPolicy
+from graspsrl.collect import ClutterGraspEnv, ExpertPolicy, ScriptedPolicy
 from graspsrl.rl.agent.acting import (
     Info,
     Obs,
@@ -105,7 +107,13 @@ class RLRobot:
         self._test_env: ClutterGraspEnv | None = None
         self._env_seed = int(env_seed.generate_state(1)[0])
         self._eval_rng = np.random.default_rng(eval_seed)
-        self.scripted = ScriptedPolicy(seed=int(scripted_seed.generate_state(1)[0]))
+        explore_seed = int(scripted_seed.generate_state(1)[0])
+        self.scripted: ScriptedPolicy | ExpertPolicy = (
+            ExpertPolicy(self.env, seed=explore_seed, noise_std=config.noise_sigma)
+            if config.explore_policy == "expert"
+            else ScriptedPolicy(seed=explore_seed)
+        )
+        """The exploring policy (``explore_policy``): the script, or the privileged expert."""
         self.policy.rng = np.random.default_rng(noise_seed)
         self.choice_rng = np.random.default_rng(choice_seed)
         self.attempts = attempts
@@ -172,7 +180,7 @@ class RLRobot:
 
         def act(o: Obs, i: Info, latent: np.ndarray, state: np.ndarray) -> np.ndarray:
             if scripted:
-                return self.scripted.act(o, i)  # σ = 0.05 noise included
+                return self.scripted.act(o, i)  # σ noise included (the script's own 0.05)
             action = self.policy.act(latent, state, noise=True)
             return turn_yaw(action) if turn else action
 
