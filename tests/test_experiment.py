@@ -277,7 +277,7 @@ ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "rou
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
           "round18p", "round19", "round19p", "round20", "round21", "round22", "round23",
           "round23p", "round24", "round27", "round27p", "round28", "round29",
-          "round30", "round31")  # fmt: skip
+          "round30", "round31", "round32")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -385,6 +385,11 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     assert r31.rl == dataclasses.replace(r27.rl, explore_policy="expert")
     assert r31.protocol == r27.protocol and r31.collect.world == r27.collect.world
     assert r31.rl_dir != r27.rl_dir
+    # round 32: round 27 with ten times the BC weight
+    r32 = configs("round32", "truth-scene-sbc-w10/L3/d4pg/frozen/s0")
+    assert r32.rl == dataclasses.replace(r27.rl, bc_weight=10.0)
+    assert r32.protocol == r27.protocol and r32.collect.world == r27.collect.world
+    assert r32.rl_dir != r27.rl_dir
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
