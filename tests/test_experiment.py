@@ -365,31 +365,22 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     assert r27p.rl == r27.rl and r27p.rl_dir == r27.rl_dir and r27p.eval_file != r27.eval_file
     assert (r27p.protocol.bin_trials, r27p.protocol.episodes) == (10, 300)
     assert r27p.collect.world == r27.collect.world
-    # round 28: round 27 with the script exploring over all 12k updates, the rest the same
-    r28 = configs("round28", "truth-scene-sh12k/L3/d4pg/frozen/s0")
-    assert r28.rl == dataclasses.replace(r27.rl, scripted_horizon=12000)
-    assert r28.protocol == r27.protocol and r28.collect.world == r27.collect.world
-    assert r28.rl_dir != r27.rl_dir
-    # round 29: round 27 with a quarter of the actor's episodes turning the wrist 90 degrees
-    r29 = configs("round29", "truth-scene-turn/L3/d4pg/frozen/s0")
-    assert r29.rl == dataclasses.replace(r27.rl, yaw_turn_prob=0.25)
-    assert r29.protocol == r27.protocol and r29.collect.world == r27.collect.world
-    assert r29.rl_dir != r27.rl_dir
-    # round 30: round 29 with the turned episodes' successes cloned
-    r30 = configs("round30", "truth-scene-turnbc/L3/d4pg/frozen/s0")
-    assert r30.rl == dataclasses.replace(r29.rl, bc_turned=True)
-    assert r30.protocol == r29.protocol and r30.collect.world == r29.collect.world
-    assert r30.rl_dir != r29.rl_dir
-    # round 31 (uses the expert, labelled): round 27 with the expert exploring in its place
-    r31 = configs("round31", "expert-explores-truth-scene/L3/d4pg/frozen/s0")
-    assert r31.rl == dataclasses.replace(r27.rl, explore_policy="expert")
-    assert r31.protocol == r27.protocol and r31.collect.world == r27.collect.world
-    assert r31.rl_dir != r27.rl_dir
-    # round 32: round 27 with ten times the BC weight
-    r32 = configs("round32", "truth-scene-sbc-w10/L3/d4pg/frozen/s0")
-    assert r32.rl == dataclasses.replace(r27.rl, bc_weight=10.0)
-    assert r32.protocol == r27.protocol and r32.collect.world == r27.collect.world
-    assert r32.rl_dir != r27.rl_dir
+    # rounds 28-32: each one change on the round before it, the protocol and world the same
+    one_change = [
+        ("round28", "truth-scene-sh12k", "round27", {"scripted_horizon": 12000}),  # to the end
+        ("round29", "truth-scene-turn", "round27", {"yaw_turn_prob": 0.25}),  # wrist turns
+        ("round30", "truth-scene-turnbc", "round29", {"bc_turned": True}),  # turns cloned
+        ("round31", "expert-explores-truth-scene", "round27",  # uses the expert, labelled
+         {"explore_policy": "expert"}),
+        ("round32", "truth-scene-sbc-w10", "round27", {"bc_weight": 10.0}),  # BC weight x10
+    ]  # fmt: skip
+    rounds = {"round27": r27}
+    for name, label, base_name, change in one_change:
+        base, cfg = rounds[base_name], configs(name, f"{label}/L3/d4pg/frozen/s0")
+        rounds[name] = cfg
+        assert cfg.rl == dataclasses.replace(base.rl, **change), name
+        assert cfg.protocol == base.protocol and cfg.collect.world == base.collect.world
+        assert cfg.rl_dir != base.rl_dir
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):
