@@ -167,8 +167,8 @@ class RLConfig:
     ``scripted_end``): ``scripted``, the paper's π_scripted (σ 0.05 built in), or ``expert``,
     the world's privileged grasp planner (:class:`~graspsrl.collect.ExpertPolicy`, which reads
     the ground truth, with σ ``noise_sigma`` on its actions). Its episodes carry the replay's
-    scripted mark (bit 0) as the script's do, so ``prefill``-free BC with ``bc_source:
-    scripted-success`` clones the expert's successes, and ``scripted_fraction`` counts them.
+    scripted mark (bit 0) as the script's do, so BC with ``bc_source: scripted-success``
+    clones the expert's successes, and ``scripted_fraction`` counts them.
     ``expert`` is not in the paper and breaks the rule that a learner goes past its *weak*
     exploration policy: an arm that sets it uses the expert and must be labelled as such (it
     measures whether the learner can hold the expert's skill, not whether it can find it).
