@@ -277,7 +277,7 @@ ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "rou
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
           "round18p", "round19", "round19p", "round20", "round21", "round22", "round23",
           "round23p", "round24", "round27", "round27p", "round28", "round29",
-          "round30", "round31", "round32")  # fmt: skip
+          "round30", "round31", "round32", "round32p")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -381,6 +381,9 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
         assert cfg.rl == dataclasses.replace(base.rl, **change), name
         assert cfg.protocol == base.protocol and cfg.collect.world == base.collect.world
         assert cfg.rl_dir != base.rl_dir
+    r32p = configs("round32p", "truth-scene-sbc-w10/L3/d4pg/frozen/s0")  # its runs, 30 x 10
+    assert r32p.rl == rounds["round32"].rl and r32p.rl_dir == rounds["round32"].rl_dir
+    assert r32p.protocol == r27p.protocol and r32p.eval_file != rounds["round32"].eval_file
 
 
 def test_a_models_unknown_key_is_a_one_line_error(tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -178,6 +179,26 @@ def test_a_ring_that_wraps_rewrites_the_segments_it_overwrote(tmp_path: Path) ->
     loaded = Replay.load_segments(tmp_path / "c3")
     _same(loaded, replay)
     assert sorted(loaded.arrays()["reward"].tolist()) == list(range(9, 19))
+
+
+def test_a_replay_saved_before_its_first_transition_loads_and_fills(tmp_path: Path) -> None:
+    """A run killed right after its first checkpoint (step 0) saved an empty replay: it loads
+    with the same field shapes and sampling state, and fills as a fresh one would."""
+    replay, fresh = _segmented(), _segmented()
+    replay.save_segments(tmp_path / "c0")
+    index = json.loads((tmp_path / "c0" / "index.json").read_text())
+    assert index["segments"] == [] and index["fields"]["latent"] == {
+        "shape": [4], "dtype": "float32"}  # fmt: skip
+    loaded = Replay.load_segments(tmp_path / "c0")
+    assert len(loaded) == 0 and loaded.nbytes_per_transition == fresh.nbytes_per_transition
+    loaded.extend(transitions(0, 6))
+    fresh.extend(transitions(0, 6))
+    _same(loaded, fresh)
+    # an empty save of an older version has no field record: one line saying what to do
+    del index["fields"]
+    (tmp_path / "c0" / "index.json").write_text(json.dumps(index))
+    with pytest.raises(ArtifactError, match="empty replay saved without its field shapes"):
+        Replay.load_segments(tmp_path / "c0")
 
 
 def test_a_foreign_previous_directory_is_not_trusted(tmp_path: Path) -> None:

@@ -294,6 +294,12 @@ class RingReplay(Generic[B]):
             "size": self._size,
             "inserted": self.inserted,
             "rng": self.rng.bit_generator.state,
+            # each field's row shape and dtype, so that an empty save (a checkpoint before the
+            # first transition) rebuilds the same replay
+            "fields": {
+                k: {"shape": list(shape), "dtype": np.dtype(dtype).name}
+                for k, (shape, dtype) in self._fields.items()
+            },
         }
 
     def _segment_tensors(self, seg: int) -> dict[str, np.ndarray]:
@@ -388,6 +394,21 @@ class RingReplay(Generic[B]):
     def _restore(cls, source: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Self:
         """A replay holding ``arrays`` (the filled rows) and the record ``meta``."""
         marks = arrays.pop(SCRIPTED_KEY, None)
+        if not arrays and meta.get("size") == 0:  # saved before its first transition
+            fields = meta.get("fields")
+            if not isinstance(fields, dict):
+                raise ArtifactError(
+                    f"{source} is an empty replay saved without its field shapes (an older "
+                    "version): nothing was learned yet, so remove the run's checkpoint/ to "
+                    "start it over"
+                )
+            try:
+                arrays = {
+                    k: np.zeros((0, *f["shape"]), dtype=np.dtype(f["dtype"]))
+                    for k, f in fields.items()
+                }
+            except (KeyError, TypeError, ValueError) as exc:
+                raise ArtifactError(f"replay {source}: bad field record: {exc}") from None
         if set(arrays) != set(cls.batch_type._fields):
             raise ArtifactError(f"{source} is not {cls._kind()} ({cls.format})")
         replay = cls._like(arrays, meta["capacity"], meta["warmup"])
