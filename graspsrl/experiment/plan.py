@@ -149,7 +149,12 @@ UNKEYED_RL = ("snapshot_every",)
 """RL fields that change what a run keeps, not what it learns: left out of its key, so that
 adding them keeps every earlier run's key (and an archive's paths) as they were."""
 
-KEYED_WHEN_SET_RL = {"yaw_turn_prob": 0.0, "bc_turned": False, "explore_policy": "scripted"}
+KEYED_WHEN_SET_RL = {
+    "yaw_turn_prob": 0.0,
+    "bc_turned": False,
+    "explore_policy": "scripted",
+    "critic_layer_norm": False,
+}
 """RL fields added after runs were keyed, with the value that plays as before them: at that
 value a field is left out of the run's key (every earlier key, and an archive's paths, hold);
 set to anything else, it keys the run."""

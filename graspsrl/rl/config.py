@@ -142,6 +142,13 @@ class RLConfig:
     """Widths of the critic's hidden FC layers (each FC → BatchNorm → ReLU)."""
     batch_norm: bool = True
     """BatchNorm on every FC layer but the last, as the paper states; False drops it."""
+    critic_layer_norm: bool = False
+    """LayerNorm after every hidden FC layer of the critic (and its target), in place of
+    BatchNorm (so it needs ``batch_norm: false``): the normalised critic that lets
+    sample-efficient off-policy RL take many updates per transition without the critic's
+    values running away on a small replay (Ball et al. 2023, "Efficient online RL with
+    offline data", RLPD; Hiraoka et al. 2022, DroQ). The actor is left as it is. Not in the
+    paper: False (off) in every preset."""
     noise_sigma: float = 0.05
     """Std of the Gaussian noise added to every action (scripted and actor), in action units."""
     yaw_turn_prob: float = 0.0
@@ -332,6 +339,10 @@ class RLConfig:
             self.explore_policy in EXPLORE_POLICIES,
             f"explore_policy must be one of {', '.join(EXPLORE_POLICIES)}, "
             f"got {self.explore_policy!r}",
+        )
+        require(
+            not (self.critic_layer_norm and self.batch_norm),
+            "critic_layer_norm replaces the critic's BatchNorm: set batch_norm false with it",
         )
         require(
             not self.bc_turned or self.yaw_turn_prob > 0,

@@ -206,3 +206,42 @@ def test_config_validation_names_the_problem() -> None:
     for preset in ("tiny", "cpu", "paper"):
         assert rl_config(preset).noise_sigma == 0.05
     assert rl_config("paper").actor_hidden == (400, 300)
+
+
+@pytest.mark.parametrize("algo", ["d4pg", "ddpg"])
+def test_critic_layer_norm_normalises_each_sample_learns_and_resumes(
+    algo: str, tmp_path: Path
+) -> None:
+    """``critic_layer_norm``: the critic and its target put a LayerNorm after every hidden
+    Linear (no BatchNorm, so a sample's value does not depend on its batch), the actor is
+    unchanged, the bandit's optimum is still found, a checkpoint resumes it exactly, and it
+    cannot be set beside ``batch_norm``."""
+    with pytest.raises(ConfigError, match="critic_layer_norm replaces the critic's BatchNorm"):
+        bandit_config(algo, critic_layer_norm=True)
+    cfg = bandit_config(algo, critic_layer_norm=True, batch_norm=False)
+    learner = make_learner(cfg, **DIMS)
+    for net in (learner.critic, learner.target_critic):
+        norms = [m for m in net.modules() if isinstance(m, torch.nn.LayerNorm)]
+        assert [n.normalized_shape for n in norms] == [(64,), (64,)]
+        assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in net.modules())
+        hidden = [m for m in net.body if isinstance(m, torch.nn.Linear)][:-1]
+        assert all(m.bias is None for m in hidden)  # the LayerNorm's shift replaces it
+    assert not any(isinstance(m, torch.nn.LayerNorm) for m in learner.actor.modules())
+    replay = bandit_replay(4096, seed=0)
+    batch = replay.sample(16)
+    learner.critic.train()
+    one = learner.q_value(learner.critic, batch.latent[:1], batch.state[:1], batch.action[:1])
+    many = learner.q_value(learner.critic, batch.latent, batch.state, batch.action)
+    torch.testing.assert_close(one, many[:1])  # per sample, in train mode too
+    for _ in range(cfg.steps):
+        learner.sgd_step(replay.sample(cfg.batch_size))
+    rng = np.random.default_rng(123)
+    latent = rng.uniform(-1, 1, (512, 3)).astype(np.float32)
+    state = rng.uniform(0, 1, (512, 1)).astype(np.float32)
+    action = learner.act(torch.from_numpy(latent), torch.from_numpy(state)).numpy()
+    assert np.abs(action - optimal_action(latent)).mean() < 0.1
+    batches = [replay.sample(32) for _ in range(3)]
+    learner.save(tmp_path / "ckpt")
+    resumed = load_learner(tmp_path / "ckpt")
+    assert resumed.config.critic_layer_norm
+    assert [resumed.sgd_step(b) for b in batches] == [learner.sgd_step(b) for b in batches]

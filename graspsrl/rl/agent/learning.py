@@ -385,7 +385,12 @@ class DDPGLearner(ActorCriticLearner):
 
     def make_critic(self) -> nn.Module:
         cfg = self.config
-        return Critic(cfg.critic_hidden, batch_norm=cfg.batch_norm, **self.dims)
+        return Critic(
+            cfg.critic_hidden,
+            batch_norm=cfg.batch_norm,
+            layer_norm=cfg.critic_layer_norm,
+            **self.dims,
+        )
 
     def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         # L(ω) = E[(r + γ d Q_ω'(s', π_θ'(s')) − Q_ω(s, a))²]          (Eq. 3)
@@ -418,6 +423,7 @@ class D4PGLearner(ActorCriticLearner):
             v_min=cfg.v_min,
             v_max=cfg.v_max,
             batch_norm=cfg.batch_norm,
+            layer_norm=cfg.critic_layer_norm,
             **self.dims,
         )
 

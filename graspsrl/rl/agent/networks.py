@@ -40,18 +40,30 @@ _FINAL_INIT = 3e-3
 
 
 def mlp(
-    in_dim: int, hidden: Sequence[int], out_dim: int, *, batch_norm: bool = True
+    in_dim: int,
+    hidden: Sequence[int],
+    out_dim: int,
+    *,
+    batch_norm: bool = True,
+    layer_norm: bool = False,
 ) -> nn.Sequential:
     """``(B, in_dim) -> (B, out_dim)``: ``[Linear → BatchNorm1d → ReLU] × len(hidden) → Linear``.
 
-    The last Linear starts in ``U(−3e−3, 3e−3)`` (weights and bias).
+    ``layer_norm`` puts a ``LayerNorm`` (per sample, with its own gain and shift) where the
+    BatchNorm would be; the two are exclusive. The last Linear starts in ``U(−3e−3, 3e−3)``
+    (weights and bias).
     """
+    if batch_norm and layer_norm:
+        raise ValueError("an MLP takes batch_norm or layer_norm, not both")
+    normed = batch_norm or layer_norm
     layers: list[nn.Module] = []
     width_in = in_dim
     for width in hidden:
-        layers.append(nn.Linear(width_in, width, bias=not batch_norm))
+        layers.append(nn.Linear(width_in, width, bias=not normed))
         if batch_norm:
             layers.append(nn.BatchNorm1d(width))
+        elif layer_norm:
+            layers.append(nn.LayerNorm(width))
         layers.append(nn.ReLU())
         width_in = width
     last = nn.Linear(width_in, out_dim)
@@ -76,13 +88,14 @@ class Head(nn.Module):
         state_dim: int = STATE_DIM,
         action_dim: int = ACTION_DIM,
         batch_norm: bool = True,
+        layer_norm: bool = False,
         outputs: int | None = None,
     ) -> None:
         super().__init__()
         self.latent_dim, self.state_dim, self.action_dim = latent_dim, state_dim, action_dim
         inputs = latent_dim + state_dim + (action_dim if self.with_action else 0)
         out = outputs if outputs is not None else self.default_outputs()
-        self.body = mlp(inputs, hidden, out, batch_norm=batch_norm)
+        self.body = mlp(inputs, hidden, out, batch_norm=batch_norm, layer_norm=layer_norm)
 
     def default_outputs(self) -> int:
         """Width of the last layer when ``outputs`` is not given."""
@@ -117,7 +130,8 @@ class DistributionalCritic(Head):
 
     ``atoms`` (K,) are ``linspace(v_min, v_max, K)`` in return units; the return's
     distribution is ``softmax(logits)`` on them and Q = Σ_k p_k z_k (:meth:`expected`).
-    ``dims``: :class:`Head`'s ``latent_dim``, ``state_dim``, ``action_dim``, ``batch_norm``.
+    ``dims``: :class:`Head`'s ``latent_dim``, ``state_dim``, ``action_dim``, ``batch_norm``,
+    ``layer_norm``.
     """
 
     with_action = True
