@@ -146,3 +146,35 @@ def test_a_resumed_run_keeps_snapshots_when_the_caller_asks(tmp_path: Path) -> N
     on = dataclasses.replace(bare, steps=16)
     train(new_run(on, "truth", world=light_world(), backend=Backend("inline")), run, resume=True)
     assert [step for step, _ in list_snapshots(run)] == [8, 12, 16]
+
+
+def test_many_curves_get_their_own_colours_and_a_legend_under_the_panels(
+    tmp_path: Path,
+) -> None:
+    """Twelve curves (more than matplotlib's ten-colour cycle) and three baselines: each
+    curve is drawn in its own colour, and the legend sits below both panels (the PNG grows
+    taller for it), not over the curves."""
+    import cv2
+    import numpy as np
+
+    from graspsrl.rl.use.curve import plot_curves
+
+    curves = {
+        f"run{k}": {"episodes": 10, "points": [
+            {"step": s, "time_s": 60.0 * s, "success_rate": 0.05 * k + 0.01 * s,
+             "ci95": [0.05 * k, 0.05 * k + 0.05]} for s in (1, 2, 3)]}
+        for k in range(12)
+    }  # fmt: skip
+    png = plot_curves(curves, tmp_path / "c.png", baselines={"a": 0.1, "b": 0.2, "c": 0.3})
+    image = cv2.imread(str(png))
+    height, width = image.shape[:2]
+    assert width == 1280 and height > 540 + 8 * 19  # 15 entries in 2 columns below the panels
+    few = cv2.imread(str(plot_curves(dict(list(curves.items())[:2]), tmp_path / "f.png")))
+    assert few.shape[0] < height
+    # every curve's own tab20 colour is on the figure (the default cycle has ten)
+    import matplotlib
+
+    rgb = image[..., ::-1].reshape(-1, 3).astype(int)  # cv2 reads BGR
+    for k in range(12):
+        want = np.round(np.array(matplotlib.colormaps["tab20"](k)[:3]) * 255).astype(int)
+        assert (np.abs(rgb - want).max(axis=1) <= 2).sum() > 100, f"curve {k}'s colour"

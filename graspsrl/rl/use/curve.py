@@ -166,7 +166,10 @@ def plot_curves(
     title: str | None = None,
 ) -> Path:
     """Each curve against learner steps (left) and the run's wall-clock minutes (right), its
-    Wilson 95 % band shaded, the baselines dashed: PNG ``out``, 1,280 × 540; returns it.
+    Wilson 95 % band shaded, the baselines dashed: PNG ``out``, 1,280 px wide and 540 px for
+    the panels, with the legend under them (in two columns, taller as entries are added, so
+    it never covers a curve); returns it. Up to 10 curves take matplotlib's colour cycle,
+    more take ``tab20``'s 20 colours, so no two curves share one.
 
     ``rate``: ``success_rate`` (each run's own rule), ``target_success_rate`` or
     ``any_success_rate``.
@@ -187,8 +190,13 @@ def plot_curves(
         raise ArtifactError(f"{out_path}: expected a .png path")
     band = {"success_rate": "ci95", "target_success_rate": "target_ci95",
             "any_success_rate": "any_ci95"}[rate]  # fmt: skip
-    fig, axes = plt.subplots(1, 2, figsize=(12.8, 5.4), dpi=100, sharey=True)
+    entries = len(curves) + len(baselines or {})
+    legend_rows = (entries + 1) // 2
+    legend_inches = 0.25 + 0.19 * legend_rows
+    fig, axes = plt.subplots(1, 2, figsize=(12.8, 5.4 + legend_inches), dpi=100, sharey=True)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    if len(curves) > len(colours):
+        colours = [matplotlib.colormaps["tab20"](k) for k in range(20)]
     greys = ("0.35", "0.6", "0.15", "0.8")
     top = 0.1
     for ax, x in zip(axes, ("steps", "time"), strict=True):
@@ -213,11 +221,12 @@ def plot_curves(
     axes[0].set_ylabel(f"{rate.replace('_', ' ')} on paired test bins (Wilson 95 %)")
     axes[0].yaxis.set_major_formatter(matplotlib.ticker.PercentFormatter(1.0))
     axes[0].set_ylim(0.0, min(1.0, top * 1.1))
-    axes[0].legend(loc="upper left", fontsize=8)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=8, frameon=False)
     if title:
         fig.suptitle(title, fontsize=10)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, legend_inches / (5.4 + legend_inches), 1.0, 1.0))
     fig.savefig(out_path, dpi=100)
     plt.close(fig)
     return out_path
