@@ -122,6 +122,9 @@ ROWS: dict[str, dict[str, object]] = {
     "mu1.5-stroke11.5-scale0.9-n55-hull": {**V3_ROW, "stroke": 0.115},
     "mu1.5-stroke13-scale0.9-n55-hull": {**V3_ROW, "stroke": 0.13},
     "mu1.5-stroke11-scale0.9-n62-hull": {**V3_ROW, "num_objects": 62},
+    # v4's speed change undone: the same world with the objects colliding as their meshes
+    # (issue 31's must-show 7: the task must not change; v2's twin was v2-hull)
+    "mu1.5-stroke11.5-scale0.9-n55-mesh": {**V3_ROW, "stroke": 0.115, "object_collision": "mesh"},
 }  # fmt: skip
 
 

@@ -277,7 +277,8 @@ ROUNDS = ("round01", "round02", "round03", "round04", "round05", "round06", "rou
           "round12", "round13", "round14", "round15", "round16", "round17", "round18",
           "round18p", "round19", "round19p", "round20", "round21", "round22", "round23",
           "round23p", "round24", "round27", "round27p", "round28", "round29",
-          "round30", "round31", "round32", "round32p", "round33", "round34", "round35")  # fmt: skip
+          "round30", "round31", "round32", "round32p", "round33", "round34", "round35",
+          "round36")  # fmt: skip
 
 
 def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_path):
@@ -365,7 +366,7 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
     assert r27p.rl == r27.rl and r27p.rl_dir == r27.rl_dir and r27p.eval_file != r27.eval_file
     assert (r27p.protocol.bin_trials, r27p.protocol.episodes) == (10, 300)
     assert r27p.collect.world == r27.collect.world
-    # rounds 28-35: one change each on a round before it (33: three towards imitation; 34:
+    # rounds 28-36: one change each on a round before it (33: three towards imitation; 34:
     # the update ratio and the schedules counted in updates), the protocol and world the same
     one_change = [
         ("round28", "truth-scene-sh12k", "round27", {"scripted_horizon": 12000}),  # to the end
@@ -381,6 +382,7 @@ def test_every_study_round_is_an_experiment_that_resolves_at_every_scale(tmp_pat
           "snapshot_every": 16000, "checkpoint_every": 2000, "log_every": 1000}),
         ("round35", "truth-scene-utd4-ln", "round34",  # the critic layer-normalised
          {"critic_layer_norm": True}),
+        ("round36", "truth-scene-sbc-ln", "round27", {"critic_layer_norm": True}),  # at UTD 1
     ]  # fmt: skip
     rounds = {"round27": r27}
     for name, label, base_name, change in one_change:
