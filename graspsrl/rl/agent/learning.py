@@ -119,7 +119,9 @@ class ActorCriticLearner:
         self.device = torch.device(device)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(config.seed)
-            self.actor = Actor(config.actor_hidden, batch_norm=config.batch_norm, **self.dims)
+            self.actor = Actor(
+                config.actor_hidden, batch_norm=config.batch_norm, layer_norm=False, **self.dims
+            )
             self.critic = self.make_critic()
         self.actor.to(self.device)
         self.critic.to(self.device)
